@@ -28,6 +28,61 @@ SENSOR_DEVICES = ("spaceball", "magellan", "gizmo")
 #: Metres per mesh-file unit when a file says nothing (meshes are in mm).
 DEFAULT_MESH_SCALE = 0.001
 
+VISUAL_KINDS = ("mesh", "box", "cylinder", "sphere")
+COLLISION_KINDS = ("capsule", "sphere")
+OBSTACLE_KINDS = ("box", "sphere", "capsule")
+
+
+@dataclass
+class Visual:
+    """One drawn shape of a node with its own placement (URDF `<visual>`): a mesh file or a
+    primitive. `xyz` (m) and `rpy` (rad, fixed-axis x-y-z) place it in the node's frame."""
+
+    kind: str = "mesh"  # one of VISUAL_KINDS
+    filename: Path | None = None  # mesh file (kind "mesh")
+    size: tuple[float, ...] = ()  # box (sx, sy, sz) m; cylinder (radius, length) m; sphere (radius,)
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)  # metres per mesh-file unit, per axis
+    color: tuple[int, int, int] | None = None  # RGB, 0-255
+    opacity: float = 1.0
+
+
+@dataclass
+class CollisionShape:
+    """A capsule (segment p1-p2 swept by `radius`) or a sphere (centre p1), in the node's frame, m."""
+
+    kind: str = "sphere"  # one of COLLISION_KINDS
+    p1: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    p2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    radius: float = 0.0
+    line: int = field(default=0, compare=False, repr=False)
+
+
+@dataclass
+class Obstacle:
+    """A fixed body of the environment, placed in the robot's base frame (SI).
+
+    box: size = (sx, sy, sz); sphere: size = (radius,); capsule: size = (length, radius),
+    its axis along the obstacle's z."""
+
+    id: int
+    kind: str = "box"  # one of OBSTACLE_KINDS
+    size: tuple[float, ...] = ()
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    line: int = field(default=0, compare=False, repr=False)
+
+
+@dataclass
+class Mimic:
+    """joint = multiplier * joint(master) + offset (offset in SI: rad or m)."""
+
+    master: int
+    multiplier: float = 1.0
+    offset: float = 0.0
+    line: int = field(default=0, compare=False, repr=False)
+
 
 @dataclass
 class Base:
@@ -36,6 +91,9 @@ class Base:
     filenames: list[Path] = field(default_factory=list)
     color: tuple[int, int, int] | None = None  # RGB, 0-255
     mesh_scale: float = DEFAULT_MESH_SCALE  # metres per mesh-file unit
+    name: str | None = None  # e.g. the URDF root link's name
+    visuals: list[Visual] = field(default_factory=list)
+    collision: list[CollisionShape] = field(default_factory=list)
 
 
 @dataclass
@@ -56,7 +114,19 @@ class Link:
     filenames: list[Path] = field(default_factory=list)  # resolved graphics files
     color: tuple[int, int, int] | None = None  # RGB, 0-255
     mesh_scale: float = DEFAULT_MESH_SCALE  # metres per mesh-file unit
+    name: str | None = None  # joint name (the URDF joint's); None -> "joint<id>"
+    node_name: str | None = None  # the body's name (the URDF child link's)
+    velocity: float | None = None  # joint speed limit, rad/s or m/s; None -> a default
+    acceleration: float | None = None  # joint acceleration limit, rad/s^2 or m/s^2
+    mimic: Mimic | None = None  # this joint follows another one (not a free variable)
+    visuals: list[Visual] = field(default_factory=list)
+    collision: list[CollisionShape] = field(default_factory=list)
     line: int = field(default=0, compare=False, repr=False)  # where the file defines it
+
+    @property
+    def joint_name(self) -> str:
+        """The name the robot link (command stream, recordings, URDF) uses for this joint."""
+        return self.name if self.name else f"joint{self.id}"
 
     @property
     def movable(self) -> bool:
@@ -78,6 +148,9 @@ class Frame:
     filenames: list[Path] = field(default_factory=list)
     color: tuple[int, int, int] | None = None
     mesh_scale: float = DEFAULT_MESH_SCALE
+    name: str | None = None  # the node's name (a URDF link name)
+    visuals: list[Visual] = field(default_factory=list)
+    collision: list[CollisionShape] = field(default_factory=list)
     line: int = field(default=0, compare=False, repr=False)
 
     joint = "fixed"
@@ -131,6 +204,10 @@ class Robot:
     frames: dict[int, Frame] = field(default_factory=dict)
     loops: list[LoopConstraint] = field(default_factory=list)
     sensor_constraints: list[SensorConstraint] = field(default_factory=list)
+    obstacles: list[Obstacle] = field(default_factory=list)
+    #: Self-collision pairs the file allows (never checked), on top of the automatic ones.
+    allowed_collisions: list[tuple[int, int]] = field(default_factory=list)
+    urdf: Path | None = None  # the URDF the tree was taken from (RAFF `urdf "..."` or import)
     line: int = field(default=0, compare=False, repr=False)
 
     def node(self, node_id: int) -> Link | Frame | Base:
@@ -158,5 +235,6 @@ class Document:
     name: str
     robots: dict[str, Robot] = field(default_factory=dict)
     sensors: dict[int, SensorSpec] = field(default_factory=dict)
+    obstacles: list[Obstacle] = field(default_factory=list)  # top-level: shared by every robot
     source: str = field(default="<string>", compare=False)
     warnings: list[str] = field(default_factory=list, compare=False)
