@@ -1,6 +1,9 @@
-"""RaffError: every problem with a RAFF file, with file, line and column."""
+"""RaffError (every problem with a RAFF file, with file, line and column) and the text it points into."""
 
 from __future__ import annotations
+
+import bisect
+import re
 
 
 class RaffError(Exception):
@@ -34,3 +37,31 @@ class RaffError(Exception):
         else:
             col = self.column
         return f"{head}\n    {src}\n    {' ' * max(col - 1, 0)}^"
+
+
+class SourceText:
+    """The source text with fast offset -> (line, column) lookup, and errors at an offset."""
+
+    def __init__(self, text: str, source: str):
+        self.text = text
+        self.source = source
+        self._starts: list[int] | None = None
+
+    def where(self, pos: int) -> tuple[int, int]:
+        if self._starts is None:
+            self._starts = [0] + [m.end() for m in re.finditer("\n", self.text)]
+        i = bisect.bisect_right(self._starts, pos) - 1
+        return i + 1, pos - self._starts[i] + 1
+
+    def display_text(self) -> str:
+        # RaffError splits lines with str.splitlines, which also breaks on these;
+        # blank them so its line numbers agree with ours (which count only \n).
+        return re.sub("[\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029]", " ", self.text)
+
+    def error(self, pos: int, message: str) -> RaffError:
+        line, col = self.where(pos)
+        return RaffError(message, self.source, line, col, self.display_text())
+
+    def loc(self, pos: int) -> str:
+        line, col = self.where(pos)
+        return f"{self.source}:{line}:{col}"

@@ -18,7 +18,8 @@ from fractions import Fraction
 from pathlib import Path
 
 from ..model import DEFAULT_MESH_SCALE, Document, Frame, Link, Robot
-from .parser import DEG, KEYWORDS, to_si
+from .lexer import KEYWORDS
+from .units import DEG, to_si
 
 __all__ = ["write_raff", "format_si"]
 

@@ -26,7 +26,7 @@ CASES = [
      3, 25, "unknown keyword 'alphah' in parameters of link 1", "did you mean 'alpha'?"),
     ("typo in robot block", H + "robot a {\n  lnk 1 { }\n}", 3, 3, "unknown keyword 'lnk'", "did you mean 'link'?"),
     ("unknown word, no guess", H + "robot a {\n  zzzqqq\n}", 3, 3, "unknown keyword 'zzzqqq' in robot a",
-     "expected '}', base, constraint, frame, link, path"),
+     "expected '}', allow_collision, base, constraint, frame, link, obstacle, path, urdf"),
     ("keyword in wrong block", H + "robot a {\n  link 1 { pred 0 }\n  pred 2\n}", 4, 3,
      "'pred' is not allowed in robot a", "closed too early by the '}' at line 3"),
     ("unclosed block at eof", H + "robot a {\n  link 1 { pred 0 \n", 4, 1,

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from cinegen_app import RaffError, load_raff, parse_raff
-from cinegen_app.raff.parser import _lark
+from cinegen_app.raff.grammar import lark_parser as _lark
 
 DATA = Path(__file__).parent / "data"
 
