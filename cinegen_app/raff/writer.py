@@ -2,7 +2,7 @@
 
 Numbers: each SI value x is written in file units (mm, degrees) as the shortest
 `repr` of a float y near x*1000 or x/DEG for which the parser's own conversion
-(`parser.to_si`) gives back exactly x; when no such float exists (the float
+(`units.to_si`) gives back exactly x; when no such float exists (the float
 grid in mm/deg is coarser than in m/rad for some x), a 30-digit decimal is
 written, which the parser converts exactly. So parse(write(doc)) == doc for
 every Document whose values are within the parser's bounds, and
@@ -17,7 +17,7 @@ from decimal import Context, Decimal
 from fractions import Fraction
 from pathlib import Path
 
-from ..model import DEFAULT_MESH_SCALE, Document, Frame, Link, Robot
+from ..model import DEFAULT_MESH_SCALE, Document, Frame, Link, Obstacle, Robot
 from .lexer import KEYWORDS
 from .units import DEG, to_si
 
@@ -85,15 +85,40 @@ def _files(files: list[Path], folder: Path | None) -> str:
     return "filename { " + " ".join(out) + " }"
 
 
+def _mm(values) -> str:
+    return " ".join(format_si(v, "mm") for v in values)
+
+
+def _collision(shapes) -> str:
+    out = []
+    for c in shapes:
+        if c.kind == "capsule":
+            out.append(f"capsule {{ {_mm(c.p1)} {_mm(c.p2)} {format_si(c.radius, 'mm')} }}")
+        else:
+            out.append(f"sphere {{ {_mm(c.p1)} {format_si(c.radius, 'mm')} }}")
+    return "collision { " + " ".join(out) + " }"
+
+
 def _extras(node, folder: Path | None, ind: str) -> list[str]:
     lines = []
+    if node.name is not None and not isinstance(node, Link):
+        lines.append(ind + "name " + _quote(node.name))
     if node.filenames:
         lines.append(ind + _files(node.filenames, folder))
     if node.color is not None:
         lines.append(ind + _color(node.color))
     if node.mesh_scale != DEFAULT_MESH_SCALE:
         lines.append(ind + "scale " + format_si(node.mesh_scale, "mm"))
+    if node.collision:
+        lines.append(ind + _collision(node.collision))
     return lines
+
+
+def _number(x: float) -> str:
+    """A unitless float, written so that float() reads back exactly x."""
+    if not math.isfinite(x):
+        raise ValueError(f"a RAFF number must be finite, got {x!r}")
+    return repr(float(x))
 
 
 def _params(node) -> str:
@@ -110,6 +135,19 @@ def _link(link: Link, folder: Path | None) -> list[str]:
         out.append(f"    limits {{ {format_si(lo, unit)} {format_si(hi, unit)} }}")
     if link.actuated:
         out.append("    actuated")
+    if link.name is not None:
+        out.append("    name " + _quote(link.name))
+    if link.node_name is not None:
+        out.append("    body " + _quote(link.node_name))
+    unit = "deg" if link.joint == "revolute" else "mm"
+    if link.velocity is not None:
+        out.append("    velocity " + format_si(link.velocity, unit))
+    if link.acceleration is not None:
+        out.append("    acceleration " + format_si(link.acceleration, unit))
+    if link.mimic is not None:
+        m = link.mimic
+        out.append(f"    mimic {{ link {m.master} multiplier {_number(m.multiplier)} "
+                   f"offset {format_si(m.offset, unit)} }}")
     out += _extras(link, folder, "    ")
     out.append("  }")
     return out
@@ -122,22 +160,36 @@ def _frame(frame: Frame, folder: Path | None) -> list[str]:
     return out
 
 
+def _obstacle(obs: Obstacle, ind: str) -> str:
+    pose = ""
+    if any(obs.xyz) or any(obs.rpy):
+        pose = f" pose {{ {_mm(obs.xyz)} {' '.join(format_si(v, 'deg') for v in obs.rpy)} }}"
+    return f"{ind}obstacle {obs.id} {{ {obs.kind} {{ {_mm(obs.size)} }}{pose} }}"
+
+
 def _robot(robot: Robot) -> list[str]:
     out = [f"robot {_name(robot.name)} {{"]
     folder = Path(robot.path) if robot.path is not None else None
     if folder is not None:
         out.append(f"  path {_quote(str(folder))}")
-    base = _extras(robot.base, folder, "")
-    if base:
-        out.append("  base { " + " ".join(base) + " }")
-    for link in robot.links.values():
-        out += _link(link, folder)
-    for frame in robot.frames.values():
-        out += _frame(frame, folder)
+    if robot.urdf is not None:  # the tree comes from the URDF: base, links and frames are not written
+        out.append(f"  urdf {_quote(str(robot.urdf))}")
+    else:
+        base = _extras(robot.base, folder, "")
+        if base:
+            out.append("  base { " + " ".join(base) + " }")
+        for link in robot.links.values():
+            out += _link(link, folder)
+        for frame in robot.frames.values():
+            out += _frame(frame, folder)
     for loop in robot.loops:
         out.append(f"  constraint {{ link {loop.a} link {loop.b} kind {loop.kind} }}")
     for sc in robot.sensor_constraints:
         out.append(f"  constraint {{ link {sc.node} sensor ( {' '.join(str(s) for s in sc.sensors)} ) }}")
+    for a, b in robot.allowed_collisions:
+        out.append(f"  allow_collision {a} {b}")
+    for obs in robot.obstacles:
+        out.append(_obstacle(obs, "  "))
     out.append("}")
     return out
 
@@ -146,7 +198,9 @@ def write_raff(doc: Document) -> str:
     """RAFF text for `doc` (mm and degrees) that `parse_raff` reads back to an equal Document.
 
     Graphics paths are written relative to the robot's `path` when inside it, else
-    absolute (so they resolve to the same files wherever the text is parsed).
+    absolute (so they resolve to the same files wherever the text is parsed). A robot
+    whose `urdf` is set is written as `urdf "..."` without its base, links and frames
+    (parsing takes them from the URDF again); clear `urdf` to write the tree itself.
     """
     out = [f"RAFF {_name(doc.name)}", ""]
     for spec in doc.sensors.values():
@@ -159,6 +213,10 @@ def write_raff(doc: Document) -> str:
         if spec.baud is not None:
             out.append(f"  baud {int(spec.baud)}")
         out.append("}")
+        out.append("")
+    for obs in doc.obstacles:
+        out.append(_obstacle(obs, ""))
+    if doc.obstacles:
         out.append("")
     for robot in doc.robots.values():
         out += _robot(robot)

@@ -1,7 +1,7 @@
 """The ```raff examples in docs/raff.md are real files.
 
 Truth: the text of docs/raff.md; for the four-bar, the closed-form
-Khalil–Kleinfinger transform (DESIGN.md) computed with numpy (tests/truth.py): the two cut
+Khalil–Kleinfinger transform (docs/raff.md) computed with numpy (tests/truth.py): the two cut
 frames must coincide in the home configuration.
 """
 

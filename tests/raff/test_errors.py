@@ -1,6 +1,6 @@
 """Every RAFF error: RaffError at the right line/column with a clear message.
 
-Truth: the rules of the issue (issue 2) and docs/raff.md; line/column are
+Truth: the rules in docs/raff.md; line/column are
 counted by hand from the literal texts below (1-based, as editors show them).
 """
 
@@ -206,8 +206,8 @@ def test_empty_or_comment_only_file_says_it_is_empty(text):
     ("link 7 frame 8", "loop constraint: link 7 and frame 8 are not defined in robot a"),
 ])
 def test_loop_constraint_error_names_frames_as_frames(refs, expected):
-    """Issue 2: a constraint may name a link or a frame; the message repeats the user's own
-    keyword (it said 'link 7' for `frame 7`)."""
+    """A constraint may name a link or a frame; the message repeats the user's own
+    keyword (`frame 7` is reported as 'frame 7', not 'link 7')."""
     e = err(H + "robot a { link 1 { pred 0 }\n constraint { " + refs + " } }")
     assert (e.line, e.column) == (3, 2)
     assert e.message == expected

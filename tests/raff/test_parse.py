@@ -16,7 +16,7 @@ DATA = Path(__file__).parent / "data"
 
 
 def test_grammar_object_is_built_once():
-    """The issue requires the Lark object to be loaded once (cached)."""
+    """The Lark object is built once per process (cached): building it is the slow part."""
     assert _lark() is _lark()
     assert _lark().options.parser == "lalr"
 
@@ -54,7 +54,7 @@ def test_figure5_fixed_without_the_loop_gives_the_papers_tree():
 
 
 def test_parameters_any_order_omitted_are_zero_and_type_words():
-    """Issue: parameters in any order, omitted = 0; type 1/prismatic, 0/fixed, 2/revolute."""
+    """Parameters in any order, omitted = 0; type 1/prismatic, 0/fixed, 2/revolute."""
     doc = parse_raff("""RAFF t
     robot a {
       link 1 { pred 0 type prismatic parameters { epsilon 250 r 100 } limits { 0 500 } }
@@ -116,7 +116,7 @@ def test_comments_both_kinds_and_quoted_names_and_escapes():
 
 
 def test_relative_path_resolves_against_the_file_folder(tmp_path):
-    """Issue: relative paths are relative to the RAFF file; existing files give no warning."""
+    """Relative paths are relative to the RAFF file; existing files give no warning."""
     (tmp_path / "meshes").mkdir()
     (tmp_path / "meshes" / "a.stl").write_text("solid a\nendsolid a\n")
     (tmp_path / "b.stl").write_text("solid b\nendsolid b\n")

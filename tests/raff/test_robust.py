@@ -1,18 +1,23 @@
-"""Nothing but RaffError escapes the parser, and big or deep inputs stay fast.
+"""Bad or huge input: nothing but RaffError escapes the parser, and big or deep inputs give the right result.
 
-Truth: the issue's robustness rules (any input -> Document or RaffError; a
-10 MB file and 10,000-deep nesting neither hang nor overflow the stack).
+Truth: the parser's contract (any input -> Document or RaffError at a real
+position; 10,000-deep nesting does not overflow the stack; a huge file gives
+the same model as a small one). Speed is measured in benchmarks/raff_bench.py.
 """
 
 import string
-import time
 from pathlib import Path
+
+import pytest
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from cinegen_app import Document, RaffError, load_raff, parse_raff
-from cinegen_app.raff.parser import KEYWORDS, MAX_DEPTH
+from cinegen_app.raff.errors import SourceText
+from cinegen_app.raff.lexer import KEYWORDS
+from cinegen_app.raff.prescan import Scan
+from cinegen_app.raff.units import MAX_DEPTH
 
 DATA = Path(__file__).parent / "data"
 SEEDS = [(DATA / n).read_text() for n in ("figure5_printed.raff", "figure5_fixed.raff", "figure6.raff")]
@@ -78,9 +83,11 @@ def test_load_raff_random_bytes(tmp_path_factory, data):
     f = tmp_path_factory.mktemp("fz") / "f.raff"
     f.write_bytes(data)
     try:
-        load_raff(f)
-    except RaffError:
-        pass
+        doc = load_raff(f)
+    except RaffError as e:
+        assert e.source == str(f) and e.line >= 0 and e.column >= 0 and e.message
+    else:
+        assert isinstance(doc, Document) and doc.source == str(f)
 
 
 def test_deep_nesting_is_a_raff_error_not_recursion():
@@ -98,16 +105,28 @@ def test_deep_nesting_is_a_raff_error_not_recursion():
             raise AssertionError("accepted")
 
 
-def test_depth_limit_from_the_prescan():
-    """Nesting deeper than MAX_DEPTH is reported by the pre-scan when the parser would fail later."""
-    text = "RAFF t robot a { /* */ " + "".join('path "{"' for _ in range(3)) + "}" + " " + "{" * (MAX_DEPTH + 5)
-    try:
+def test_depth_limit_in_the_prescan():
+    """The pre-scan stops at the first brace deeper than MAX_DEPTH, naming the limit
+    (a guard: it never has to hold a deeper stack than that)."""
+    text = "RAFF t " + "{" * (MAX_DEPTH + 5)
+    scan = Scan(SourceText(text, "<string>"))
+    pos, msg = scan.problem
+    assert pos == len("RAFF t ") + MAX_DEPTH  # the (MAX_DEPTH + 1)-th brace
+    assert f"nested deeper than {MAX_DEPTH} levels" in msg
+
+
+def test_too_deep_nesting_reports_the_first_brace_the_grammar_refuses():
+    """Braces in strings and comments do not count; the reader is sent to the first
+    '{' that cannot be there (at top level after the robot), before the depth limit."""
+    head = "RAFF t robot a { /* { */ " + "".join('path "{"' for _ in range(3)) + "} "
+    text = head + "{" * (MAX_DEPTH + 5)
+    with pytest.raises(RaffError) as e:
         parse_raff(text)
-    except RaffError as e:
-        assert "unexpected '{'" in e.message or "nested deeper" in e.message
+    assert (e.value.line, e.value.column) == (1, len(head) + 1)
+    assert e.value.message.startswith("unexpected '{' at top level")
 
 
-def test_ten_megabyte_file_parses_in_seconds():
+def test_ten_megabyte_file_gives_every_link():
     """10 MB: a robot with long comments and many mesh files (what a big real file looks like)."""
     link = ('  /* ' + "x" * 2000 + ' */\n  link {i} {{ pred {p} parameters {{ d 100 alpha 90 }} '
             'filename {{ ' + '"mesh_part.stl" ' * 40 + '}} }}\n')
@@ -119,33 +138,37 @@ def test_ten_megabyte_file_parses_in_seconds():
         i += 1
     parts.append("}\n")
     text = "".join(parts)
-    t = time.perf_counter()
     doc = parse_raff(text, base_dir="/nonexistent-dir")
-    dt = time.perf_counter() - t
-    assert len(doc.robots["a"].links) == i - 1
+    links = doc.robots["a"].links
+    assert len(links) == i - 1
+    assert links[i - 1].pred == i - 2 and links[i - 1].d == 0.1
+    assert len(links[1].filenames) == 40
     assert len(doc.warnings) == 1  # one warning per distinct missing file
-    assert dt < 20, dt
 
 
-def test_two_megabyte_dense_file_is_linear_time():
-    """~2 MB of dense links (~500k tokens): parses in a few seconds (about 1 MB/s)."""
+def test_two_megabyte_dense_file_gives_every_robot():
+    """~2 MB of dense links (~500k tokens): 215 equal robots of 100 links each."""
     block = "".join(f"link {i} {{ parameters {{ theta 10.5 d 150.0 alpha 90.0 }} type 2 pred {i - 1} "
                     f"limits {{ -85.0 80.0 }} }}\n" for i in range(1, 101))
     text = "RAFF big\n" + "".join(f"robot r{k} {{\n{block}}}\n" for k in range(215))
     assert len(text) > 2_000_000
-    t = time.perf_counter()
     doc = parse_raff(text)
     assert len(doc.robots) == 215
-    assert time.perf_counter() - t < 20
+    first = parse_raff("RAFF big\nrobot r0 {\n" + block + "}\n").robots["r0"]
+    assert all(r.links == first.links for r in doc.robots.values())
 
 
-def test_ten_megabyte_garbage_fails_fast():
-    """An error in a huge file is found without parsing the rest."""
-    t = time.perf_counter()
-    for text in ("RAFF t " + "@" * 10_000_000, "RAFF t robot a { link 1 { pred 0 } " + "x " * 5_000_000):
-        try:
-            parse_raff(text)
-        except RaffError as e:
-            assert e.line == 1
-            assert len(str(e).split("\n")[1]) < 260  # the shown line is clipped
-    assert time.perf_counter() - t < 10
+@pytest.mark.parametrize("text,col,msg", [
+    ("RAFF t " + "@" * 10_000_000, 8, "unexpected character '@'"),
+    ("RAFF t robot a { link 1 { pred 0 } " + "x " * 5_000_000, 36, "unknown keyword 'x' in robot a"),
+])
+def test_ten_megabyte_garbage_fails_at_the_first_bad_token(text, col, msg):
+    """An error in a huge one-line file points at its first bad token, and the line shown
+    under the message is clipped to a readable width."""
+    with pytest.raises(RaffError) as e:
+        parse_raff(text)
+    assert (e.value.line, e.value.column) == (1, col)
+    assert e.value.message.startswith(msg)
+    shown = str(e.value).split("\n")
+    assert len(shown) == 3 and len(shown[1]) < 260
+    assert shown[1][shown[2].index("^")] == text[col - 1]  # the caret is under the bad token

@@ -1,7 +1,7 @@
 """write_raff -> parse_raff gives back an equal model; write is a fixed point.
 
-Truth: dataclass equality of the model (the issue: "writes a file that parses back
-to an equal model"), for hand-picked, random, and library (robots/*.raff) documents.
+Truth: dataclass equality of the model (a written file parses back to an equal model),
+for hand-picked, random, and library (robots/*.raff) documents.
 """
 
 import math
