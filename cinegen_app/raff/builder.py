@@ -53,11 +53,12 @@ class Builder(ValueReader, Shapes, Relations):
                     raise self.err(item.id, f"duplicate sensor {spec.id} (first declared at line "
                                             f"{doc.sensors[spec.id].line})")
                 doc.sensors[spec.id] = spec
-            elif isinstance(item, ObstacleBlock):
-                doc.obstacles.append(self.obstacle(item))
             else:
                 robot_items.append(item)
-        for item in robot_items:
+        for item in robot_items:  # in file order (after the sensors, which robots refer to)
+            if isinstance(item, ObstacleBlock):
+                doc.obstacles.append(self.obstacle(item))
+                continue
             robot = self.robot(item, doc)
             if robot.name in doc.robots:
                 raise self.err(item.name, f"duplicate robot name '{robot.name}' (first defined at line "

@@ -100,6 +100,9 @@ def syntax_error(t: SourceText, scan: Scan, exc) -> RaffError:
         elif "STRING" in expected:
             hint = " (a node id, or a quoted name)"
         return t.error(pos, f"missing number{after} {where}: found {found}{hint}")
+    if tok.type == "NAME" and expected == {"STRING"}:
+        prev = _prev_token(t, pos)
+        return t.error(pos, f"'{prev}' needs a quoted string {where}, found '{value}' (write \"{value}\")")
     if tok.type == "NAME":
         guess = did_you_mean(value, exp_kw) or did_you_mean(value, KEYWORDS)
         msg = f"unknown keyword '{value}' {where}"

@@ -20,8 +20,8 @@ DOC = Path(__file__).resolve().parents[2] / "docs" / "raff.md"
 BLOCKS = re.findall(r"```raff\n(.*?)```", DOC.read_text(), re.S)
 
 
-def test_there_are_three_examples():
-    assert len(BLOCKS) == 3
+def test_there_are_four_examples():
+    assert len(BLOCKS) == 4
 
 
 @pytest.mark.parametrize("i", range(len(BLOCKS)))
@@ -53,3 +53,24 @@ def test_tree_example_has_two_end_effectors():
     leaves = [n for n in list(r.links) + list(r.frames) if not r.children(n)]
     assert sorted(leaves) == [4, 14]
     assert doc.sensors[2].device == "magellan"
+
+
+def test_gripper_example_names_mimic_shapes_and_obstacles():
+    """The values of the gripper example, converted by hand (mm -> m, deg -> rad)."""
+    doc = parse_raff(next(b for b in BLOCKS if "Gripper" in b))
+    r = doc.robots["hand"]
+    left, right = r.links[1], r.links[2]
+    assert (left.name, left.node_name, right.name, right.node_name) == (
+        "finger_joint1", "left_finger", "finger_joint2", "right_finger")
+    assert (left.velocity, left.acceleration) == (0.2, 1.0)
+    assert right.mimic.master == 1 and (right.mimic.multiplier, right.mimic.offset) == (1.0, 0.0)
+    assert r.base.name == "hand_base" and r.frames[3].name == "tcp"
+    assert [(c.kind, c.p1, c.p2, c.radius) for c in left.collision] == [
+        ("capsule", (0.0, 0.0, 0.0), (0.0, 0.0, 0.05), 0.008)]
+    assert r.base.collision[0].p1 == (0.0, 0.0, 0.02) and r.base.collision[0].radius == 0.04
+    (table,) = doc.obstacles
+    assert (table.id, table.kind, table.size, table.xyz) == (1, "box", (0.4, 0.6, 0.02), (0.5, 0.0, -0.01))
+    assert [(o.id, o.kind, o.size) for o in r.obstacles] == [(2, "sphere", (0.03,)), (3, "capsule", (0.1, 0.015))]
+    assert r.obstacles[1].rpy == (np.pi / 2, 0.0, 0.0)
+    assert r.allowed_collisions == [(1, 2)]
+    assert [(c.node, c.sensors) for c in r.sensor_constraints] == [(3, (0,))]

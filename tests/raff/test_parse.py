@@ -142,3 +142,19 @@ def test_home_on_the_limit_is_accepted():
     doc = parse_raff("RAFF t robot a { link 1 { pred 0 parameters { theta 80 } limits { -85 80 } } }")
     lo, hi = doc.robots["a"].links[1].limits
     assert doc.robots["a"].links[1].theta == hi
+
+
+def test_keywords_are_the_grammars_keyword_terminals():
+    """KEYWORDS (used by the writer to decide which names to quote) lists exactly the
+    grammar's keyword terminals."""
+    from cinegen_app.raff.grammar import lexer
+    from cinegen_app.raff.lexer import KEYWORDS
+    assert sorted(KEYWORDS) == sorted(lexer().keywords)
+
+
+def test_a_robot_named_like_a_keyword_round_trips_quoted():
+    from cinegen_app import write_raff
+    doc = parse_raff('RAFF "box" robot "sphere" { link 1 { pred 0 } }')
+    text = write_raff(doc)
+    assert text.startswith('RAFF "box"') and 'robot "sphere" {' in text
+    assert parse_raff(text) == doc

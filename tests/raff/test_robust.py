@@ -31,6 +31,15 @@ robot a { base { color "#102030" scale 25.4 }
   constraint { link 3 frame 4 kind spherical }
   constraint { link 2 sensor ( 0 1 ) }
 }""")
+SEEDS.append((Path(__file__).parents[2] / "docs" / "raff.md").read_text().split("RAFF Gripper", 1)[1]
+             .split("```", 1)[0].join(["RAFF Gripper", ""]))
+SEEDS.append("""RAFF u
+obstacle 1 { capsule { 0 10 } }
+robot b {
+  urdf "/nonexistent-dir/t.urdf"
+  allow_collision "a" 2
+  constraint { link "x" link 0 kind rigid }
+}""")
 
 
 def parses_or_raff_error(text: str) -> None:
@@ -56,7 +65,10 @@ def test_random_bytes(data):
 TOKENS = list(KEYWORDS) + ["{", "}", "(", ")", "0", "1", "2", "-3", "1.5", "1e400", "nan", "inf", "-inf",
                            "90", "1e6", '"a.stl"', '"#ff0000"', "revolute", "prismatic", "fixed", "rigid",
                            "spherical", "spaceball", "gizmo", "alphah", "// c\n", "/* c */", "/*", '"', "\n",
-                           "@", "r1", "99999999999999999999", 'path "~\x00"', '"~nobody/x"', "filename {"]
+                           "@", "r1", "99999999999999999999", 'path "~\x00"', '"~nobody/x"', "filename {",
+                           '"j1"', '""', '"\x00"', "link 1 {", "pred 0", "mimic {", "collision {", "capsule {",
+                           "sphere {", "box {", "pose {", "obstacle 1 {", 'urdf "/nonexistent-dir/x.urdf"',
+                           "allow_collision 0 1", 'link "j1"', "0.0", "-1", "1e5", "2e6"]
 
 
 @FUZZ

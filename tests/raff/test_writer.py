@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from cinegen_app import (Base, Document, Frame, Link, LoopConstraint, Robot, SensorConstraint, SensorSpec,
                          load_raff, parse_raff, write_raff)
+from cinegen_app.model import CollisionShape, Mimic, Obstacle
 from cinegen_app.raff.writer import format_si
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -24,13 +25,40 @@ colors = st.none() | st.tuples(*[st.integers(0, 255)] * 3)
 scales = st.just(0.001) | st.floats(1e-9, 1000.0)
 text = st.text(st.characters(blacklist_characters="\r\n", blacklist_categories=("Cs",)), max_size=12)
 idents = st.from_regex(r"[A-Za-z_][A-Za-z0-9_.\-]{0,8}", fullmatch=True)
+names = st.text(st.characters(blacklist_characters="\r\n\x00", blacklist_categories=("Cs",)), min_size=1, max_size=8)
+points = st.tuples(lengths, lengths, lengths)
+radii = st.floats(1e-6, 999.0)
+speeds = st.floats(1e-6, 999.0)
+
+
+@st.composite
+def shapes(draw):
+    out = []
+    for kind in draw(st.lists(st.sampled_from(["capsule", "sphere"]), max_size=3)):
+        p1 = draw(points)
+        out.append(CollisionShape(kind, p1, draw(points) if kind == "capsule" else p1, draw(radii)))
+    return out
+
+
+@st.composite
+def obstacles(draw, used: set):
+    out = []
+    for oid in draw(st.lists(st.integers(1, 10**6).filter(lambda i: i not in used), unique=True, max_size=2)):
+        used.add(oid)
+        kind = draw(st.sampled_from(["box", "sphere", "capsule"]))
+        size = {"box": (draw(radii), draw(radii), draw(radii)), "sphere": (draw(radii),),
+                "capsule": (draw(st.just(0.0) | radii), draw(radii))}[kind]
+        xyz = draw(st.just((0.0, 0.0, 0.0)) | points)
+        rpy = draw(st.just((0.0, 0.0, 0.0)) | st.tuples(angles, angles, angles))
+        out.append(Obstacle(oid, kind, size, xyz, rpy))
+    return out
 
 
 @given(st.floats(-1e3, 1e3, allow_nan=False), st.sampled_from(["mm", "deg"]))
 @settings(max_examples=500)
 def test_format_si_round_trips_every_float(x, unit):
     """format_si(x) converts back to exactly x (the parser's to_si is the inverse)."""
-    from cinegen_app.raff.parser import to_si
+    from cinegen_app.raff.units import to_si
     assert to_si(format_si(x, unit), unit) == x
 
 
@@ -52,7 +80,18 @@ def documents(draw):
                                   device=draw(st.sampled_from(["spaceball", "magellan", "gizmo"])),
                                   baud=draw(st.none() | st.integers(1, 10_000_000)))
     robots = {}
+    used_obstacles: set[int] = set()
     for name in draw(st.lists(idents | text, unique=True, min_size=1, max_size=3)):
+        node_names: set[str] = set()
+        joint_names: set[str] = set()
+
+        def unique_name(taken: set):
+            n = draw(st.none() | names)
+            if n is None or n in taken:
+                return None
+            taken.add(n)
+            return n
+
         path = draw(st.none() | st.just(Path("/models") / "robot x"))
         folder = path if path is not None else Path("/elsewhere")
 
@@ -60,14 +99,15 @@ def documents(draw):
             return draw(st.lists(st.sampled_from(["a.stl", "sub/b.obj", "c d.nff"]), max_size=2).map(
                 lambda xs: [folder / x for x in xs]))
 
-        base = Base(filenames=files(), color=draw(colors), mesh_scale=draw(scales))
+        base = Base(filenames=files(), color=draw(colors), mesh_scale=draw(scales), name=unique_name(node_names),
+                    collision=draw(shapes()))
         ids = draw(st.lists(st.integers(1, 10**6), unique=True, max_size=8))
         links, frames, nodes = {}, {}, [0]
         for nid in ids:
             pred = draw(st.sampled_from(nodes))
             common = dict(id=nid, pred=pred, gamma=draw(angles), epsilon=draw(lengths), alpha=draw(angles),
                           d=draw(lengths), theta=draw(angles), r=draw(lengths), filenames=files(),
-                          color=draw(colors), mesh_scale=draw(scales))
+                          color=draw(colors), mesh_scale=draw(scales), collision=draw(shapes()))
             if draw(st.booleans()):
                 joint = draw(st.sampled_from(["revolute", "prismatic", "fixed"]))
                 limits = None
@@ -77,12 +117,24 @@ def documents(draw):
                     limits = (lo, hi)
                     var = "theta" if joint == "revolute" else "r"
                     common[var] = min(max(common[var], lo), hi)
-                links[nid] = Link(joint=joint, limits=limits, actuated=joint != "fixed" and draw(st.booleans()),
-                                  **common)
+                link = Link(joint=joint, limits=limits, actuated=joint != "fixed" and draw(st.booleans()),
+                            name=unique_name(joint_names), node_name=unique_name(node_names), **common)
+                if joint != "fixed":
+                    link.velocity = draw(st.none() | speeds)
+                    link.acceleration = draw(st.none() | speeds)
+                    masters = [m for m in links.values() if m.joint == joint]
+                    if masters and not link.actuated and draw(st.booleans()):
+                        offset = draw(angles if joint == "revolute" else lengths)
+                        link.mimic = Mimic(draw(st.sampled_from(masters)).id, draw(st.floats(-1e3, 1e3)), offset)
+                links[nid] = link
             else:
-                frames[nid] = Frame(**common)
+                frames[nid] = Frame(name=unique_name(node_names), **common)
             nodes.append(nid)
-        robot = Robot(name=name, path=path, base=base, links=links, frames=frames)
+        robot = Robot(name=name, path=path, base=base, links=links, frames=frames,
+                      obstacles=draw(obstacles(used_obstacles)))
+        for a, b in draw(st.lists(st.tuples(st.sampled_from(nodes), st.sampled_from(nodes)), max_size=3)):
+            if a != b and not any({a, b} == {x, y} for x, y in robot.allowed_collisions):
+                robot.allowed_collisions.append((a, b))
         # loops only where the path between the two nodes has a movable joint
         for a, b in draw(st.lists(st.tuples(st.sampled_from(nodes), st.sampled_from(nodes)), max_size=3)):
             up = lambda n: [n] + ([] if n == 0 else up(robot.node(n).pred))  # noqa: E731
@@ -94,7 +146,8 @@ def documents(draw):
             sens = draw(st.lists(st.sampled_from([0] + list(sensors)), min_size=1, max_size=3))
             robot.sensor_constraints.append(SensorConstraint(n, tuple(sens)))
         robots[name] = robot
-    return Document(name=draw(idents | text), robots=robots, sensors=sensors)
+    return Document(name=draw(idents | text), robots=robots, sensors=sensors,
+                    obstacles=draw(obstacles(used_obstacles)))
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
