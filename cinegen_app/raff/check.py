@@ -18,8 +18,10 @@ LOOP_EQUATIONS = {"rigid": 6, "revolute": 5, "spherical": 3}
 
 
 def mobility(robot: Robot) -> tuple[int, int, int]:
-    """(joint variables, loop equations, their difference) for the Grübler-style count."""
-    n = sum(1 for link in robot.links.values() if link.movable)
+    """(joint variables, loop equations, their difference) for the Grübler-style count.
+
+    A mimic joint follows its master: it is not a variable of its own."""
+    n = sum(1 for link in robot.links.values() if link.movable and link.mimic is None)
     eq = sum(LOOP_EQUATIONS[loop.kind] for loop in robot.loops)
     return n, eq, n - eq
 
@@ -38,7 +40,8 @@ def rank_mobility(robot: Robot) -> tuple[int, int] | str:
 
 
 def summary(doc: Document) -> list[str]:
-    out = [f"RAFF {doc.name}: {len(doc.robots)} robot(s), {len(doc.sensors)} sensor declaration(s)"]
+    out = [f"RAFF {doc.name}: {len(doc.robots)} robot(s), {len(doc.sensors)} sensor declaration(s)"
+           + (f", {len(doc.obstacles)} shared obstacle(s)" if doc.obstacles else "")]
     for spec in doc.sensors.values():
         port = spec.port if spec.port is not None else "no port"
         out.append(f"  sensor {spec.id}: {spec.device} ({port}), {spec.translation} translation + "
@@ -67,6 +70,29 @@ def summary(doc: Document) -> list[str]:
             r, mob = ranked
             out.append(f"  mobility: {mob} (= {n} joint variables - {r} independent loop equations;"
                        f" Grübler count {m} = {n} - {eq})")
+        out += _extensions(robot)
+    return out
+
+
+def _extensions(robot: Robot) -> list[str]:
+    """Lines for the optional parts of a robot (only those it has)."""
+    out = []
+    if robot.urdf is not None:
+        out.append(f"  urdf:     {robot.urdf}")
+    mimics = [x for x in robot.links.values() if x.mimic is not None]
+    if mimics:
+        out.append("  mimic:    " + "; ".join(f"link {x.id} = {x.mimic.multiplier:g} * link {x.mimic.master}"
+                                               + (" + offset" if x.mimic.offset else "") for x in mimics))
+    nodes = [robot.base, *robot.links.values(), *robot.frames.values()]
+    shapes = sum(len(n.collision) for n in nodes)
+    if shapes:
+        out.append(f"  collision: {shapes} shape(s) on {sum(1 for n in nodes if n.collision)} node(s)")
+    if robot.obstacles:
+        kinds = sorted({o.kind for o in robot.obstacles})
+        out.append(f"  obstacles: {len(robot.obstacles)} ("
+                   + ", ".join(f"{k} {sum(1 for o in robot.obstacles if o.kind == k)}" for k in kinds) + ")")
+    if robot.allowed_collisions:
+        out.append("  allowed collision pairs: " + ", ".join(f"{a}-{b}" for a, b in robot.allowed_collisions))
     return out
 
 

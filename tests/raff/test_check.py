@@ -78,3 +78,28 @@ def test_rank_mobility_of_classic_mechanisms(capsys):
         out = capsys.readouterr().out
         line = next(x.strip() for x in out.splitlines() if x.strip().startswith("mobility:"))
         assert line.startswith(f"mobility: {mob} "), (name, line)
+
+
+def test_mimic_joints_are_not_variables_and_extensions_are_listed(tmp_path, capsys):
+    """Two fingers, one mimicking the other: 1 joint variable (by hand); shapes, obstacles
+    and allowed pairs are counted from the literal file."""
+    text = """RAFF g
+obstacle 1 { box { 10 10 10 } }
+robot hand {
+  link 1 { pred 0 type prismatic collision { sphere { 0 0 0 5 } capsule { 0 0 0 0 0 9 2 } } }
+  link 2 { pred 0 type prismatic mimic { link 1 multiplier -1 } collision { sphere { 0 0 0 5 } } }
+  obstacle 2 { sphere { 3 } }
+  obstacle 3 { sphere { 4 } }
+  allow_collision 1 2
+}
+"""
+    rc, out = run(tmp_path, capsys, text)
+    assert rc == 0
+    lines = [x.strip() for x in out.out.splitlines()]
+    assert lines[1].endswith("1 shared obstacle(s)")
+    mob = next(x for x in lines if x.startswith("mobility:"))
+    assert mob.endswith("Grübler count 1 = 1 - 0)")
+    assert "mimic:    link 2 = -1 * link 1" in lines
+    assert "collision: 3 shape(s) on 2 node(s)" in lines
+    assert "obstacles: 2 (sphere 2)" in lines
+    assert "allowed collision pairs: 1-2" in lines
