@@ -1,5 +1,7 @@
-"""Statements that relate nodes: loop and sensor constraints, mimic joints, allowed collision pairs,
-node references by id or by name, and the `urdf` include hook."""
+"""Statements relating nodes (constraints, mimic joints, allowed pairs, names) and the urdf hook.
+
+Nodes are named by id or by quoted name (node names first, then joint names).
+"""
 
 from __future__ import annotations
 
@@ -188,7 +190,7 @@ class Relations:
         for start, link in robot.links.items():
             walk: list[int] = []
             n = start
-            while n not in done and robot.links[n].mimic is not None:
+            while n not in done and n in robot.links and robot.links[n].mimic is not None:
                 if n in walk:
                     cyc = walk[walk.index(n):]
                     chain = " -> ".join(str(c) for c in cyc + [n])
@@ -243,6 +245,33 @@ class Relations:
             raise self.err(kw, f"in urdf {path}: {loc}{e.message}") from None
         except Exception as e:  # noqa: BLE001 - nothing but RaffError leaves the parser
             raise self.err(kw, f"in urdf {path}: {type(e).__name__}: {e}") from None
+        problem = tree_problem(robot)
+        if problem is not None:
+            raise self.err(kw, f"the tree read from urdf {path} is inconsistent: {problem}")
+
+
+def tree_problem(robot: Robot) -> str | None:
+    """What is wrong with a tree filled from outside the file (a URDF), or None."""
+    nodes = {**robot.links, **robot.frames}
+    for nid, node in nodes.items():
+        if nid <= 0 or node.id != nid:
+            return f"node key {nid} holds node id {node.id} (ids are positive and match their key)"
+        if node.pred != 0 and node.pred not in nodes:
+            return f"node {nid} hangs on node {node.pred}, which does not exist"
+    if set(robot.links) & set(robot.frames):
+        return f"ids {sorted(set(robot.links) & set(robot.frames))} are both links and frames"
+    for start in nodes:
+        seen, n = set(), start
+        while n != 0:
+            if n in seen:
+                return f"node {start} is on a pred cycle"
+            seen.add(n)
+            n = nodes[n].pred
+    for link in robot.links.values():
+        m = link.mimic
+        if m is not None and (m.master not in robot.links or not robot.links[m.master].movable):
+            return f"link {link.id} mimics node {m.master}, which is not a movable link"
+    return None
 
 
 def ancestors(robot: Robot, n: int) -> list[int]:

@@ -115,3 +115,16 @@ def test_missing_urdf_support_is_a_clean_error(tmp_path, monkeypatch):
     assert e.value.line == 4
     assert "robot delta cannot take its tree from" in e.value.message
     assert "URDF support is not available" in e.value.message
+
+
+def test_an_inconsistent_tree_from_the_hook_is_a_raff_error(tmp_path, monkeypatch):
+    """A hook that leaves a link hanging on a missing node: an error at the urdf line, not a KeyError."""
+    module = types.ModuleType("cinegen_app.urdf.include")
+    module.merge_urdf_tree = lambda robot, path, line: robot.links.update({1: Link(id=1, pred=9)})
+    monkeypatch.setitem(sys.modules, "cinegen_app.urdf", sys.modules.get("cinegen_app.urdf")
+                        or types.ModuleType("cinegen_app.urdf"))
+    monkeypatch.setitem(sys.modules, "cinegen_app.urdf.include", module)
+    with pytest.raises(RaffError) as e:
+        load_raff(write(tmp_path, 'RAFF t robot a { urdf "tree.urdf" }'))
+    assert e.value.line == 1
+    assert e.value.message.endswith("is inconsistent: node 1 hangs on node 9, which does not exist")
