@@ -6,6 +6,8 @@ frames must coincide in the home configuration.
 """
 
 import re
+import sys
+import types
 from pathlib import Path
 
 import numpy as np
@@ -13,22 +15,51 @@ import pytest
 
 import truth
 
-from cinegen_app import parse_raff, write_raff
+from cinegen_app import Frame, Link, parse_raff, write_raff
 from cinegen_app.raff.check import mobility
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "raff.md"
 BLOCKS = re.findall(r"```raff\n(.*?)```", DOC.read_text(), re.S)
 
 
-def test_there_are_four_examples():
-    assert len(BLOCKS) == 4
+def test_there_are_five_examples():
+    assert len(BLOCKS) == 5
+
+
+@pytest.fixture
+def delta_tree(tmp_path, monkeypatch):
+    """A stand-in for the URDF include: the cut tree of one Delta arm and its platform,
+    with the names the docs' example refers to (the URDF reading is tested elsewhere)."""
+    def merge_urdf_tree(robot, path, line):
+        robot.base.name = "base_link"
+        robot.links[1] = Link(id=1, pred=0, name="arm1_motor", node_name="arm1_upper")
+        robot.links[2] = Link(id=2, pred=1, d=0.1, joint="revolute", node_name="arm1_lower")
+        robot.frames[3] = Frame(id=3, pred=2, d=0.2, name="arm1_tip")
+        robot.links[4] = Link(id=4, pred=0, joint="prismatic", node_name="platform")
+        robot.frames[5] = Frame(id=5, pred=4, name="platform_1")
+
+    module = types.ModuleType("cinegen_app.urdf.include")
+    module.merge_urdf_tree = merge_urdf_tree
+    monkeypatch.setitem(sys.modules, "cinegen_app.urdf", sys.modules.get("cinegen_app.urdf")
+                        or types.ModuleType("cinegen_app.urdf"))
+    monkeypatch.setitem(sys.modules, "cinegen_app.urdf.include", module)
+    (tmp_path / "delta_tree.urdf").write_text("<robot name='delta'/>")
+    return tmp_path
 
 
 @pytest.mark.parametrize("i", range(len(BLOCKS)))
-def test_example_parses_and_round_trips(i):
-    doc = parse_raff(BLOCKS[i])
+def test_example_parses_and_round_trips(i, delta_tree):
+    doc = parse_raff(BLOCKS[i], base_dir=delta_tree)
     assert doc.robots
     assert parse_raff(write_raff(doc)) == doc
+
+
+def test_urdf_example_resolves_its_names_against_the_urdf_tree(delta_tree):
+    r = parse_raff(next(b for b in BLOCKS if "urdf" in b), base_dir=delta_tree).robots["delta"]
+    assert r.urdf == delta_tree / "delta_tree.urdf"
+    assert [(lp.a, lp.b, lp.kind) for lp in r.loops] == [(3, 5, "spherical")]
+    assert [(c.node, c.sensors) for c in r.sensor_constraints] == [(4, (0, 1))]
+    assert r.allowed_collisions == [(1, 0)]
 
 
 def pose(robot, n):

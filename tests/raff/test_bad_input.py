@@ -1,4 +1,4 @@
-"""Bad or huge input: nothing but RaffError escapes the parser, and big or deep inputs give the right result.
+"""Bad or huge input: nothing but RaffError escapes the parser; big or deep inputs give the right result.
 
 Truth: the parser's contract (any input -> Document or RaffError at a real
 position; 10,000-deep nesting does not overflow the stack; a huge file gives
