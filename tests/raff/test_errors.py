@@ -1,6 +1,6 @@
 """Every RAFF error: RaffError at the right line/column with a clear message.
 
-Truth: the rules of the issue (issue 2) and docs/raff.md; line/column are
+Truth: the rules in docs/raff.md; line/column are
 counted by hand from the literal texts below (1-based, as editors show them).
 """
 
@@ -26,7 +26,7 @@ CASES = [
      3, 25, "unknown keyword 'alphah' in parameters of link 1", "did you mean 'alpha'?"),
     ("typo in robot block", H + "robot a {\n  lnk 1 { }\n}", 3, 3, "unknown keyword 'lnk'", "did you mean 'link'?"),
     ("unknown word, no guess", H + "robot a {\n  zzzqqq\n}", 3, 3, "unknown keyword 'zzzqqq' in robot a",
-     "expected '}', base, constraint, frame, link, path"),
+     "expected '}', allow_collision, base, constraint, frame, link, obstacle, path, urdf"),
     ("keyword in wrong block", H + "robot a {\n  link 1 { pred 0 }\n  pred 2\n}", 4, 3,
      "'pred' is not allowed in robot a", "closed too early by the '}' at line 3"),
     ("unclosed block at eof", H + "robot a {\n  link 1 { pred 0 \n", 4, 1,
@@ -110,6 +110,93 @@ CASES = [
     ("unknown device", H + "sensor 1 { device spaceballs }", 2, 19, "unknown sensor device 'spaceballs'",
      "did you mean 'spaceball'?"),
     ("bad baud", H + "sensor 1 { baud -5 }", 2, 17, "baud must be between 1 and 10000000", ""),
+    # --- extensions: names, speed limits, mimic, collision shapes, obstacles, allowed pairs, urdf
+    ('empty name', H + 'robot a { base { name "" } }', 2, 23,
+     'name of base must not be empty', ''),
+    ('duplicate node name', H + 'robot a { base { name "x" }\n frame 1 { pred 0 name "x" } }', 3, 24,
+     "duplicate node name 'x' in robot a: node 0 already has it", ''),
+    ('duplicate joint name', H + 'robot a { link 1 { pred 0 name "j" }\n link 2 { pred 1 name "j" } }', 3, 23,
+     "duplicate joint name 'j' in robot a: node 1 already has it", ''),
+    ('unknown node name', H + 'robot a { link 1 { pred 0 body "upper_arm" }\n constraint { link "uper_arm" sensor ( 0 ) } }', 3, 20,
+     "unknown node name 'uper_arm' in robot a", "did you mean 'upper_arm'?"),
+    ('name where none', H + 'robot a { link 1 { pred 0 }\n allow_collision "a" 1 }', 3, 18,
+     "unknown node name 'a' in robot a", 'no node has a name'),
+    ('velocity zero', H + 'robot a { link 1 { pred 0 velocity 0 } }', 2, 36,
+     'link 1 velocity must be > 0 deg/s', ''),
+    ('acceleration negative', H + 'robot a { link 1 { pred 0 type 1 acceleration -5 } }', 2, 47,
+     'link 1 acceleration must be > 0 mm/s^2', ''),
+    ('velocity on fixed', H + 'robot a { link 1 { pred 0 type 0 velocity 10 } }', 2, 34,
+     'link 1 is a fixed joint and cannot have a velocity limit', ''),
+    ('absurd velocity', H + 'robot a { link 1 { pred 0 velocity 1e7 } }', 2, 36,
+     '1e7 degrees is absurd', ''),
+    ('mimic without master', H + 'robot a { link 1 { pred 0 mimic { multiplier 2 } } }', 2, 27,
+     'the mimic of link 1 names no master joint', ''),
+    ('mimic of itself', H + 'robot a { link 1 { pred 0 mimic { link 1 } } }', 2, 40,
+     'link 1 cannot mimic itself', ''),
+    ('mimic undefined', H + 'robot a { link 1 { pred 0 } link 2 { pred 1 } link 3 { pred 2 mimic { link 9 } } }', 2, 76,
+     'the mimic of link 3: link 9 is not defined in robot a', ''),
+    ('mimic of a frame', H + 'robot a { link 1 { pred 0 } link 2 { pred 1 } frame 5 { pred 2 }\n link 3 { pred 2 mimic { link 5 } } }', 3, 31,
+     'the mimic of link 3 names frame 5', 'a mimic follows a movable link'),
+    ('mimic of the base', H + 'robot a { link 1 { pred 0 } link 2 { pred 1 } link 3 { pred 2 mimic { link 0 } } }', 2, 76,
+     'the mimic of link 3 names the base', ''),
+    ('mimic of fixed', H + 'robot a { link 1 { pred 0 type 0 }\n link 2 { pred 1 mimic { link 1 } } }', 3, 31,
+     'names link 1, which is fixed', ''),
+    ('mimic other type', H + 'robot a { link 1 { pred 0 type 1 }\n link 2 { pred 1 mimic { link 1 } } }', 3, 31,
+     'link 2 is revolute and cannot mimic link 1, which is prismatic', ''),
+    ('fixed mimic', H + 'robot a { link 1 { pred 0 }\n link 2 { pred 1 type 0 mimic { link 1 } } }', 3, 25,
+     'link 2 is fixed and cannot mimic a joint', ''),
+    ('actuated mimic', H + 'robot a { link 1 { pred 0 }\n link 2 { pred 1 actuated mimic { link 1 } } }', 3, 27,
+     'link 2 is actuated and has a mimic', 'make the master actuated instead'),
+    ('mimic loop', H + 'robot a { link 1 { pred 0 mimic { link 2 } }\n link 2 { pred 1 mimic { link 1 } } }', 2, 27,
+     'mimic loop in robot a: 1 -> 2 -> 1', ''),
+    ('mimic two masters', H + 'robot a { link 1 { pred 0 } link 2 { pred 1 } link 3 { pred 2 mimic { link 1 link 2 } } }', 2, 78,
+     'the mimic of link 3 names more than one master joint', ''),
+    ('mimic duplicate offset', H + 'robot a { link 1 { pred 0 } link 2 { pred 1 } link 3 { pred 2 mimic { link 1 offset 1 offset 2 } } }', 2, 87,
+     "duplicate 'offset' in the mimic of link 3", ''),
+    ('mimic link missing value', H + 'robot a { link 1 { pred 0 } link 2 { pred 1 } link 3 { pred 2 mimic { link } } }', 2, 76,
+     "missing number after 'link' in mimic of link 3", '(a node id, or a quoted name)'),
+    ('capsule count', H + 'robot a { link 1 { pred 0 collision { capsule { 1 2 3 4 5 6 } } } }', 2, 39,
+     'capsule of the collision of link 1 takes 7 numbers { X1 Y1 Z1 X2 Y2 Z2 RADIUS }, got 6', ''),
+    ('sphere too many', H + 'robot a { base { collision { sphere { 1 2 3 4 5 } } } }', 2, 47,
+     'sphere of the collision of base takes 4 numbers { X Y Z RADIUS }, got 5', ''),
+    ('zero radius', H + 'robot a { frame 1 { pred 0 collision { sphere { 1 2 3 0 } } } }', 2, 55,
+     'frame 1 collision sphere radius must be > 0 mm', ''),
+    ('box in collision', H + 'robot a { base { collision { box { 1 2 3 } } } }', 2, 30,
+     "'box' is not allowed in collision of base", "expected '}', capsule, sphere"),
+    ('obstacle without shape', H + 'obstacle 1 { pose { 0 0 0 0 0 0 } }', 2, 1,
+     'obstacle 1 has no shape', ''),
+    ('obstacle two shapes', H + 'obstacle 1 { box { 1 2 3 } sphere { 4 } }', 2, 28,
+     'obstacle 1 has more than one shape (first: box at line 2)', ''),
+    ('obstacle duplicate id', H + 'obstacle 4 { sphere { 1 } }\nrobot a { obstacle 4 { sphere { 2 } } }', 3, 20,
+     'duplicate obstacle 4 (first defined at line 2', ''),
+    ('obstacle box count', H + 'obstacle 1 { box { 1 2 } }', 2, 14,
+     'box of obstacle 1 takes 3 numbers { SX SY SZ }, got 2', ''),
+    ('obstacle pose count', H + 'obstacle 1 { sphere { 1 } pose { 1 2 3 4 5 6 7 } }', 2, 46,
+     'pose of obstacle 1 takes 6 numbers { X Y Z ROLL PITCH YAW }, got 7', ''),
+    ('obstacle negative size', H + 'obstacle 1 { box { 1 -2 3 } }', 2, 22,
+     'obstacle 1 size y must be > 0 mm', ''),
+    ('obstacle negative length', H + 'obstacle 1 { capsule { -1 2 } }', 2, 24,
+     'obstacle 1 length must be >= 0 mm', ''),
+    ('obstacle id zero', H + 'obstacle 0 { sphere { 1 } }', 2, 10,
+     'obstacle id must be a positive integer', ''),
+    ('obstacle absurd pose angle', H + 'obstacle 1 { sphere { 1 } pose { 0 0 0 0 0 2e5 } }', 2, 44,
+     'obstacle 1 pose yaw: 2e5 degrees is absurd', ''),
+    ('obstacle in link', H + 'robot a { link 1 { pred 0 obstacle 2 { sphere { 1 } } } }', 2, 27,
+     "'obstacle' is not allowed in link 1", ''),
+    ('allow itself', H + 'robot a { link 1 { pred 0 }\n allow_collision 1 1 }', 3, 2,
+     'allow_collision between node 1 and itself', ''),
+    ('allow undefined', H + 'robot a { link 1 { pred 0 }\n allow_collision 1 7 }', 3, 20,
+     'allow_collision: node 7 is not defined in robot a', ''),
+    ('allow twice', H + 'robot a { link 1 { pred 0 }\n allow_collision 0 1\n allow_collision 1 0 }', 4, 2,
+     'duplicate allow_collision 1 0 in robot a', ''),
+    ('duplicate urdf', H + 'robot a {\n urdf "x.urdf"\n urdf "y.urdf" }', 4, 2,
+     "duplicate 'urdf' in robot a (first at line 3)", ''),
+    ('urdf with links', H + 'robot a { urdf "x.urdf"\n link 1 { pred 0 } }', 3, 2,
+     'robot a takes its tree from the urdf at line 2: it cannot also define base, link or frame blocks', ''),
+    ('urdf missing file', H + 'robot a {\n  urdf "/nonexistent-dir/x.urdf" }', 3, 3,
+     'urdf file not found: /nonexistent-dir/x.urdf', ''),
+    ('name unquoted', H + 'robot a { link 1 { pred 0 name j1 } }', 2, 32,
+     "'name' needs a quoted string in link 1 of robot a, found 'j1'", '(write "j1")'),
 ]
 
 
@@ -206,8 +293,8 @@ def test_empty_or_comment_only_file_says_it_is_empty(text):
     ("link 7 frame 8", "loop constraint: link 7 and frame 8 are not defined in robot a"),
 ])
 def test_loop_constraint_error_names_frames_as_frames(refs, expected):
-    """Issue 2: a constraint may name a link or a frame; the message repeats the user's own
-    keyword (it said 'link 7' for `frame 7`)."""
+    """A constraint may name a link or a frame; the message repeats the user's own
+    keyword (`frame 7` is reported as 'frame 7', not 'link 7')."""
     e = err(H + "robot a { link 1 { pred 0 }\n constraint { " + refs + " } }")
     assert (e.line, e.column) == (3, 2)
     assert e.message == expected

@@ -10,13 +10,13 @@ from pathlib import Path
 import pytest
 
 from cinegen_app import RaffError, load_raff, parse_raff
-from cinegen_app.raff.parser import _lark
+from cinegen_app.raff.grammar import lark_parser as _lark
 
 DATA = Path(__file__).parent / "data"
 
 
 def test_grammar_object_is_built_once():
-    """The issue requires the Lark object to be loaded once (cached)."""
+    """The Lark object is built once per process (cached): building it is the slow part."""
     assert _lark() is _lark()
     assert _lark().options.parser == "lalr"
 
@@ -54,7 +54,7 @@ def test_figure5_fixed_without_the_loop_gives_the_papers_tree():
 
 
 def test_parameters_any_order_omitted_are_zero_and_type_words():
-    """Issue: parameters in any order, omitted = 0; type 1/prismatic, 0/fixed, 2/revolute."""
+    """Parameters in any order, omitted = 0; type 1/prismatic, 0/fixed, 2/revolute."""
     doc = parse_raff("""RAFF t
     robot a {
       link 1 { pred 0 type prismatic parameters { epsilon 250 r 100 } limits { 0 500 } }
@@ -116,7 +116,7 @@ def test_comments_both_kinds_and_quoted_names_and_escapes():
 
 
 def test_relative_path_resolves_against_the_file_folder(tmp_path):
-    """Issue: relative paths are relative to the RAFF file; existing files give no warning."""
+    """Relative paths are relative to the RAFF file; existing files give no warning."""
     (tmp_path / "meshes").mkdir()
     (tmp_path / "meshes" / "a.stl").write_text("solid a\nendsolid a\n")
     (tmp_path / "b.stl").write_text("solid b\nendsolid b\n")
@@ -142,3 +142,19 @@ def test_home_on_the_limit_is_accepted():
     doc = parse_raff("RAFF t robot a { link 1 { pred 0 parameters { theta 80 } limits { -85 80 } } }")
     lo, hi = doc.robots["a"].links[1].limits
     assert doc.robots["a"].links[1].theta == hi
+
+
+def test_keywords_are_the_grammars_keyword_terminals():
+    """KEYWORDS (used by the writer to decide which names to quote) lists exactly the
+    grammar's keyword terminals."""
+    from cinegen_app.raff.grammar import lexer
+    from cinegen_app.raff.lexer import KEYWORDS
+    assert sorted(KEYWORDS) == sorted(lexer().keywords)
+
+
+def test_a_robot_named_like_a_keyword_round_trips_quoted():
+    from cinegen_app import write_raff
+    doc = parse_raff('RAFF "box" robot "sphere" { link 1 { pred 0 } }')
+    text = write_raff(doc)
+    assert text.startswith('RAFF "box"') and 'robot "sphere" {' in text
+    assert parse_raff(text) == doc
