@@ -1,0 +1,114 @@
+"""`cinegen publish FILE.mcap --out DIR`: a self-contained static page replaying the session.
+
+DIR gets:
+
+- ``viewer/``: viser's own client build, copied from the installed viser wheel
+  (``viser/client/build/``); it plays ``.viser`` scene recordings given by its
+  ``playbackPath`` URL parameter, in the browser alone;
+- ``<recording>.viser``: the session, made by viser's scene serializer: the robots are drawn
+  once (from the recording's attached files) on a local ViserServer (127.0.0.1, any free
+  port, no client needed), then for each display frame the link poses are set and
+  ``insert_sleep(1 / fps)`` is recorded;
+- ``index.html``, ``style.css``, ``logo.svg`` from the template in the repository's
+  ``static/publish/``: a header and the viewer in a frame.
+
+Any static web host serves DIR (e.g. ``python -m http.server -d DIR``); no Python runs there.
+"""
+
+from __future__ import annotations
+
+import html
+import os
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .reader import open_recording
+
+#: Frames per second of the published animation.
+FPS = 30.0
+TEMPLATE_DIR = Path(__file__).resolve().parents[2] / "static" / "publish"
+TEMPLATE_FILES = ("index.html", "style.css", "logo.svg")
+
+
+def viser_client_build() -> Path:
+    import viser
+
+    build = Path(viser.__file__).resolve().parent / "client" / "build"
+    if not (build / "index.html").is_file():
+        raise FileNotFoundError(f"viser's client build is missing ({build}); reinstall viser")
+    return build
+
+
+def record_scene(rec, fps: float = FPS, max_seconds: float | None = None) -> tuple[bytes, tuple]:
+    """The session as .viser bytes and the (camera position, look-at) that frames it."""
+    import viser
+
+    from ..scene.replay import build_scene, show_at
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        drawings, cam = build_scene(server, rec)
+        show_at(rec, drawings, rec.start)
+        serializer = server.get_scene_serializer()
+        end = rec.end if max_seconds is None else min(rec.end, rec.start + max_seconds)
+        dt = 1.0 / float(fps)
+        for t in np.arange(rec.start, end + 0.5 * dt, dt):
+            show_at(rec, drawings, float(t))
+            serializer.insert_sleep(dt)
+        data = serializer.serialize()
+    finally:
+        server.stop()
+    return data, cam
+
+
+def publish(mcap_path: str | os.PathLike, out_dir: str | os.PathLike, fps: float = FPS,
+            title: str | None = None) -> Path:
+    """Write the static folder; return the path of its index.html."""
+    mcap_path, out = Path(mcap_path), Path(out_dir)
+    rec = open_recording(mcap_path)
+    if not rec.robots:
+        raise ValueError(f"{mcap_path}: no robot attached to this recording")
+    data, (pos, look) = record_scene(rec, fps)
+    out.mkdir(parents=True, exist_ok=True)
+    viewer = out / "viewer"
+    if viewer.exists():
+        shutil.rmtree(viewer)
+    shutil.copytree(viser_client_build(), viewer)
+    viser_name = f"{mcap_path.stem}.viser"
+    (out / viser_name).write_bytes(data)
+    for name in TEMPLATE_FILES[1:]:
+        shutil.copyfile(TEMPLATE_DIR / name, out / name)
+    names = ", ".join(rec.robots)
+    summary = (f"{names}: {rec.end - rec.start:.1f} s recorded"
+               + (f", {len(rec.events)} events" if rec.events else "")
+               + (" (truncated recording)" if rec.truncated else ""))
+
+    def vec(v) -> str:
+        return ",".join(f"{float(x):.4f}" for x in v)
+
+    camera = (f', initialCameraPosition: "{vec(pos)}", initialCameraLookAt: "{vec(look)}", '
+              f'initialCameraUp: "0,0,1"')
+    page = (TEMPLATE_DIR / "index.html").read_text()
+    page = (page.replace("{{title}}", html.escape(title or f"{names} session"))
+                .replace("{{summary}}", html.escape(summary))
+                .replace("{{viser_file}}", viser_name)
+                .replace("{{camera_params}}", camera))
+    index = out / "index.html"
+    index.write_text(page)
+    return index
+
+
+def main(args) -> int:
+    """The CLI entry: `cinegen publish FILE.mcap --out DIR`."""
+    from .reader import RecordingError
+
+    try:
+        index = publish(args.file, args.out)
+    except (RecordingError, ValueError, OSError) as exc:
+        print(f"cinegen publish: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {index.parent}/ (serve it with: python -m http.server -d {index.parent})")
+    return 0

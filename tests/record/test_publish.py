@@ -1,0 +1,98 @@
+"""Publish: a static folder (index, viser client, .viser) that Chromium plays from http.server."""
+
+from __future__ import annotations
+
+import io
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cinegen_app.record.demo import record_demo
+from cinegen_app.record.publish import publish, viser_client_build
+
+CHROMIUM = "/usr/bin/chromium"
+
+
+@pytest.fixture(scope="module")
+def published(tmp_path_factory):
+    d = tmp_path_factory.mktemp("pub")
+    mcap = record_demo(d / "rec", seconds=3.0, rate_hz=25.0)
+    index = publish(mcap, d / "site")
+    return mcap, index
+
+
+def test_folder_is_self_contained(published):
+    mcap, index = published
+    site = index.parent
+    assert {p.name for p in site.iterdir()} >= {"index.html", "style.css", "logo.svg", "viewer", f"{mcap.stem}.viser"}
+    # the viewer is viser's client build, byte for byte
+    build = viser_client_build()
+    for f in build.rglob("*"):
+        if f.is_file():
+            assert (site / "viewer" / f.relative_to(build)).read_bytes() == f.read_bytes()
+    page = index.read_text()
+    assert "{{" not in page and f'"{mcap.stem}.viser"' in page and "playbackPath" in page
+    assert (site / f"{mcap.stem}.viser").stat().st_size > 1000  # played in the browser test below
+
+
+def _free_port() -> int:
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+@pytest.mark.browser
+def test_static_page_plays_in_chromium(published):
+    if not Path(CHROMIUM).exists():
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"{CHROMIUM} is missing")
+        pytest.skip(f"{CHROMIUM} is not installed")
+    from PIL import Image
+    from playwright.sync_api import sync_playwright
+
+    _, index = published
+    port = _free_port()
+    srv = subprocess.Popen([sys.executable, "-m", "http.server", str(port), "--bind", "127.0.0.1",
+                            "-d", str(index.parent)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=[
+                "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"])
+            page = browser.new_page(viewport={"width": 900, "height": 640})
+            logs: list[str] = []
+            page.on("console", lambda m: logs.append(m.text))
+            for _ in range(50):  # the static server needs a moment to listen
+                try:
+                    page.goto(f"http://127.0.0.1:{port}/index.html")
+                    break
+                except Exception:
+                    time.sleep(0.1)
+            frame = page.frame_locator("#viewer")
+            canvas = frame.locator("canvas").first
+            canvas.wait_for(timeout=30_000)
+            deadline = time.monotonic() + 30
+            while not any("File loaded" in m for m in logs) and time.monotonic() < deadline:
+                time.sleep(0.2)
+            assert any("File loaded" in m for m in logs), logs
+            time.sleep(1.5)
+            a = np.asarray(Image.open(io.BytesIO(canvas.screenshot())).convert("RGB"), dtype=float)
+            time.sleep(0.8)
+            b = np.asarray(Image.open(io.BytesIO(canvas.screenshot())).convert("RGB"), dtype=float)
+            browser.close()
+    finally:
+        srv.terminate()
+        srv.wait(5)
+    # drawn: the robot's saturated link colours, not only the white background and grey grid
+    sat = a.max(axis=2) - a.min(axis=2)
+    assert (sat > 60).mean() > 0.01
+    # moving: the two frames differ in a visible share of pixels
+    changed = (np.abs(a - b).max(axis=2) > 30).mean()
+    assert changed > 0.002, changed
