@@ -1,4 +1,4 @@
-"""`cinegen` command line: serve | check | sensor | fake-device (and more).
+"""`cinegen` command line: serve | check | sensor | fake-device | replay | publish | export.
 
 Each subcommand lives in the module that owns its job; this file only parses
 arguments and dispatches, importing lazily so `cinegen check` never loads viser.
@@ -32,6 +32,19 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("device", choices=["spaceball", "magellan"])
     f.add_argument("--link", default=None, help="also make this path a symlink to the pty")
     f.add_argument("--duration", type=float, default=None, help="seconds to run (default: until Ctrl-C)")
+
+    r = sub.add_parser("replay", help="replay a recorded session (.mcap) in the browser")
+    r.add_argument("file")
+    r.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    r.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 = any free port)")
+
+    pub = sub.add_parser("publish", help="write a recorded session as a static web page")
+    pub.add_argument("file")
+    pub.add_argument("--out", required=True, help="folder to write (index.html, viewer, .viser)")
+
+    e = sub.add_parser("export", help="export a file: a recording (.mcap) to CSV")
+    e.add_argument("file")
+    e.add_argument("--csv", default=None, help="FILE.mcap: write the commanded joints to this CSV file")
     return p
 
 
@@ -45,6 +58,15 @@ def main(argv: list[str] | None = None) -> int:
         from .sensors.monitor import main as run
     elif args.command == "fake-device":
         from .sensors.fake_device import main as run
+    elif args.command == "replay":
+        from .scene.replay import main as run
+    elif args.command == "publish":
+        from .record.publish import main as run
+    elif args.command == "export" and args.file.lower().endswith(".mcap"):
+        from .record.csv_export import main as run
+    elif args.command == "export":
+        print(f"cinegen export: {args.file}: only .mcap recordings export here (with --csv)", file=sys.stderr)
+        return 2
     else:  # pragma: no cover - argparse refuses unknown commands
         return 2
     return int(run(args) or 0)

@@ -145,9 +145,24 @@ def build_scene(server, rec) -> tuple[list[tuple[str, RobotDrawing, RobotDrawing
     return drawings, cam
 
 
-def show_at(rec, drawings, time_s: float) -> None:
-    """Put every drawing in its recorded pose at `time_s` (seconds on the recording's clock)."""
+def show_at(rec, drawings, time_s: float, targets: dict | None = None) -> None:
+    """Put every drawing in its recorded pose at `time_s` (seconds on the recording's clock);
+    with `targets` (a dict kept by the caller), also the recorded targets as small spheres."""
+    from ..record.channels import pose_matrix
+
     for name, cmd, ghost in drawings:
+        if targets is not None:
+            tg = rec.targets(name)
+            k = int(np.searchsorted([t for t, _ in tg], time_s, side="right")) - 1
+            for item in (tg[k][1]["targets"] if k >= 0 else []):
+                key = (name, int(item["node"]))
+                h = targets.get(key)
+                if h is None:
+                    import trimesh
+                    ball = trimesh.creation.icosphere(subdivisions=2, radius=0.02 * cmd.extent)
+                    h = targets[key] = cmd.server.scene.add_mesh_simple(
+                        f"{cmd.root}/targets/{key[1]}", ball.vertices, ball.faces, color=(60, 200, 90))
+                h.position = tuple(float(x) for x in pose_matrix(item["pose"])[:3, 3])
         for kind, d in (("commanded", cmd), ("measured", ghost)):
             s = rec.series(name, kind)
             if d is None or s is None or not len(s):
@@ -166,6 +181,7 @@ class Replay:
         self.now = self.t0
         self.playing = False
         self.speed = 1.0
+        self.target_handles: dict = {}
         self._stop = threading.Event()
         g = server.gui
         self.play = g.add_button("Play")
@@ -201,7 +217,7 @@ class Replay:
         self.thread.start()
 
     def show(self) -> None:
-        show_at(self.rec, self.drawings, self.now)
+        show_at(self.rec, self.drawings, self.now, self.target_handles)
         ev = [m for t, m in self.rec.events if t <= self.now][-8:]
         self.events_md.content = "**Events**\n\n" + ("\n".join(
             f"- {e['header']['stamp']['sec'] + e['header']['stamp']['nsec'] * 1e-9 - self.t0:.2f} s "

@@ -52,3 +52,19 @@ robot slide {
     _, header, rows = _rows(out)
     assert header == ["time_s", "slide/joint1 [mm]", "slide/joint2 [deg]"]
     np.testing.assert_allclose([[float(x) for x in r] for r in rows], [[0.0, 125.0, 90.0], [0.5, 250.0, -45.0]])
+
+
+def test_cli_export_and_bad_file(tmp_path, minidelta_source, capsys):
+    from cinegen_app.cli import main
+
+    rec = Recorder()
+    path = rec.start(tmp_path, {"minidelta": minidelta_source})
+    sent = scripted_session(rec, n=20)
+    rec.stop()
+    out = tmp_path / "cli.csv"
+    assert main(["export", str(path), "--csv", str(out)]) == 0
+    assert len(_rows(out)[2]) == len(sent["t"])
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"not an mcap file at all")
+    assert main(["export", str(bad), "--csv", str(tmp_path / "x.csv")]) == 2
+    assert "bad.mcap" in capsys.readouterr().err

@@ -1,0 +1,94 @@
+"""Replay: link poses follow the recorded joints; in Chromium the timeline plays the motion."""
+
+from __future__ import annotations
+
+import io
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cinegen_app.record.demo import record_demo
+from cinegen_app.record.reader import open_recording
+
+from .conftest import ROOT
+
+CHROMIUM = "/usr/bin/chromium"
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    return record_demo(tmp_path_factory.mktemp("replay"), seconds=2.0, rate_hz=25.0)
+
+
+def test_poses_follow_the_recording(demo):
+    import viser
+
+    from cinegen_app.scene.replay import build_scene, sample_index, show_at
+
+    rec = open_recording(demo)
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        drawings, _ = build_scene(server, rec)
+        (_, cmd, ghost), = drawings
+        assert ghost is None  # no measured channel in the demo
+        s = rec.series("minidelta")
+        t = float(s.t[0] + 0.6 * (s.t[-1] - s.t[0]))
+        targets: dict = {}
+        show_at(rec, drawings, t, targets)
+        k = sample_index(s.t, t)
+        assert s.t[k] <= t < s.t[k + 1]
+        # independent truth: the readable reference FK of the recorded joint vector
+        ref = cmd.kin.forward_reference(cmd.q_from(s.names, s.position[k]))
+        for nid in (5, 15, 25):
+            np.testing.assert_allclose(cmd.handles[nid].position, ref[nid][:3, 3], atol=1e-9)
+        tg = [m for tt, m in rec.targets("minidelta") if tt <= t][-1]["targets"][0]["pose"]["position"]
+        np.testing.assert_allclose(targets[("minidelta", 30)].position, [tg[c] for c in "xyz"], atol=1e-12)
+    finally:
+        server.stop()
+
+
+@pytest.mark.browser
+def test_replay_timeline_in_chromium(demo):
+    if not Path(CHROMIUM).exists():
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"{CHROMIUM} is missing")
+        pytest.skip(f"{CHROMIUM} is not installed")
+    from PIL import Image
+    from playwright.sync_api import sync_playwright
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT), NUMBA_NUM_THREADS="1")
+    srv = subprocess.Popen([sys.executable, "-m", "cinegen_app.cli", "replay", str(demo), "--port", "0"],
+                           stdout=subprocess.PIPE, text=True, env=env)
+    try:
+        url = None
+        for line in srv.stdout:
+            if line.startswith("CINEGEN replaying"):
+                url = line.rsplit(" at ", 1)[1].strip()
+                break
+        assert url, "cinegen replay printed no URL"
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=[
+                "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"])
+            page = browser.new_page(viewport={"width": 900, "height": 640})
+            page.goto(url)
+            play = page.get_by_role("button", name="Play")
+            play.wait_for(timeout=30_000)
+            assert page.get_by_role("button", name="Pause").count() == 1
+            assert page.get_by_text("Speed (x)").count() == 1 and page.get_by_text("Time (s)").count() == 1
+            canvas = page.locator("canvas").first
+            time.sleep(2.0)
+            a = np.asarray(Image.open(io.BytesIO(canvas.screenshot())).convert("RGB"), dtype=float)
+            play.click()
+            time.sleep(1.0)
+            b = np.asarray(Image.open(io.BytesIO(canvas.screenshot())).convert("RGB"), dtype=float)
+            browser.close()
+    finally:
+        srv.terminate()
+        assert srv.wait(10) == 0
+    changed = (np.abs(a - b).max(axis=2) > 30).mean()
+    assert changed > 0.002, changed
