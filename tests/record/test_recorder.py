@@ -215,3 +215,35 @@ def test_read_only_directory(tmp_path, minidelta_source):
             Recorder().start(ro, {"minidelta": minidelta_source})
     finally:
         ro.chmod(0o700)
+
+
+def test_cut_anywhere_reads_a_prefix(tmp_path, minidelta_source):
+    rec = Recorder(chunk_size=2048)  # many small chunks
+    path = rec.start(tmp_path, {"minidelta": minidelta_source})
+    sent = scripted_session(rec, n=600)
+    rec.stop()
+    data = path.read_bytes()
+    seen = []
+    for frac in (0.3, 0.55, 0.8, 0.97):
+        cut = tmp_path / f"cut{frac}.mcap"
+        cut.write_bytes(data[: int(len(data) * frac)])
+        r = open_recording(cut)
+        assert r.truncated and r.robots["minidelta"].text == minidelta_source.text
+        s = r.series("minidelta")
+        n = len(s) if s is not None else 0
+        if n:
+            np.testing.assert_array_equal(s.position, sent["q"][:n])  # a prefix, exact
+        seen.append(n)
+    # more file, more samples; at 97 % only the summary is cut: every sample is there
+    assert seen == sorted(seen) and 0 < seen[0] < len(sent["t"]) and seen[-1] == len(sent["t"])
+
+
+def test_not_a_recording(tmp_path):
+    from cinegen_app.record.reader import RecordingError
+
+    bad = tmp_path / "x.mcap"
+    bad.write_bytes(b"\x89PNG not mcap")
+    with pytest.raises(RecordingError, match="x.mcap"):
+        open_recording(bad)
+    with pytest.raises(RecordingError, match="No such file"):
+        open_recording(tmp_path / "missing.mcap")
