@@ -48,7 +48,12 @@ def record_scene(rec, fps: float = FPS, max_seconds: float | None = None) -> tup
 
     from ..scene.replay import build_scene, show_at
 
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    import contextlib
+    import io
+
+    quiet = io.StringIO()  # viser prints its URL banner; this server is only a scene builder
+    with contextlib.redirect_stdout(quiet):
+        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
         drawings, cam = build_scene(server, rec)
         show_at(rec, drawings, rec.start)
@@ -60,7 +65,8 @@ def record_scene(rec, fps: float = FPS, max_seconds: float | None = None) -> tup
             serializer.insert_sleep(dt)
         data = serializer.serialize()
     finally:
-        server.stop()
+        with contextlib.redirect_stdout(quiet):
+            server.stop()
     return data, cam
 
 

@@ -443,3 +443,23 @@ def _build(what: str, stamp_ns: int, payload) -> dict:
         kind, detail, robot = payload
         return C.event_msg(stamp_ns, kind, detail, robot)
     raise ValueError(f"unknown sample {what!r}")
+
+
+# -- adapters for the app: its objects to the plain data the methods above take --------------
+
+def solver_data(result) -> dict:
+    """A solver result (status, loop_error, target_error, singular_values, iterations) as the
+    dict `Recorder.solver` takes; sigma_min is the smallest singular value (None without targets)."""
+    sv = getattr(result, "singular_values", None)
+    sv = np.asarray(sv, dtype=float).reshape(-1) if sv is not None else np.zeros(0)
+    return {"status": getattr(result, "status", ""), "loop_error": getattr(result, "loop_error", None),
+            "target_error": getattr(result, "target_error", None),
+            "sigma_min": float(sv.min()) if sv.size else None,
+            "iterations": getattr(result, "iterations", None)}
+
+
+def reading_data(reading, node: int | None = None, buttons=None) -> dict:
+    """A sensor Reading (pose, delta, frame, events) as the dict `Recorder.sensor` takes."""
+    return {"node": node, "pose": getattr(reading, "pose", None), "delta": getattr(reading, "delta", None),
+            "frame": getattr(reading, "frame", None) if getattr(reading, "delta", None) is not None else None,
+            "events": list(getattr(reading, "events", ()) or ()), "buttons": buttons}

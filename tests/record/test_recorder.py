@@ -247,3 +247,33 @@ def test_not_a_recording(tmp_path):
         open_recording(bad)
     with pytest.raises(RecordingError, match="No such file"):
         open_recording(tmp_path / "missing.mcap")
+
+
+def test_adapters_from_real_solver_and_reading(tmp_path, minidelta_source):
+    from cinegen_app.kinematics.solver import Solver
+    from cinegen_app.kinematics.tree import Kinematics
+    from cinegen_app.raff.parser import load_raff
+    from cinegen_app.record.recorder import reading_data, solver_data
+    from cinegen_app.sensors.base import Reading
+
+    from .conftest import MINIDELTA
+
+    kin = Kinematics(load_raff(MINIDELTA).robots["minidelta"])
+    q = kin.home()
+    goal = kin.forward(q)[30][:3, 3] + [0.01, 0.0, 0.0]
+    res = Solver(kin).step(q, {30: goal})
+    d = solver_data(res)
+    assert d["status"] == res.status and d["sigma_min"] == float(np.min(res.singular_values))
+    rd = Reading(delta=np.array([0.001, 0, 0, 0, 0, 0.01]), frame="link", events=("rezero",))
+    rec = Recorder()
+    path = rec.start(tmp_path, {"minidelta": minidelta_source})
+    rec.solver("minidelta", 1.0, d)
+    rec.sensor("minidelta", "spaceball 1", 1.0, reading_data(rd, node=30, buttons=[1, 0]))
+    rec.stop()
+    r = open_recording(path)
+    (_, m), = r.solver("minidelta")
+    assert m["target_error"] == pytest.approx(res.target_error, rel=1e-15) and m["iterations"] == res.iterations
+    (_, s), = r.sensor("minidelta", "spaceball 1")
+    assert s["delta"] == [0.001, 0, 0, 0, 0, 0.01] and s["frame"] == "link"
+    assert s["events"] == ["rezero"] and s["buttons"] == [1, 0] and s["node"] == 30
+    assert "/minidelta/sensors/spaceball_1" in r.counts
