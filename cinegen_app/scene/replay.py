@@ -256,7 +256,7 @@ def main(args) -> int:
     import viser
 
     from ..record.reader import RecordingError, open_recording
-    from .serve import EXIT_BAD_FILE, url_of
+    from .serve import EXIT_BAD_FILE, EXIT_BUSY_PORT, PortBusy, reserve_port, url_of
 
     try:
         rec = open_recording(args.file)
@@ -269,13 +269,23 @@ def main(args) -> int:
     if rec.truncated:
         print(f"warning: {args.file} is truncated ({rec.problem}); replaying what it holds", file=sys.stderr)
     host = getattr(args, "host", "127.0.0.1")
-    server = viser.ViserServer(host=host, port=int(args.port), verbose=False)
+    try:
+        port = reserve_port(host, int(args.port))
+    except (PortBusy, OSError) as exc:
+        print(f"cinegen replay: {exc}", file=sys.stderr)
+        return EXIT_BUSY_PORT
+    server = viser.ViserServer(host=host, port=port, verbose=False)
     stop: list = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda s, f: stop.append(s))
     replay = None
     try:
-        replay = Replay(server, rec)
+        try:
+            replay = Replay(server, rec)
+        except Exception as exc:  # the attached robot text does not parse or assemble
+            print(f"cinegen replay: {args.file}: cannot rebuild the recorded robot: {exc}", file=sys.stderr)
+            return EXIT_BAD_FILE
+        # a plain flag, polled (a handler must not take locks); Ctrl-C or SIGTERM: status 0
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda s, f: stop.append(s))
         print(f"CINEGEN replaying {Path(args.file).name} at {url_of(host, server.get_port())}", flush=True)
         while not stop:
             time.sleep(0.1)

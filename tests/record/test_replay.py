@@ -92,3 +92,22 @@ def test_replay_timeline_in_chromium(demo):
         assert srv.wait(10) == 0
     changed = (np.abs(a - b).max(axis=2) > 30).mean()
     assert changed > 0.002, changed
+
+
+def test_replay_refuses_bad_input(tmp_path, capsys):
+    from argparse import Namespace
+
+    from cinegen_app.record.recorder import Recorder, RobotSource
+    from cinegen_app.scene.replay import main
+
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"nope")
+    assert main(Namespace(file=str(bad), port=0)) == 2
+    assert "bad.mcap" in capsys.readouterr().err
+    rec = Recorder()
+    path = rec.start(tmp_path, {"broken": RobotSource(text="RAFF X\nrobot broken { link 1 { pred 7 } }\n",
+                                                      filename="broken.raff")})
+    rec.joints("broken", "commanded", 1.0, ["joint1"], [0.0])
+    rec.stop()
+    assert main(Namespace(file=str(path), port=0)) == 2
+    assert "cannot rebuild the recorded robot" in capsys.readouterr().err
