@@ -81,6 +81,7 @@ class RobotDrawing:
         self.bounds = (P.min(axis=0), P.max(axis=0))
         self.hull = M.hull_points(P)
         self.index = {name: c for c, name in enumerate(robot.node(j).joint_name for j in self.kin.joints)}
+        self._last_q: np.ndarray | None = None
 
     def lift_onto_grid(self) -> float:
         """Raise the robot so its home geometry stands on z = 0; return the lift (m)."""
@@ -99,7 +100,12 @@ class RobotDrawing:
         return q
 
     def set_q(self, q) -> None:
-        poses = self.kin.forward(self.kin.clip(q))
+        """Move the links to q; an unchanged q sends nothing (idle stretches stay small in .viser)."""
+        q = self.kin.clip(q)
+        if self._last_q is not None and np.array_equal(q, self._last_q):
+            return
+        self._last_q = q.copy()
+        poses = self.kin.forward(q)
         for nid, h in self.handles.items():
             T = poses[nid]
             h.position = tuple(float(x) for x in T[:3, 3])

@@ -111,3 +111,38 @@ def test_replay_refuses_bad_input(tmp_path, capsys):
     rec.stop()
     assert main(Namespace(file=str(path), port=0)) == 2
     assert "cannot rebuild the recorded robot" in capsys.readouterr().err
+
+
+def test_measured_ghost_follows_the_measured_channel(tmp_path):
+    import viser
+
+    from cinegen_app.record.recorder import Recorder, joint_names_and_kinds, robot_source_from_file
+    from cinegen_app.raff.parser import load_raff
+    from cinegen_app.scene.replay import build_scene, show_at
+
+    from .conftest import MINIDELTA
+
+    robot = load_raff(MINIDELTA).robots["minidelta"]
+    names, _ = joint_names_and_kinds(robot)
+    from cinegen_app.kinematics.tree import Kinematics
+    home = Kinematics(robot).home()
+    rec = Recorder()
+    path = rec.start(tmp_path, {"minidelta": robot_source_from_file(MINIDELTA)})
+    lagging = home.copy()
+    lagging[0] += 0.1  # the measured motor 1 lags by 0.1 rad (loops need not close for drawing)
+    rec.joints("minidelta", "commanded", 10.0, names, home)
+    rec.joints("minidelta", "measured", 10.0, names, lagging)
+    rec.stop()
+    r = open_recording(path)
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        (_, cmd, ghost), = build_scene(server, r)[0]
+        assert ghost is not None and ghost.root.endswith("_measured")
+        show_at(r, [("minidelta", cmd, ghost)], 10.0)
+        ref_c = cmd.kin.forward_reference(home)
+        ref_m = cmd.kin.forward_reference(lagging)
+        np.testing.assert_allclose(cmd.handles[2].position, ref_c[2][:3, 3], atol=1e-9)
+        np.testing.assert_allclose(ghost.handles[2].position, ref_m[2][:3, 3], atol=1e-9)
+        assert np.linalg.norm(ref_c[2][:3, 3] - ref_m[2][:3, 3]) > 0.005
+    finally:
+        server.stop()
