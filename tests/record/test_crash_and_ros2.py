@@ -11,7 +11,6 @@ import textwrap
 import time
 
 import numpy as np
-import pytest
 
 from cinegen_app.record.reader import open_recording
 from cinegen_app.record.recorder import Recorder
