@@ -1,6 +1,6 @@
 """Recording cost: enqueue time on the caller's thread, writer throughput, a 500 Hz loop with and without.
 
-- enqueue: `Recorder.joints` for the MiniDelta's 15 joints, timed one call at a time on the
+- enqueue: `Recorder.joints` and `SessionRecorder.on_step` for the MiniDelta's 15 joints, timed one call at a time on the
   calling thread (what the engine thread pays per tick);
 - throughput: samples per second the writer thread encodes and writes (JSON and ros2),
   from the first enqueue to the end of `stop()` with a queue large enough to hold them all;
@@ -41,6 +41,31 @@ def _enqueue(n: int) -> tuple[float, float]:
             rec.joints("minidelta", "commanded", 1000.0 + k * 0.002, names, q, v)
             times[k] = time.perf_counter() - t0
         rec.stop()
+    return float(np.median(times) * 1e6), float(np.percentile(times, 99) * 1e6)
+
+
+def _on_step(n: int) -> tuple[float, float]:
+    """SessionRecorder.on_step (joints + solver + unchanged targets) per call, on the caller."""
+    from cinegen_app.kinematics.solver import Solver
+    from cinegen_app.kinematics.tree import Kinematics
+    from cinegen_app.raff.parser import load_raff
+    from cinegen_app.record.session import SessionRecorder
+
+    robot = load_raff(MINIDELTA).robots["minidelta"]
+    kin = Kinematics(robot)
+    q = kin.home()
+    T = kin.forward(q)[30]
+    res = Solver(kin).step(q, {30: T[:3, 3]})
+    with tempfile.TemporaryDirectory() as d:
+        s = SessionRecorder(d, recorder=Recorder(queue_size=3 * n + 10))
+        s.add_robot("minidelta", robot, path=MINIDELTA)
+        s.start()
+        times = np.empty(n)
+        for k in range(n):
+            t0 = time.perf_counter()
+            s.on_step("minidelta", q, res, {30: (T, "gizmo", 3, 0)}, stamp=1000.0 + k * 0.002)
+            times[k] = time.perf_counter() - t0
+        s.stop()
     return float(np.median(times) * 1e6), float(np.percentile(times, 99) * 1e6)
 
 
@@ -110,6 +135,8 @@ def run(quick: bool = False) -> str:
     lines = ["| measure | value |", "|---|---|",
              f"| enqueue `joints` (15 joints), median | {med:.1f} us |",
              f"| enqueue `joints` (15 joints), p99 | {p99:.1f} us |"]
+    med, p99 = _on_step(n // 4)
+    lines.append(f"| `SessionRecorder.on_step` (joints + solver + targets check), median / p99 | {med:.1f} / {p99:.1f} us |")
     for fmt in ("json", "ros2"):
         lines.append(f"| writer throughput, {fmt} | {_throughput(n // 2, fmt):,.0f} samples/s |")
     secs = 2.0 if quick else 5.0
