@@ -2,6 +2,7 @@
 
 Public API:
     load_raff(path) / parse_raff(text, source) -> Document
+    load_robot(path, xacro_args=None) -> Document   (.raff, .urdf, .xacro)
     write_raff(document) -> str
     RaffError
     Kinematics(robot), Solver(kinematics), Target, KinematicsError
@@ -16,7 +17,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Base", "Document", "Frame", "Link", "LoopConstraint", "Robot", "SensorConstraint", "SensorSpec",
-    "RaffError", "load_raff", "parse_raff", "write_raff", "Kinematics", "Solver",
+    "RaffError", "load_raff", "load_robot", "parse_raff", "write_raff", "Kinematics", "Solver",
     "Target", "KinematicsError",
 ]
 
@@ -26,6 +27,9 @@ def __getattr__(name: str):
     if name in ("load_raff", "parse_raff"):
         from .raff import parser
         return getattr(parser, name)
+    if name == "load_robot":
+        from .loading import load_robot
+        return load_robot
     if name == "write_raff":
         from .raff.writer import write_raff
         return write_raff

@@ -1,4 +1,4 @@
-"""`cinegen` command line: serve | check | sensor | fake-device (and more).
+"""`cinegen` command line: serve | check | import | export | sensor | fake-device (and more).
 
 Each subcommand lives in the module that owns its job; this file only parses
 arguments and dispatches, importing lazily so `cinegen check` never loads viser.
@@ -19,9 +19,22 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     s.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 = any free port)")
     s.add_argument("--rate", type=float, default=500.0, help="solver rate in Hz (default 500)")
+    _xacro_option(s)
 
-    c = sub.add_parser("check", help="validate RAFF files and print their structure")
+    c = sub.add_parser("check", help="validate RAFF, URDF or xacro files and print their structure")
     c.add_argument("files", nargs="+")
+    _xacro_option(c)
+
+    i = sub.add_parser("import", help="write a URDF or xacro robot as RAFF (meshes referenced)")
+    i.add_argument("file", help="ROBOT.urdf or ROBOT.xacro")
+    i.add_argument("-o", "--output", default=None, help="RAFF file to write (default: standard output)")
+    _xacro_option(i)
+
+    x = sub.add_parser("export", help="write a robot's tree as URDF (loops and sensors are dropped)")
+    x.add_argument("file", help="ROBOT.raff (or .urdf / .xacro)")
+    x.add_argument("-o", "--output", default=None, help="URDF file to write (default: standard output)")
+    x.add_argument("--robot", default=None, help="which robot of the file (default: its only one)")
+    _xacro_option(x)
 
     m = sub.add_parser("sensor", help="live monitor of a serial 6-dof device")
     m.add_argument("port")
@@ -35,10 +48,19 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _xacro_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--xacro-arg", action="append", default=[], metavar="NAME:=VALUE",
+                   help="argument for xacro files (repeatable)")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.command == "check":
-        from .raff.check import main as run
+        from .urdf.commands import check_main as run
+    elif args.command == "import":
+        from .urdf.commands import import_main as run
+    elif args.command == "export":
+        from .urdf.commands import export_main as run
     elif args.command == "serve":
         from .scene.serve import main as run
     elif args.command == "sensor":

@@ -1,0 +1,429 @@
+"""Read URDF (and xacro) text into checked plain records, every problem a RaffError naming file:line and element.
+
+The XML is parsed by lxml (which keeps each element's line); the records below keep only what
+CINEGEN uses: links with their visuals and collision shapes, joints with origin, axis, limits
+and mimic, robot-level materials and the joints named by transmissions. The tree is checked
+here (unknown links, two roots, cycles, mimic references and loops), so the converter only
+meets well-formed trees. xacro files are expanded by the `xacro` package first.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lxml import etree
+
+from ..raff.errors import RaffError
+
+__all__ = ["UrdfModel", "UrdfLink", "UrdfJoint", "UrdfGeometry", "Mimic", "parse_urdf", "read_urdf",
+           "expand_xacro", "MAX_LENGTH", "MAX_NUMBER"]
+
+#: Lengths (m) beyond this are refused as absurd (10 km).
+MAX_LENGTH = 1e4
+#: Any other number beyond this is refused as absurd.
+MAX_NUMBER = 1e6
+
+JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+
+
+@dataclass
+class UrdfGeometry:
+    """A `<visual>` or `<collision>`: kind mesh/box/cylinder/sphere, its placement and look."""
+
+    kind: str
+    filename: str | None = None  # URI as written (mesh)
+    size: tuple[float, ...] = ()  # box (sx, sy, sz); cylinder (radius, length); sphere (radius,)
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rgba: tuple[float, float, float, float] | None = None
+    material: str | None = None  # name of a robot-level material, resolved by the converter
+    line: int = 0
+
+
+@dataclass
+class UrdfLink:
+    name: str
+    visuals: list[UrdfGeometry] = field(default_factory=list)
+    collisions: list[UrdfGeometry] = field(default_factory=list)
+    line: int = 0
+
+
+@dataclass
+class Mimic:
+    joint: str
+    multiplier: float = 1.0
+    offset: float = 0.0
+    line: int = 0
+
+
+@dataclass
+class UrdfJoint:
+    name: str
+    type: str
+    parent: str
+    child: str
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    axis: tuple[float, float, float] = (1.0, 0.0, 0.0)  # URDF default when <axis> is absent
+    lower: float | None = None
+    upper: float | None = None
+    velocity: float | None = None
+    mimic: Mimic | None = None
+    line: int = 0
+
+
+@dataclass
+class UrdfModel:
+    name: str
+    source: str
+    folder: Path
+    text: str
+    links: dict[str, UrdfLink] = field(default_factory=dict)  # file order
+    joints: list[UrdfJoint] = field(default_factory=list)  # file order
+    materials: dict[str, tuple[float, float, float, float]] = field(default_factory=dict)
+    transmitted: set[str] = field(default_factory=set)  # joints named by <transmission>
+    root: str = ""
+    warnings: list[str] = field(default_factory=list)
+
+    def joint_of_child(self) -> dict[str, UrdfJoint]:
+        return {j.child: j for j in self.joints}
+
+    def children(self) -> dict[str, list[UrdfJoint]]:
+        out: dict[str, list[UrdfJoint]] = {}
+        for j in self.joints:
+            out.setdefault(j.parent, []).append(j)
+        return out
+
+
+class _Reader:
+    def __init__(self, text: str, source: str):
+        self.text = text
+        self.source = source
+        self.lines = text.splitlines()
+
+    def error(self, el, message: str) -> RaffError:
+        line = int(getattr(el, "sourceline", 0) or 0)
+        col = 0
+        if 0 < line <= len(self.lines):
+            col = self.lines[line - 1].find("<" + _tag(el)) + 1
+        return RaffError(f"{_label(el)}: {message}", self.source, line, col, self.text)
+
+    def loc(self, el) -> str:
+        return f"{self.source}:{int(getattr(el, 'sourceline', 0) or 0)}"
+
+    def attr(self, el, name: str, required: bool = True) -> str | None:
+        v = el.get(name)
+        if v is None and required:
+            raise self.error(el, f"missing attribute {name!r}")
+        return v
+
+    def numbers(self, el, name: str, count: int | tuple[int, ...], default=None, bound: float = MAX_NUMBER,
+                positive: bool = False) -> tuple[float, ...] | None:
+        raw = el.get(name)
+        if raw is None:
+            return default
+        parts = raw.split()
+        counts = (count,) if isinstance(count, int) else count
+        if len(parts) not in counts:
+            want = " or ".join(str(c) for c in counts)
+            raise self.error(el, f"attribute {name}={raw!r}: expected {want} number(s), got {len(parts)}")
+        out = []
+        for p in parts:
+            try:
+                x = float(p)
+            except ValueError:
+                raise self.error(el, f"attribute {name}={raw!r}: {p!r} is not a number") from None
+            if not math.isfinite(x):
+                raise self.error(el, f"attribute {name}={raw!r}: {p!r} is not a finite number")
+            if abs(x) > bound:
+                raise self.error(el, f"attribute {name}={raw!r}: {p} is absurd (beyond {bound:g})")
+            if positive and x < 0:
+                raise self.error(el, f"attribute {name}={raw!r}: {p} must not be negative")
+            out.append(x)
+        return tuple(out)
+
+    def number(self, el, name: str, default=None, bound: float = MAX_NUMBER, positive: bool = False):
+        v = self.numbers(el, name, 1, None, bound, positive)
+        return default if v is None else v[0]
+
+    def origin(self, parent) -> tuple[tuple, tuple]:
+        o = _child(parent, "origin")
+        if o is None:
+            return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+        return (self.numbers(o, "xyz", 3, (0.0, 0.0, 0.0), MAX_LENGTH),
+                self.numbers(o, "rpy", 3, (0.0, 0.0, 0.0)))
+
+    # -- elements ----------------------------------------------------------------------------
+    def color(self, el) -> tuple[float, float, float, float] | None:
+        c = _child(el, "color")
+        if c is None:
+            return None
+        rgba = self.numbers(c, "rgba", (3, 4))
+        if rgba is None:
+            raise self.error(c, "missing attribute 'rgba'")
+        if len(rgba) == 3:
+            rgba = rgba + (1.0,)
+        if not all(0.0 <= v <= 1.0 for v in rgba):
+            raise self.error(c, f"rgba {rgba}: each value must be within 0..1")
+        return rgba  # type: ignore[return-value]
+
+    def geometry(self, el, link: str, what: str, warnings: list[str]) -> UrdfGeometry | None:
+        xyz, rpy = self.origin(el)
+        g = _child(el, "geometry")
+        if g is None:
+            raise self.error(el, f"link {link!r}: <{what}> without <geometry>")
+        shapes = [c for c in g if isinstance(c.tag, str)]
+        if not shapes:
+            raise self.error(g, f"link {link!r}: empty <geometry>")
+        s = shapes[0]
+        kind = _tag(s)
+        out = UrdfGeometry(kind=kind, xyz=xyz, rpy=rpy, line=int(s.sourceline or 0))
+        if kind == "mesh":
+            out.filename = self.attr(s, "filename")
+            sc = self.numbers(s, "scale", (1, 3), (1.0, 1.0, 1.0))
+            out.scale = (sc * 3) if len(sc) == 1 else sc  # type: ignore[assignment]
+            if any(v == 0.0 for v in out.scale):
+                raise self.error(s, f"link {link!r}: scale {out.scale} has a zero factor")
+        elif kind == "box":
+            size = self.numbers(s, "size", 3, None, MAX_LENGTH, positive=True)
+            if size is None:
+                raise self.error(s, f"link {link!r}: <box> needs size=\"x y z\"")
+            out.size = size
+        elif kind in ("cylinder", "capsule"):
+            r = self.number(s, "radius", None, MAX_LENGTH, positive=True)
+            length = self.number(s, "length", None, MAX_LENGTH, positive=True)
+            if r is None or length is None:
+                raise self.error(s, f"link {link!r}: <{kind}> needs radius and length")
+            out.size = (r, length)
+        elif kind == "sphere":
+            r = self.number(s, "radius", None, MAX_LENGTH, positive=True)
+            if r is None:
+                raise self.error(s, f"link {link!r}: <sphere> needs a radius")
+            out.size = (r,)
+        else:
+            warnings.append(f"{self.loc(s)}: warning: link {link!r}: <{kind}> geometry is not supported; skipped")
+            return None
+        m = _child(el, "material")
+        if m is not None:
+            out.material = m.get("name")
+            out.rgba = self.color(m)
+        return out
+
+    def link(self, el, warnings: list[str]) -> UrdfLink:
+        name = self.attr(el, "name")
+        out = UrdfLink(name=name, line=int(el.sourceline or 0))
+        for c in el:
+            if not isinstance(c.tag, str):
+                continue
+            tag = _tag(c)
+            if tag == "visual":
+                g = self.geometry(c, name, "visual", warnings)
+                if g is not None:
+                    out.visuals.append(g)
+            elif tag == "collision":
+                g = self.geometry(c, name, "collision", warnings)
+                if g is not None:
+                    out.collisions.append(g)
+        return out
+
+    def joint(self, el) -> UrdfJoint:
+        name = self.attr(el, "name")
+        jtype = self.attr(el, "type")
+        if jtype not in JOINT_TYPES:
+            raise self.error(el, f"unknown joint type {jtype!r} (expected one of {', '.join(JOINT_TYPES)})")
+        parent = _child(el, "parent")
+        child = _child(el, "child")
+        if parent is None or child is None:
+            raise self.error(el, "a joint needs <parent link=...> and <child link=...>")
+        xyz, rpy = self.origin(el)
+        out = UrdfJoint(name=name, type=jtype, parent=self.attr(parent, "link"), child=self.attr(child, "link"),
+                        xyz=xyz, rpy=rpy, line=int(el.sourceline or 0))
+        ax = _child(el, "axis")
+        if ax is not None:
+            axis = self.numbers(ax, "xyz", 3, (1.0, 0.0, 0.0))
+            if math.sqrt(sum(v * v for v in axis)) < 1e-9:
+                raise self.error(ax, f"joint {name!r}: axis {axis} has no direction")
+            out.axis = axis  # type: ignore[assignment]
+        lim = _child(el, "limit")
+        if lim is not None:
+            bound = MAX_LENGTH if jtype == "prismatic" else MAX_NUMBER
+            out.lower = self.number(lim, "lower", None, bound)
+            out.upper = self.number(lim, "upper", None, bound)
+            out.velocity = self.number(lim, "velocity", None, MAX_NUMBER, positive=True)
+            if jtype in ("revolute", "prismatic"):
+                lo = 0.0 if out.lower is None else out.lower
+                hi = 0.0 if out.upper is None else out.upper
+                if lo > hi:
+                    raise self.error(lim, f"joint {name!r}: lower limit {lo} > upper limit {hi}")
+        mim = _child(el, "mimic")
+        if mim is not None:
+            out.mimic = Mimic(joint=self.attr(mim, "joint"), multiplier=self.number(mim, "multiplier", 1.0),
+                              offset=self.number(mim, "offset", 0.0), line=int(mim.sourceline or 0))
+        return out
+
+
+def _tag(el) -> str:
+    return etree.QName(el).localname if isinstance(el.tag, str) else "#comment"
+
+
+def _label(el) -> str:
+    name = el.get("name")
+    return f"<{_tag(el)} name=\"{name}\">" if name is not None else f"<{_tag(el)}>"
+
+
+def _child(el, tag: str):
+    for c in el:
+        if isinstance(c.tag, str) and _tag(c) == tag:
+            return c
+    return None
+
+
+def parse_urdf(text: str | bytes, source: str = "<string>", folder: str | os.PathLike | None = None) -> UrdfModel:
+    """Parse and check URDF text. Raises RaffError (file:line, element, what is wrong)."""
+    data = text.encode("utf-8") if isinstance(text, str) else text
+    shown = data.decode("utf-8", errors="replace")
+    parser = etree.XMLParser(remove_blank_text=False, resolve_entities=False, no_network=True, huge_tree=False)
+    try:
+        root = etree.fromstring(data, parser)
+    except etree.XMLSyntaxError as e:
+        line, col = (e.position if e.position else (e.lineno or 0, 0))
+        msg = str(e.msg or e).split(", line ")[0]
+        raise RaffError(f"malformed XML: {msg}", source, int(line or 0), int(col or 0) + 1, shown) from None
+    except ValueError as e:  # e.g. an encoding declaration lxml refuses
+        raise RaffError(f"malformed XML: {e}", source, 0, 0) from None
+    rd = _Reader(shown, source)
+    if _tag(root) != "robot":
+        raise rd.error(root, "the root element of a URDF file must be <robot>")
+    model = UrdfModel(name=root.get("name") or Path(source).stem, source=source,
+                      folder=Path(folder) if folder is not None else Path(source).resolve().parent, text=shown)
+    joint_els: dict[str, object] = {}
+    link_els: dict[str, object] = {}
+    for el in root:
+        if not isinstance(el.tag, str):
+            continue
+        tag = _tag(el)
+        if tag == "link":
+            link = rd.link(el, model.warnings)
+            if link.name in model.links:
+                raise rd.error(el, f"link {link.name!r} is defined twice (first at line {model.links[link.name].line})")
+            model.links[link.name] = link
+            link_els[link.name] = el
+        elif tag == "joint":
+            j = rd.joint(el)
+            if j.name in joint_els:
+                raise rd.error(el, f"joint {j.name!r} is defined twice")
+            joint_els[j.name] = el
+            model.joints.append(j)
+        elif tag == "material":
+            name = rd.attr(el, "name")
+            rgba = rd.color(el)
+            if rgba is not None:
+                model.materials[name] = rgba
+        elif tag == "transmission":
+            for c in el.iter():
+                if isinstance(c.tag, str) and _tag(c) == "joint" and c.get("name"):
+                    model.transmitted.add(c.get("name"))
+    if not model.links:
+        raise rd.error(root, "the robot has no <link>")
+    _check_tree(model, rd, joint_els, link_els)
+    return model
+
+
+def _check_tree(model: UrdfModel, rd: _Reader, joint_els: dict, link_els: dict) -> None:
+    parent_of: dict[str, UrdfJoint] = {}
+    for j in model.joints:
+        el = joint_els[j.name]
+        for role, link in (("parent", j.parent), ("child", j.child)):
+            if link not in model.links:
+                raise rd.error(el, f"{role} link {link!r} is not defined")
+        if j.parent == j.child:
+            raise rd.error(el, f"link {j.child!r} is its own parent (a cycle)")
+        if j.child in parent_of:
+            first = parent_of[j.child]
+            raise rd.error(el, f"link {j.child!r} is already the child of joint {first.name!r} "
+                               f"(line {first.line}): a link has one parent (a cycle, or a closed loop: "
+                               "cut it and close it with a RAFF constraint)")
+        parent_of[j.child] = j
+    roots = [name for name in model.links if name not in parent_of]
+    if not roots:
+        j = model.joints[0]
+        raise rd.error(joint_els[j.name], "every link is the child of a joint: the tree has a cycle and no root")
+    if len(roots) > 1:
+        raise rd.error(link_els[roots[1]], f"link {roots[1]!r} is a second root (the first is {roots[0]!r}): "
+                                           "every link but one must be the child of a joint")
+    model.root = roots[0]
+    # with one parent per link and one root, unreachable links lie on a cycle
+    children = model.children()
+    seen = {model.root}
+    stack = [model.root]
+    while stack:
+        for j in children.get(stack.pop(), []):
+            seen.add(j.child)
+            stack.append(j.child)
+    for j in model.joints:
+        if j.child not in seen:
+            raise rd.error(joint_els[j.name], f"joint {j.name!r} lies on a cycle (link {j.child!r} "
+                                              f"cannot be reached from the root {model.root!r})")
+    for j in model.joints:
+        if j.type in ("floating", "planar") and not (j.type == "floating" and j.parent == model.root):
+            raise rd.error(joint_els[j.name], f"joint {j.name!r}: {j.type} joints are not supported "
+                                              "(CINEGEN robots have revolute, continuous, prismatic and fixed joints)")
+    by_name = {j.name: j for j in model.joints}
+    for j in model.joints:
+        if j.mimic is None:
+            continue
+        el = joint_els[j.name]
+        if j.type == "fixed" or j.type == "floating":
+            model.warnings.append(f"{model.source}:{j.mimic.line}: warning: joint {j.name!r} is {j.type}: "
+                                  "its <mimic> is ignored")
+            j.mimic = None
+            continue
+        if j.mimic.joint not in by_name:
+            raise rd.error(el, f"<mimic joint=\"{j.mimic.joint}\">: no joint of that name")
+        m = by_name[j.mimic.joint]
+        if m.type in ("fixed", "floating"):
+            raise rd.error(el, f"<mimic joint=\"{m.name}\">: the master joint is {m.type}")
+    for j in model.joints:  # mimic chains must end at a free joint
+        chain = [j.name]
+        cur = j
+        while cur.mimic is not None:
+            cur = by_name[cur.mimic.joint]
+            if cur.name in chain:
+                raise rd.error(joint_els[j.name], "mimic loop: " + " -> ".join(chain + [cur.name]))
+            chain.append(cur.name)
+
+
+def expand_xacro(path: str | os.PathLike, args: dict[str, str] | None = None) -> str:
+    """The URDF text a xacro file expands to with `name:=value` arguments (RaffError on failure)."""
+    import xacro
+
+    path = Path(path)
+    try:
+        doc = xacro.process_file(str(path), mappings=dict(args or {}))
+        return doc.toprettyxml(indent="  ")
+    except Exception as e:  # xacro raises XacroException, XML errors, NameError...: all bad input
+        msg = str(e) or type(e).__name__
+        raise RaffError(f"xacro: {msg}", str(path), 0, 0) from None
+    finally:
+        try:  # xacro keeps a global file stack for its error messages
+            xacro.init_stacks(None)
+        except Exception:
+            pass
+
+
+def read_urdf(path: str | os.PathLike, xacro_args: dict[str, str] | None = None) -> UrdfModel:
+    """Read a .urdf (or .xacro, expanded with `xacro_args`) file."""
+    path = Path(path)
+    source = str(path)
+    if path.suffix.lower() == ".xacro":
+        text = expand_xacro(path, xacro_args)
+        return parse_urdf(text, source + " (xacro-expanded)", folder=path.resolve().parent)
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise RaffError(f"cannot read file: {e.strerror or e}", source, 0, 0) from None
+    return parse_urdf(data, source, folder=path.resolve().parent)
