@@ -27,7 +27,7 @@ KKParams = tuple[float, float, float, float, float, float]  # gamma epsilon alph
 #: Below this sine the two z axes count as parallel (the angle error is under 1e-15 rad).
 PARALLEL_SIN = 1e-15
 #: Between PARALLEL_SIN and this sine a transform is split in two (see the module docstring).
-ILL_CONDITIONED_SIN = 1e-4
+ILL_CONDITIONED_SIN = 0.1  # about 5.7 deg; the error grows like |p| eps / sin^2
 #: A fixed transform closer than this to the identity (m and rad) is not given a node of its own.
 IDENTITY_TOL = 1e-13
 
