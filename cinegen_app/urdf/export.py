@@ -223,11 +223,16 @@ class _Writer:
             O = acc @ kk_transform(g, e, a, d, th, 0.0)
             kind = "prismatic"
         if self.bare(nid) and len(kids) == 1 and not self.robot.node(kids[0]).movable:
-            C = kk_transform(*_params(self.robot.node(kids[0])))
+            child = kids[0]
+            C = kk_transform(*_params(self.robot.node(child)))
+            while self.bare(child) and len(self.children.get(child, [])) == 1 \
+                    and not self.robot.node(self.children[child][0]).movable:
+                child = self.children[child][0]
+                C = C @ kk_transform(*_params(self.robot.node(child)))
             if kind == "prismatic" or np.abs(C[:2, 3]).max() <= 1e-12:
                 # the axis passes through the child frame's origin: one URDF joint, axis seen from it
-                self.write_joint(node.joint_name, kind, parent, kids[0], O @ C, axis=C[:3, :3].T[:, 2], link=node)
-                self.walk(kids[0])
+                self.write_joint(node.joint_name, kind, parent, child, O @ C, axis=C[:3, :3].T[:, 2], link=node)
+                self.walk(child)
                 return
         self.write_joint(node.joint_name, kind, parent, nid, O, axis=(0.0, 0.0, 1.0), link=node)
         self.walk(nid)
