@@ -22,12 +22,15 @@ import numpy as np
 from lxml import etree
 
 from ..kinematics.transforms import kk_transform
-from ..model import DEFAULT_MESH_SCALE, Document, Frame, Link, Robot, Visual
+from ..model import DEFAULT_MESH_SCALE, Document, Link, Robot, Visual
 from ..rotations import matrix_to_rpy, rpy_to_matrix
+from .frames import line_params
 
 __all__ = ["robot_to_urdf", "document_to_urdf", "UNLIMITED_PRISMATIC"]
 
 UNLIMITED_PRISMATIC = 1000.0  # m
+#: Mesh formats URDF tools commonly read (others, e.g. NFF, get a warning).
+URDF_MESH_SUFFIXES = (".stl", ".dae", ".obj", ".ply", ".glb", ".gltf")
 
 
 def _num(x: float) -> str:
@@ -111,10 +114,15 @@ class _Writer:
 
     # -- geometry ----------------------------------------------------------------------------
     def mesh_ref(self, path: Path) -> str:
-        p = Path(path)
+        """The mesh path relative to the written file when they share more than the root, else absolute."""
+        p = Path(path).resolve()
+        if p.suffix.lower() not in URDF_MESH_SUFFIXES:
+            self.warnings.append(f"warning: mesh {p.name}: {p.suffix} files are read by CINEGEN only, "
+                                 "not by other URDF tools")
         if self.folder is not None:
             try:
-                return Path(os.path.relpath(p, self.folder)).as_posix()
+                if Path(os.path.commonpath([p, self.folder])) != Path(p.anchor):
+                    return Path(os.path.relpath(p, self.folder)).as_posix()
             except ValueError:  # another drive
                 pass
         return p.as_posix()
@@ -155,7 +163,6 @@ class _Writer:
                 etree.SubElement(geo, "sphere", radius=_num(c.radius))
                 continue
             axis = (p2 - p1) / np.linalg.norm(p2 - p1)
-            from .frames import line_params
             g, _, a, _, _ = line_params(np.zeros(3), axis)
             R = kk_transform(g, 0.0, a, 0.0, 0.0, 0.0)
             R[:3, 3] = (p1 + p2) / 2.0
@@ -272,6 +279,7 @@ class _Writer:
         self.walk(0)
         self.transmissions()
         self.dropped(doc)
+        self.warnings = list(dict.fromkeys(self.warnings))  # each once, in order
         return etree.tostring(self.root, pretty_print=True, xml_declaration=True, encoding="utf-8").decode()
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ from cinegen_app.cli import main as cli
 from cinegen_app.kinematics.tree import Kinematics
 from cinegen_app.raff.parser import load_raff
 from cinegen_app.urdf.export import document_to_urdf
+from cinegen_app.urdf.converting import node_names
 from cinegen_app.urdf.include import merge_urdf_tree
 from cinegen_app.model import Robot
 
@@ -49,8 +51,10 @@ def round_trip(path: Path, tmp_path: Path, configurations: int = 10):
 @pytest.mark.parametrize("name", ["shapes.urdf", "delta_tree.urdf"])
 def test_round_trip_of_local_urdfs_keeps_links_poses_limits_and_mimic(tmp_path, name):
     doc, back_doc, text, warnings = round_trip(DATA / name, tmp_path)
-    assert set(back_doc.robots[next(iter(back_doc.robots))].base.name for _ in [0]) == {doc.robots[next(iter(doc.robots))].base.name}
-    assert "node" not in "".join(n for n in __import__("re").findall(r'link name="([^"]+)"', text))
+    first = next(iter(doc.robots.values()))
+    assert next(iter(back_doc.robots.values())).base.name == first.base.name
+    written = set(re.findall(r'link name="([^"]+)"', text))
+    assert written == set(node_names(first))  # the same links, no extra ones
     assert warnings == []
 
 
@@ -167,3 +171,24 @@ def test_cli_check_import_export(tmp_path, capsys):
     assert load_robot(urdf).robots["minidelta"].links
     assert cli(["export", str(tmp_path / "take.mcap")]) == 2
     assert cli(["import", str(xa), "--xacro-arg", "oops"]) == 1
+
+
+@pytest.mark.xfail(strict=True, reason="needs the RAFF `name`, `velocity` and `mimic` keywords in parser and writer")
+def test_round_trip_through_raff_text_keeps_names_poses_and_limits(tmp_path):
+    from cinegen_app import parse_raff, write_raff
+
+    raff = write_raff(load_robot(DATA / "shapes.urdf"))
+    doc = parse_raff(raff, "shapes.raff", base_dir=DATA)
+    (tmp_path / "via.raff").write_text(raff)
+    text, _ = document_to_urdf(doc, folder=tmp_path)
+    via = write(tmp_path, text, "via.urdf")
+    round_trip(via, tmp_path)  # the URDF written from RAFF is self-consistent...
+    original = load_robot(DATA / "shapes.urdf").robots["shapes"]
+    back = next(iter(load_robot(via).robots.values()))
+    k1, k2 = Kinematics(original), Kinematics(back)
+    q1 = random_q(original, k1, np.random.default_rng(5))
+    values = joint_values(original, k1, q1)
+    q2 = np.array([values[back.links[j].joint_name] for j in k2.joints])  # ...and keeps the joint names
+    p1, p2 = poses_by_name(original, k1, q1), poses_by_name(back, k2, q2)
+    for name in p1:
+        np.testing.assert_allclose(p2[name], p1[name], atol=1e-9, rtol=0, err_msg=name)
