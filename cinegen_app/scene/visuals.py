@@ -1,6 +1,7 @@
 """Model `Visual`s (URDF meshes and primitives) → display-ready trimesh parts in the node frame.
 
     parts = visual_parts(visual)            # [VisualPart], empty when the file cannot be read
+    parts = node_parts(node)                # every Visual of a node
     part.mesh      # display mesh (node frame, metres), at most the triangle budget
     part.original  # the full-resolution mesh, same placement (for anything that needs it)
     part.color     # RGB 0-255 (the URDF material, else the file's own, else None: caller's palette)
@@ -28,7 +29,7 @@ from ..rotations import rpy_to_matrix
 
 log = logging.getLogger(__name__)
 
-__all__ = ["VisualPart", "visual_parts", "visual_transform", "DISPLAY_TRIANGLES"]
+__all__ = ["VisualPart", "visual_parts", "node_parts", "visual_transform", "DISPLAY_TRIANGLES"]
 
 #: Triangles one visual may show; bigger meshes are decimated for the browser.
 DISPLAY_TRIANGLES = 20_000
@@ -148,4 +149,13 @@ def visual_parts(v: Visual, budget: int = DISPLAY_TRIANGLES) -> list[VisualPart]
                 m.invert()
             placed.append(m)
         out.append(VisualPart(placed[1], placed[0], color if color is not None else own, float(v.opacity)))
+    return out
+
+
+def node_parts(node, budget: int = DISPLAY_TRIANGLES) -> list[VisualPart]:
+    """All display parts of a node's Visuals (base, link or frame), in the node's frame; [] when it
+    has none that can be read (the caller then draws generated geometry)."""
+    out: list[VisualPart] = []
+    for v in getattr(node, "visuals", ()):
+        out.extend(visual_parts(v, budget))
     return out

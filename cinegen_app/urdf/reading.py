@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,6 +26,8 @@ __all__ = ["UrdfModel", "UrdfLink", "UrdfJoint", "UrdfGeometry", "Mimic", "parse
 MAX_LENGTH = 1e4
 #: Any other number beyond this is refused as absurd.
 MAX_NUMBER = 1e6
+
+_XACRO_LOCK = threading.Lock()  # xacro expands with module-level state: one file at a time
 
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
 
@@ -329,6 +332,10 @@ def parse_urdf(text: str | bytes, source: str = "<string>", folder: str | os.Pat
                     model.transmitted.add(c.get("name"))
     if not model.links:
         raise rd.error(root, "the robot has no <link>")
+    for link in model.links.values():  # a material defined in one visual may be named by others
+        for g in link.visuals:
+            if g.material and g.rgba is not None:
+                model.materials.setdefault(g.material, g.rgba)
     _check_tree(model, rd, joint_els, link_els)
     return model
 
@@ -402,6 +409,11 @@ def expand_xacro(path: str | os.PathLike, args: dict[str, str] | None = None) ->
     import xacro
 
     path = Path(path)
+    with _XACRO_LOCK:
+        return _expand_xacro_locked(xacro, path, args)
+
+
+def _expand_xacro_locked(xacro, path: Path, args) -> str:
     try:
         doc = xacro.process_file(str(path), mappings=dict(args or {}))
         return doc.toprettyxml(indent="  ")

@@ -150,3 +150,29 @@ def test_floating_root_joint_is_a_fixed_base_with_a_warning(tmp_path):
     kin = Kinematics(robot)
     assert kin.n == 1
     np.testing.assert_allclose(poses_by_name(robot, kin, [0.0])["base"], origin((0, 0, 1), (0, 0, 0.5)), atol=1e-15)
+
+
+def test_ids_are_depth_first_in_file_order_root_is_zero():
+    import xml.etree.ElementTree as ET
+
+    from .conftest import DATA
+
+    path = DATA / "shapes.urdf"
+    xml = ET.parse(path).getroot()
+    joints = [j for j in xml if j.tag == "joint"]
+    children = {}
+    for j in joints:
+        children.setdefault(j.find("parent").get("link"), []).append(j)
+    order, stack = [], list(reversed(children["root"]))
+    while stack:  # the documented rule, walked on the XML itself
+        j = stack.pop()
+        order.append(j.get("name"))
+        stack.extend(reversed(children.get(j.find("child").get("link"), [])))
+    robot = load_robot(path).robots["shapes"]
+    by_id = sorted(robot.links.values(), key=lambda lk: lk.id)
+    assert [lk.joint_name for lk in by_id] == order
+    assert robot.base.name == "root"
+    ids = sorted(list(robot.links) + list(robot.frames))
+    assert ids == list(range(1, len(ids) + 1))
+    kin = Kinematics(robot)
+    assert [robot.links[j].joint_name for j in kin.joints] == [n for n in order if n != "j_fixed"]
