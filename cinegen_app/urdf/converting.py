@@ -11,6 +11,7 @@ Names: the joint's node has `Link.name` = the URDF joint name; the node whose po
 child link frame has its name (`Link.node_name`, or `Frame.name` for an inserted frame).
 Fixed URDF joints become fixed `Link`s (so their joint names survive the round trip).
 A floating joint whose parent is the root link is taken as a fixed base at its origin.
+The home value of each joint (theta or r) is the URDF zero clipped into the joint's limits.
 """
 
 from __future__ import annotations
@@ -108,8 +109,14 @@ class _Builder:
         nid = self.new_id()
         g, e, a, d, th, r = jp
         named_here = is_identity(after)
+        limits = _limits(j, self.warnings, self.model.source)
+        home = 0.0 if limits is None else min(max(0.0, limits[0]), limits[1])  # URDF zero, into the limits
+        if prismatic:
+            r = home
+        else:
+            th = home
         link = Link(id=nid, pred=pred, joint="prismatic" if prismatic else "revolute", gamma=g, epsilon=e,
-                    alpha=a, d=d, theta=th, r=r, limits=_limits(j, self.warnings, self.model.source),
+                    alpha=a, d=d, theta=th, r=r, limits=limits,
                     name=j.name, node_name=j.child if named_here else None, velocity=j.velocity, line=j.line)
         self.robot.links[nid] = link
         self.joint_node[j.name] = nid

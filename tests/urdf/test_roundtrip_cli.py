@@ -192,3 +192,20 @@ def test_round_trip_through_raff_text_keeps_names_poses_and_limits(tmp_path):
     p1, p2 = poses_by_name(original, k1, q1), poses_by_name(back, k2, q2)
     for name in p1:
         np.testing.assert_allclose(p2[name], p1[name], atol=1e-9, rtol=0, err_msg=name)
+
+
+@pytest.mark.parametrize("source", ["shapes", "panda"])
+def test_imported_raff_text_keeps_every_node_pose_and_limit(erd, source):
+    from cinegen_app import parse_raff, write_raff
+
+    path = DATA / "shapes.urdf" if source == "shapes" else erd / "panda_description/urdf/panda.urdf"
+    doc = load_robot(path)
+    again = parse_raff(write_raff(doc), "imported.raff")
+    r1, r2 = next(iter(doc.robots.values())), next(iter(again.robots.values()))
+    k1, k2 = Kinematics(r1), Kinematics(r2)
+    assert k1.joints == k2.joints
+    np.testing.assert_array_equal(k1.limits, k2.limits)
+    q = random_q(r1, k1, np.random.default_rng(2))
+    P1, P2 = k1.forward(q), k2.forward(q)
+    for nid in P1:
+        np.testing.assert_allclose(P2[nid], P1[nid], atol=1e-12, rtol=0)
