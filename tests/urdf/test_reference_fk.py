@@ -60,3 +60,26 @@ def test_panda_limits_velocities_and_mimic(erd):
 @pytest.mark.parametrize("name", ["delta_tree.urdf", "shapes.urdf"])
 def test_local_files_match_yourdfpy(name):
     compare_with_yourdfpy(DATA / name, configurations=10)
+
+
+@pytest.mark.parametrize("rel", ROBOTS[:2])
+def test_every_link_matches_pinocchio(erd, rel):
+    pin = pytest.importorskip("pinocchio", reason="pinocchio (pip: pin) is a second, optional reference")
+    from cinegen_app.urdf.converting import node_names
+
+    model = pin.buildModelFromUrdf(str(erd / rel))
+    data = model.createData()
+    robot = next(iter(load_robot(erd / rel).robots.values()))
+    kin = Kinematics(robot)
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        q = random_q(robot, kin, rng)
+        values = joint_values(robot, kin, q)
+        qp = np.zeros(model.nq)
+        for i in range(1, model.njoints):
+            qp[model.joints[i].idx_q] = values[model.names[i]]
+        pin.framesForwardKinematics(model, data, qp)
+        P = kin.forward(q)
+        for name, nid in node_names(robot).items():
+            ref = data.oMf[model.getFrameId(name)].homogeneous
+            np.testing.assert_allclose(P[nid], ref, atol=1e-9, rtol=0, err_msg=f"{rel}: link {name}")
