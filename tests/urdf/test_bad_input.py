@@ -130,7 +130,8 @@ def mutated(draw):
     return text
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=int(__import__("os").environ.get("FUZZ_EXAMPLES", "150")), deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(mutated())
 def test_fuzzed_urdf_gives_a_robot_or_a_clean_error(tmp_path_factory, text):
     folder = tmp_path_factory.mktemp("fuzz")
