@@ -109,13 +109,42 @@ def test_merge_urdf_tree_fills_the_robot_and_names(tmp_path):
         merge_urdf_tree(robot, "delta_tree.urdf", 3, source="d.raff", base_dir=DATA)
 
 
-@pytest.mark.xfail(strict=True, reason="needs the RAFF `urdf` keyword (robot X { urdf \"file\" ... })")
-def test_delta_from_cut_urdf_tree_closes_its_loops_like_the_closed_form(tmp_path):
+def delta_closes_like_the_closed_form(robot):
+    """Lock the motors at three angles, close the loops, compare the platform with the closed form."""
     import math
     import sys
+
     sys.path.insert(0, str(ROOT / "tests"))
     import truth
+    from cinegen_app.kinematics.solver import Solver
 
+    kin = Kinematics(robot)
+    home = load_raff(ROOT / "robots" / "minidelta.raff").robots["minidelta"]  # same joint order, a close start
+    q0 = np.array([home.links[j].theta for j in Kinematics(home).joints])
+    motors = [j for j in kin.joints if robot.links[j].joint_name.endswith("_motor")]
+    R, rp, La, Lb = 0.132011139050208, 0.0331976404784035, 0.112, 0.232
+    phis = [math.radians(a) for a in (-90, 30, 150)]
+    for deg in ((36.0678153278369,) * 3, (30.0, 40.0, 35.0), (20.0, 50.0, 45.0)):
+        th = np.radians(deg)
+        res = Solver(kin).solve(q0, targets={}, locked=dict(zip(motors, th)), secondary=False)
+        assert res.status == "converged"
+        assert kin.loop_error(res.q) < 1e-9
+        platform = poses_by_name(robot, kin, res.q)["platform"][:3, 3]
+        np.testing.assert_allclose(platform, truth.delta_fk(th, R, rp, La, Lb, phis), atol=1e-9)
+
+
+def test_delta_cut_urdf_tree_with_loops_added_closes_like_the_closed_form():
+    from cinegen_app.model import LoopConstraint
+
+    robot = Robot(name="delta")
+    tree = merge_urdf_tree(robot, DATA / "delta_tree.urdf")
+    for k in (2, 3):
+        robot.loops.append(LoopConstraint(tree.nodes[f"arm{k}_wrist"], tree.nodes[f"platform_arm{k}"], "rigid"))
+    delta_closes_like_the_closed_form(robot)
+
+
+@pytest.mark.xfail(strict=True, reason="needs the RAFF `urdf` keyword (robot X { urdf \"file\" ... })")
+def test_delta_from_raff_urdf_include_closes_its_loops_like_the_closed_form(tmp_path):
     raff = write(tmp_path, f'''RAFF delta
 robot delta {{
   urdf "{DATA / 'delta_tree.urdf'}"
@@ -123,18 +152,7 @@ robot delta {{
   constraint {{ link arm3_wrist link platform_arm3 kind rigid }}
 }}
 ''', "delta.raff")
-    robot = load_robot(raff).robots["delta"]
-    kin = Kinematics(robot)
-    from cinegen_app.kinematics.solver import Solver
-    motors = [kin.joint_index[robot.links[j].id] for j in kin.joints if robot.links[j].joint_name.endswith("_motor")]
-    th = np.radians([30.0, 40.0, 35.0])
-    q0 = kin.home()
-    res = Solver(kin).solve(q0, targets={}, locked={kin.joints[c]: t for c, t in zip(motors, th)}, secondary=False)
-    assert res.status == "converged"
-    platform = poses_by_name(robot, kin, res.q)["platform"][:3, 3]
-    R, rp, La, Lb = 0.132011139050208, 0.0331976404784035, 0.112, 0.232
-    expect = truth.delta_fk(th, R, rp, La, Lb, [math.radians(a) for a in (-90, 30, 150)])
-    np.testing.assert_allclose(platform, expect, atol=1e-9)
+    delta_closes_like_the_closed_form(load_robot(raff).robots["delta"])
 
 
 XACRO = """<?xml version="1.0"?>
