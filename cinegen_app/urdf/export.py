@@ -194,6 +194,9 @@ class _Writer:
             attrs.update(lower=_num(lo), upper=_num(hi))
         if link.velocity is not None:
             attrs["velocity"] = _num(link.velocity)
+        elif attrs:
+            self.warnings.append("warning: joints without a velocity limit are written without <limit "
+                                 "velocity=...> (strict URDF parsers such as urdfdom require it)")
         if attrs:
             etree.SubElement(el, "limit", effort="0", **attrs)
         if link.acceleration is not None:
