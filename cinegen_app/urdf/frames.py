@@ -39,13 +39,13 @@ def _unit(v) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
-def line_params(p, u, x_hint=None, foot_at_p: bool = True):
+def line_params(p, u, x_hint=None):
     """(gamma, epsilon, alpha, d, G): the first four parameters putting z on the line through `p`
     along unit `u` (antecedent coordinates), and G, the origin they give (a point of the line).
 
     x is the common perpendicular of the antecedent's z axis and the line; its sign follows
     `x_hint` where the geometry leaves it free (d may then be negative). For parallel axes
-    the perpendicular may be taken at any height: with `foot_at_p` it passes through `p`.
+    the perpendicular may be taken at any height: it is taken through `p`.
     Callers must not pass ill-conditioned lines (see `is_ill_conditioned`).
     """
     p = np.asarray(p, dtype=float)
@@ -57,7 +57,7 @@ def line_params(p, u, x_hint=None, foot_at_p: bool = True):
         alpha = 0.0 if u[2] > 0 else math.pi
         v = np.array([p[0], p[1], 0.0])
         dist = float(np.linalg.norm(v))
-        eps = float(p[2]) if foot_at_p else 0.0
+        eps = float(p[2])
         if dist > 0.0:
             x = v / dist
             d = dist
@@ -156,7 +156,7 @@ def joint_params(origin, axis, prismatic: bool):
         u = hi[:3, :3] @ u
         p = hi[:3, :3] @ p + hi[:3, 3]
         hint = hi[:3, :3] @ hint
-    g, e, a, d, G = line_params(p, u, x_hint=hint, foot_at_p=True)
+    g, e, a, d, G = line_params(p, u, x_hint=hint)
     if prismatic:
         joint = (g, e, a, d, 0.0, 0.0)  # origin at the foot G: r is the joint value
     else:
