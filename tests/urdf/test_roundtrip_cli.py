@@ -143,13 +143,12 @@ def test_delta_cut_urdf_tree_with_loops_added_closes_like_the_closed_form():
     delta_closes_like_the_closed_form(robot)
 
 
-@pytest.mark.xfail(strict=True, reason="needs the RAFF `urdf` keyword (robot X { urdf \"file\" ... })")
 def test_delta_from_raff_urdf_include_closes_its_loops_like_the_closed_form(tmp_path):
     raff = write(tmp_path, f'''RAFF delta
 robot delta {{
   urdf "{DATA / 'delta_tree.urdf'}"
-  constraint {{ link arm2_wrist link platform_arm2 kind rigid }}
-  constraint {{ link arm3_wrist link platform_arm3 kind rigid }}
+  constraint {{ link "arm2_wrist" link "platform_arm2" kind rigid }}
+  constraint {{ link "arm3_wrist" link "platform_arm3" kind rigid }}
 }}
 ''', "delta.raff")
     delta_closes_like_the_closed_form(load_robot(raff).robots["delta"])
@@ -191,7 +190,6 @@ def test_cli_check_import_export(tmp_path, capsys):
     assert cli(["import", str(xa), "--xacro-arg", "oops"]) == 1
 
 
-@pytest.mark.xfail(strict=True, reason="needs the RAFF `name`, `velocity` and `mimic` keywords in parser and writer")
 def test_round_trip_through_raff_text_keeps_names_poses_and_limits(tmp_path):
     from cinegen_app import parse_raff, write_raff
 
