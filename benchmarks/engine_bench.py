@@ -24,7 +24,8 @@ sys.path.insert(0, str(REPO))
 from cinegen_app import load_raff  # noqa: E402
 from cinegen_app.engine import Engine  # noqa: E402
 from cinegen_app.kinematics import Kinematics, Solver, warmup  # noqa: E402
-from cinegen_app.sensors.gizmo import GizmoSensor, matrix_to_quat_wxyz  # noqa: E402
+from cinegen_app.rotations import matrix_to_quat_wxyz  # noqa: E402
+from cinegen_app.sensors.gizmo import GizmoSensor  # noqa: E402
 
 #: (file, node dragged, translation, rotation): the gizmo each robot's file declares.
 ROBOTS = [("minidelta.raff", 30, 3, 0), ("panda.raff", 8, 3, 3)]
@@ -41,7 +42,7 @@ def circle(home: np.ndarray, i: int) -> np.ndarray:
     return T
 
 
-def drag(path: Path, node: int, tr: int, rot: int, gap: float, seconds: float) -> dict:
+def drag(path: Path, node: int, tr: int, rot: int, gap: float, seconds: float):
     """Run the engine thread while pushing one gizmo pose every `gap` s (then wake(), as the
     scene does); return engine.stats over the drag (warm-up left out)."""
     robot = next(iter(load_raff(path).robots.values()))
@@ -88,6 +89,39 @@ def hot_step(path: Path, node: int, tr: int, rot: int, n: int) -> np.ndarray:
     return ts
 
 
+class _Busy:
+    """A solver that never converges (every tick runs a step) and costs nothing."""
+
+    def step(self, q, targets, locked):
+        from types import SimpleNamespace
+        return SimpleNamespace(q=np.array(q, dtype=float), status="max_iterations")
+
+
+class _Still:
+    joints = [1, 2, 3]
+
+    def home(self):
+        return np.zeros(3)
+
+    def forward(self, q):
+        return {k: np.eye(4) for k in range(4)}
+
+
+def thread_rate(rate: float = 200.0, seconds: float = 0.5) -> str:
+    """The engine thread alone: achieved tick rate and process CPU time over wall time (the
+    thread sleeps between ticks: the share stays well below 1)."""
+    eng = Engine(_Still(), _Busy(), rate=rate)
+    cpu0, wall0 = time.process_time(), time.monotonic()
+    eng.start()
+    time.sleep(seconds)
+    eng.stop()
+    cpu, wall = time.process_time() - cpu0, time.monotonic() - wall0
+    st = eng.stats
+    return (f"engine thread at {rate:.0f} Hz for {seconds:.1f} s: {st.rate_hz:.1f} Hz achieved, "
+            f"{st.ticks} ticks, tick median {st.step_median_us:.1f} us / p99 {st.step_p99_us:.1f} us, "
+            f"CPU {cpu / wall:.2f} of wall time")
+
+
 def run(quick: bool = False) -> str:
     warmup()
     seconds = 1.5 if quick else 4.0
@@ -100,9 +134,10 @@ def run(quick: bool = False) -> str:
         hot = hot_step(path, node, tr, rot, 300 if quick else 2000) * 1e6
         for gap in CADENCES:
             st = drag(path, node, tr, rot, gap, seconds)
-            out.append(f"{fname.split('.')[0]:<10} {gap * 1e3:>5.0f} ms | {st['step_median_us']:>11.1f} "
-                       f"{st['step_p99_us']:>7.1f} | {st['solve_median_us']:>11.1f} {st['solve_p99_us']:>7.1f} "
-                       f"{st['solve_count']:>6} | {np.median(hot):>15.1f} {np.percentile(hot, 99):>7.1f}")
+            out.append(f"{fname.split('.')[0]:<10} {gap * 1e3:>5.0f} ms | {st.step_median_us:>11.1f} "
+                       f"{st.step_p99_us:>7.1f} | {st.solve_median_us:>11.1f} {st.solve_p99_us:>7.1f} "
+                       f"{st.solve_count:>6} | {np.median(hot):>15.1f} {np.percentile(hot, 99):>7.1f}")
+    out.append(thread_rate())
     return "\n".join(out)
 
 

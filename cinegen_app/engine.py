@@ -11,15 +11,16 @@ Each tick (default 500 Hz):
 
 The thread sleeps to its next deadline (waiting on an Event; a busy loop would starve viser's
 threads through the GIL); `wake()` (the scene calls it after pushing a gizmo pose) ends the
-wait early, so a new reading is solved at once instead of up to a period later. It never dies: an exception inside a tick is logged, counted and
-kept in `stats["last_error"]`, and the last good q is kept.
+wait early, so a new reading is solved at once instead of up to a period later. It never
+dies: an exception inside a tick is logged, counted and kept in `stats.last_error`, and the
+last good q is kept.
 
 Every public method is thread-safe: viser callbacks arrive from a thread pool, out of order.
 The solver runs outside the state lock, so API calls never wait for a step; a `reset()` or
 `set_joint()` issued during a step wins (the step's result is discarded).
 
-Kinematics and solver are injected (`Engine(kin, solver)`); the engine imports neither viser
-nor a device driver.
+Kinematics and solver are injected (`Engine(kin, solver)`, typed by the `KinematicsModel`
+and `StepSolver` protocols); the engine imports neither viser nor a device driver.
 """
 
 from __future__ import annotations
@@ -29,10 +30,11 @@ import logging
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Mapping, Protocol, Sequence
 
 import numpy as np
 
+from .rotations import rotvec_to_matrix
 from .sensors.base import Reading, Sensor
 
 log = logging.getLogger(__name__)
@@ -46,18 +48,59 @@ STARTUP_GRACE_S = 1.0
 IDLE_AFTER_S = 0.5
 
 
-# -- small SE(3) helpers (frames in names: base_T_node maps node coordinates to base) -------
+class KinematicsModel(Protocol):
+    """What the engine needs of a robot's kinematics (`kinematics.tree.Kinematics` is one).
 
-def rotvec_to_matrix(rv: np.ndarray) -> np.ndarray:
-    """Rodrigues: the rotation matrix of a rotation vector (axis * angle, rad)."""
-    rv = np.asarray(rv, dtype=float)
-    angle = float(np.linalg.norm(rv))
-    if angle < 1e-12:
-        k = np.array([[0.0, -rv[2], rv[1]], [rv[2], 0.0, -rv[0]], [-rv[1], rv[0], 0.0]])
-        return np.eye(3) + k
-    axis = rv / angle
-    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    return np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * (k @ k)
+    An optional `limits` attribute ((n, 2), rad or m, +-inf or NaN where unlimited) clamps
+    `set_joint` / `set_q`."""
+
+    joints: Sequence[int]  # joint ids, the order of q
+
+    def home(self) -> np.ndarray: ...
+
+    def forward(self, q: np.ndarray) -> dict[int, np.ndarray]:
+        """{node: base_T_node} (4x4)."""
+        ...
+
+
+class StepResult(Protocol):
+    """What the engine reads of a solver step (`kinematics.solver.SolveResult` is one);
+    `loop_error` and `target_error`, when present, go into the statistics."""
+
+    q: np.ndarray
+    status: str  # "converged" ends stepping until an input changes
+
+
+class StepSolver(Protocol):
+    """One bounded solver step toward the targets with some joints held
+    (`kinematics.solver.Solver` is one)."""
+
+    def step(self, q: np.ndarray, targets: Mapping[int, Any], locked: Mapping[int, float]) -> StepResult:
+        ...
+
+
+@dataclass(frozen=True)
+class EngineStats:
+    """The engine's statistics (`Engine.stats`): timing over the last STATS_WINDOW ticks."""
+
+    rate_hz: float  # measured tick rate
+    target_rate_hz: float
+    step_median_us: float  # whole ticks
+    step_p99_us: float
+    solve_median_us: float  # solver steps only
+    solve_p99_us: float
+    tick_count: int  # ticks in the step_* window
+    solve_count: int  # solver steps in the solve_* window
+    idle: bool  # no solver step for IDLE_AFTER_S (nothing to solve)
+    missed: int  # missed deadlines (not counted during STARTUP_GRACE_S)
+    errors: int
+    last_error: str | None
+    ticks: int  # since creation
+    steps: int
+    status: str | None  # of the last solver result
+    loop_error: float | None
+    target_error: float | None
+    running: bool
 
 
 def apply_delta(base_T_target: np.ndarray, delta: np.ndarray, frame: str,
@@ -108,7 +151,7 @@ class Attachment:
 class Engine:
     """The live state (q, targets, locks) and the fixed-rate thread that moves it."""
 
-    def __init__(self, kin: Any, solver: Any = None, rate: float = 500.0):
+    def __init__(self, kin: KinematicsModel, solver: StepSolver | None = None, rate: float = 500.0):
         if not (np.isfinite(rate) and rate > 0):
             raise ValueError(f"rate must be a positive number of Hz, got {rate!r}")
         self.kin = kin
@@ -129,7 +172,7 @@ class Engine:
         self._attachments: dict[int, Attachment] = {}
         self._locks: dict[int, float] = {}
         self._dirty = True  # inputs changed since the last converged step
-        self._last_result: Any = None
+        self._last_result: StepResult | None = None
         self._poses_cache: tuple[int, dict] | None = None
         self._q_serial = 0  # bumped on every q change (cache key)
 
@@ -199,7 +242,7 @@ class Engine:
             self._missed = 0
             self._last_step_at = None
 
-    def warmup(self) -> Any:
+    def warmup(self) -> StepResult | None:
         """One tick before start() (compiles the solver kernels on first use), left out of
         the statistics. Returns the solver result."""
         result = self.tick()
@@ -411,12 +454,12 @@ class Engine:
         return poses
 
     @property
-    def last_result(self) -> Any:
+    def last_result(self) -> StepResult | None:
         with self._lock:
             return self._last_result
 
     @property
-    def stats(self) -> dict:
+    def stats(self) -> EngineStats:
         with self._lock:
             times = np.array(self._step_times) if self._step_times else np.zeros(0)
             solves = np.array(self._solve_times) if self._solve_times else np.zeros(0)
@@ -429,29 +472,29 @@ class Engine:
         rate = 0.0
         if len(stamps) >= 2 and stamps[-1] > stamps[0]:
             rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
-        return {
-            "rate_hz": rate,
-            "target_rate_hz": self.rate,
-            "step_median_us": float(np.median(times) * 1e6) if times.size else 0.0,
-            "step_p99_us": float(np.percentile(times, 99) * 1e6) if times.size else 0.0,
-            "solve_median_us": float(np.median(solves) * 1e6) if solves.size else 0.0,
-            "solve_p99_us": float(np.percentile(solves, 99) * 1e6) if solves.size else 0.0,
-            "tick_count": int(times.size),  # ticks in the step_* window
-            "solve_count": int(solves.size),  # solver steps in the solve_* window
-            "idle": idle,  # no solver step for IDLE_AFTER_S (nothing to solve)
-            "missed": missed,
-            "errors": errors,
-            "last_error": last_error,
-            "ticks": ticks,
-            "steps": steps,
-            "status": getattr(res, "status", None),
-            "loop_error": _float(getattr(res, "loop_error", None)),
-            "target_error": _float(getattr(res, "target_error", None)),
-            "running": self.running,
-        }
+        return EngineStats(
+            rate_hz=rate,
+            target_rate_hz=self.rate,
+            step_median_us=float(np.median(times) * 1e6) if times.size else 0.0,
+            step_p99_us=float(np.percentile(times, 99) * 1e6) if times.size else 0.0,
+            solve_median_us=float(np.median(solves) * 1e6) if solves.size else 0.0,
+            solve_p99_us=float(np.percentile(solves, 99) * 1e6) if solves.size else 0.0,
+            tick_count=int(times.size),
+            solve_count=int(solves.size),
+            idle=idle,
+            missed=missed,
+            errors=errors,
+            last_error=last_error,
+            ticks=ticks,
+            steps=steps,
+            status=getattr(res, "status", None),
+            loop_error=_float(getattr(res, "loop_error", None)),
+            target_error=_float(getattr(res, "target_error", None)),
+            running=self.running,
+        )
 
     # -- one tick ---------------------------------------------------------------------------
-    def tick(self) -> Any:
+    def tick(self) -> StepResult | None:
         """One synchronous step: read sensors, update targets, solve, store q.
 
         Returns the solver result (None when the step was skipped or failed)."""
@@ -469,7 +512,7 @@ class Engine:
                 self._tick_stamps.append(time.monotonic())
             return result
 
-    def _tick_inner(self) -> Any:
+    def _tick_inner(self) -> StepResult | None:
         # 1. sensors: read each distinct sensor once, outside the state lock
         with self._lock:
             atts = list(self._attachments.values())

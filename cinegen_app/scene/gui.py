@@ -1,4 +1,4 @@
-"""Formatting helpers for the GUI panel (pure functions, no viser: easy to test).
+"""Text and unit formatting of the GUI panels (pure functions, no viser).
 
 Units in the GUI: mm and degrees (the model and the engine are SI).
 """
@@ -6,8 +6,6 @@ Units in the GUI: mm and degrees (the model and the engine are SI).
 from __future__ import annotations
 
 import math
-
-import numpy as np
 
 #: Singularity bar thresholds, as a fraction of the smallest singular value at home.
 AMBER_FRACTION = 0.3
@@ -55,20 +53,6 @@ def singularity_level(sigma_min: float | None, sigma_ref: float | None) -> tuple
     return 100.0 * frac, color
 
 
-def task_singular_values(J: np.ndarray) -> np.ndarray:
-    """Singular values of a task Jacobian (descending)."""
-    J = np.asarray(J, dtype=float)
-    if J.size == 0:
-        return np.zeros(0)
-    return np.linalg.svd(J, compute_uv=False)
-
-
-def manipulability(sv: np.ndarray) -> float:
-    """Yoshikawa's manipulability sqrt(det(J J^T)) = product of the singular values."""
-    sv = np.asarray(sv, dtype=float)
-    return float(np.prod(sv)) if sv.size else 0.0
-
-
 def joint_table(rows: list[tuple[int, str, float, bool, bool]]) -> str:
     """Markdown table of (id, kind, SI value, actuated, locked)."""
     out = ["| joint | type | value | |", "|---:|:---|---:|:---|"]
@@ -82,25 +66,25 @@ def joint_table(rows: list[tuple[int, str, float, bool, bool]]) -> str:
     return "\n".join(out)
 
 
-def stats_markdown(stats: dict) -> str:
-    """The engine line of the status panel. The warm-up step is not in the statistics (the
-    engine drops it) and missed deadlines are counted from one second after start."""
-    err = stats.get("last_error")
-    n_ticks, n_steps = int(stats.get("tick_count", 0)), int(stats.get("solve_count", 0))
-    head = (f"**Engine** {stats.get('rate_hz', 0.0):.0f} / {stats.get('target_rate_hz', 0.0):.0f} Hz"
-            f" · tick median {stats.get('step_median_us', 0.0):.0f} µs · p99 {stats.get('step_p99_us', 0.0):.0f} µs"
+def stats_markdown(stats) -> str:
+    """The engine line of the status panel (`stats`: an `engine.EngineStats`). The warm-up
+    step is not in the statistics (the engine drops it) and missed deadlines are counted from
+    one second after start."""
+    n_ticks, n_steps = int(stats.tick_count), int(stats.solve_count)
+    head = (f"**Engine** {stats.rate_hz:.0f} / {stats.target_rate_hz:.0f} Hz"
+            f" · tick median {stats.step_median_us:.0f} µs · p99 {stats.step_p99_us:.0f} µs"
             f" over the last {n_ticks} ticks")
     if n_steps:
-        solve = (f"solver step median {stats.get('solve_median_us', 0.0):.0f} µs · p99 "
-                 f"{stats.get('solve_p99_us', 0.0):.0f} µs over the last {n_steps} steps")
-        if stats.get("idle"):
+        solve = (f"solver step median {stats.solve_median_us:.0f} µs · p99 "
+                 f"{stats.solve_p99_us:.0f} µs over the last {n_steps} steps")
+        if stats.idle:
             solve += " · now idle (nothing to solve)"
     else:
         solve = "solver idle (no step since start)"
-    tail = f"missed deadlines {stats.get('missed', 0)} · errors {stats.get('errors', 0)}"
+    tail = f"missed deadlines {stats.missed} · errors {stats.errors}"
     out = f"{head}\n\n{solve}\n\n{tail}"
-    if err:
-        out += f"\n\nlast error: `{str(err)[:200]}`"
+    if stats.last_error:
+        out += f"\n\nlast error: `{str(stats.last_error)[:200]}`"
     return out
 
 

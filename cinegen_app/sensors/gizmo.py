@@ -13,42 +13,16 @@ import time
 
 import numpy as np
 
+from ..rotations import matrix_to_quat_wxyz, quat_wxyz_to_matrix
 from .base import Reading, Sensor
+
+__all__ = ["GizmoSensor", "validate_pose", "matrix_to_quat_wxyz", "quat_wxyz_to_matrix",
+           "MAX_POSITION_M", "MIN_QUATERNION_NORM"]
 
 #: Largest accepted |position| of a gizmo pose, m.
 MAX_POSITION_M = 1e3
 #: Smallest accepted quaternion norm (before normalisation).
 MIN_QUATERNION_NORM = 1e-6
-
-
-def quat_wxyz_to_matrix(wxyz: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = (float(v) for v in wxyz)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def matrix_to_quat_wxyz(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z, w >= 0) of a rotation matrix (Shepperd's method)."""
-    R = np.asarray(R, dtype=float)
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    if tr > 0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = np.array([0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s])
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = np.array([(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s])
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q = np.array([(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s])
-    else:
-        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q = np.array([(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s])
-    q = q / np.linalg.norm(q)
-    return -q if q[0] < 0 else q
 
 
 def validate_pose(position, wxyz) -> np.ndarray | None:
@@ -68,7 +42,7 @@ def validate_pose(position, wxyz) -> np.ndarray | None:
     if not np.isfinite(n) or n < MIN_QUATERNION_NORM:
         return None
     T = np.eye(4)
-    T[:3, :3] = quat_wxyz_to_matrix(q / n)
+    T[:3, :3] = quat_wxyz_to_matrix(q)  # finite, norm checked above: never raises
     T[:3, 3] = p
     return T
 

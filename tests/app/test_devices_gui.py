@@ -109,10 +109,10 @@ def test_device_status_in_the_gui_follows_connect_unplug_and_replug(tmp_path):
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = App(server, [Source("serial", None, parse_raff(DOC.format(port=link)))], rate=200, watch=False)
     try:
-        v = app.views[0]
+        v = app.robots[0]
         sen = v.sensors[2]
-        md = app.device_md[("arm", 2)]
-        assert app.device_folder.visible
+        md = app.panels.devices.md[("arm", 2)]
+        assert app.panels.devices.folder.visible
         wait_until(lambda: sen.status == "ok", what="sensor ok")
         wait_until(lambda: "**ok**" in md.content and "Magellan" in md.content, what="GUI shows ok + model")
         assert "packets" in md.content and "bad bytes 0" in md.content
@@ -128,7 +128,7 @@ def test_device_status_in_the_gui_follows_connect_unplug_and_replug(tmp_path):
             cl.set_value("sensor 2 rotation gain", 90.0)  # deg/s at full scale
             wait_until(lambda: math.isclose(sen.mapping.rotation_gain, math.radians(90.0) / 400.0),
                        what="rotation gain")
-            app.camera_R = np.eye(3)
+            app.camera.camera_R = np.eye(3)
             cl.set_value("sensor 2 frame", "camera")
             wait_until(lambda: sen.mapping.frame == "camera", what="frame camera")
             np.testing.assert_allclose(sen.mapping.camera_R, np.eye(3))

@@ -42,7 +42,7 @@ def fb():
         with Client.connect(url) as cl:
             cl.wait_for_scene()
             cl.wait_for(lambda: "joint 2" in cl.gui_labels() and "constraint 6" in cl.gui_labels(), what="GUI")
-            yield app, app.views[0], cl
+            yield app, app.robots[0], cl
     finally:
         app.close()
         server.stop()
@@ -104,8 +104,8 @@ def test_dropdown_value_not_in_the_options_is_reverted(fb):
     barrier(app, cl)
     assert c.choice == before
     wait_until(lambda: c.gui[0].value == before, timeout=3.0, what="constraint dropdown reverted")
-    wait_until(lambda: app.gui_picker.value == "fourbar.raff", timeout=3.0, what="robot picker reverted")
-    assert app.views[0] is v
+    wait_until(lambda: app.panels.controls.picker.value == "fourbar.raff", timeout=3.0, what="robot picker reverted")
+    assert app.robots[0] is v
 
 
 def test_late_gizmo_update_after_remove_does_not_reattach(fb):
@@ -140,7 +140,7 @@ def test_gui_shows_target_and_loop_errors_in_mm_and_degrees(fb):
         with v.engine._lock:
             v.engine._last_result = fake
         app.update_gui()
-        text = app.gui_status_md.content
+        text = app.panels.status.status_md.content
         assert "100.000 mm" not in text and "2.000 mm" not in text, text
         assert "target error 1.000 mm" in text and "5.730 deg" in text, text
         assert "loop error 0.500 mm" in text and "0.115 deg" in text, text
@@ -156,17 +156,17 @@ def test_reload_of_a_file_whose_loop_cannot_close_keeps_the_old_robot(tmp_path):
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = App(server, [Source("fourbar.raff", f)], rate=200, watch=False)
     try:
-        old = app.views[0]
+        old = app.robots[0]
         f.write_text(f.read_text().replace(*UNCLOSABLE))
         assert app.reload() is False
-        assert app.views == [old] and old.engine.running
-        assert app.gui_error.visible and "loop 3-5" in app.gui_error.content and "mm" in app.gui_error.content
+        assert app.robots == [old] and old.engine.running
+        assert app.panels.controls.error.visible and "loop 3-5" in app.panels.controls.error.content and "mm" in app.panels.controls.error.content
         # the picker path (select) as well
         bad = Source("bad.raff", f)
         app.select(bad)
-        assert app.views == [old] and old.engine.running and app.current.label == "fourbar.raff"
+        assert app.robots == [old] and old.engine.running and app.current.label == "fourbar.raff"
         shutil.copy(FOURBAR, f)
-        assert app.reload() is True and app.views[0] is not old and app.views[0].engine.running
+        assert app.reload() is True and app.robots[0] is not old and app.robots[0].engine.running
     finally:
         app.close()
         server.stop()
@@ -211,7 +211,7 @@ def test_device_gain_and_frame_from_a_client_stay_within_the_gui_options(fb):
     tg = g.add_slider("review translation gain", min=0.0, max=1000.0, step=5.0, initial_value=35.0)
     rg = g.add_slider("review rotation gain", min=0.0, max=360.0, step=1.0, initial_value=20.0)
     try:
-        app._device_cbs(sen, fr, tg, rg)
+        app.panels.devices.callbacks(sen, fr, tg, rg)
         cl.wait_for(lambda: "review rotation gain" in cl.gui_labels(), what="device GUI")
         cl.set_value("review translation gain", 1e300)
         cl.set_value("review rotation gain", 1e300)
@@ -251,7 +251,7 @@ def test_a_constraint_removed_during_the_warning_update_leaves_the_link_its_colo
             v.update_warnings(time.monotonic())
         finally:
             del v.engine.target
-        mesh, own = v.body_meshes[4]
+        mesh, own = v.view.body_meshes[4]
         assert 4 not in v.constraints and 4 not in v.engine.attachments()
         assert tuple(mesh.color) == tuple(own), (mesh.color, own)
     finally:

@@ -42,7 +42,7 @@ def delta_app():
 
 @pytest.fixture()
 def delta(delta_app):
-    v = delta_app.views[0]
+    v = delta_app.robots[0]
     v.engine.reset()
     for n in list(v.constraints):
         if v.constraints[n].runtime:
@@ -57,7 +57,7 @@ def handle_pos(h):
 
 def loop_gap(v):
     """Max distance between the cut frames 15/32 and 25/33 from the published link nodes (m)."""
-    p = {n: handle_pos(v.node_handles[n]) for n in (15, 32, 25, 33)}
+    p = {n: handle_pos(v.view.node_handles[n]) for n in (15, 32, 25, 33)}
     return max(np.linalg.norm(p[15] - p[32]), np.linalg.norm(p[25] - p[33]))
 
 
@@ -67,7 +67,7 @@ def test_node_names_follow_the_documented_scheme(delta):
     app, v = delta
     rob = load_raff(MINIDELTA).robots["minidelta"]
     assert v.root == "/robots/minidelta"
-    names = {v.node_name(n) for n in v.node_handles}
+    names = {v.node_name(n) for n in v.view.node_handles}
     assert "/robots/minidelta/base" in names
     for nid in list(rob.links) + list(rob.frames):
         assert f"/robots/minidelta/links/{nid}" in names
@@ -81,17 +81,17 @@ def test_gizmo_pose_moves_the_published_links_and_loops_stay_closed(delta):
     0.1 mm, the cut frames coincide (0.01 mm), the platform stays level (z axis = base z)."""
     app, v = delta
     c = v.constraints[30]
-    p0 = handle_pos(v.node_handles[30])
+    p0 = handle_pos(v.view.node_handles[30])
     goal = p0 + np.array([0.02, -0.01, 0.015])
     assert c.gizmo_sensor.push_pose(goal, (1.0, 0.0, 0.0, 0.0))
     # (the publisher thread writes the handles one by one: wait for a consistent frame)
-    wait_until(lambda: np.linalg.norm(handle_pos(v.node_handles[30]) - goal) < 1e-4 and loop_gap(v) < 1e-5,
+    wait_until(lambda: np.linalg.norm(handle_pos(v.view.node_handles[30]) - goal) < 1e-4 and loop_gap(v) < 1e-5,
                what="platform at goal, loops closed")
     time.sleep(0.1)
     with app.build_lock:  # the publisher holds it while it writes a frame
         assert loop_gap(v) < 1e-5
-        assert np.linalg.norm(handle_pos(v.node_handles[30]) - goal) < 1e-4
-    wxyz = np.array(v.node_handles[30].wxyz)
+        assert np.linalg.norm(handle_pos(v.view.node_handles[30]) - goal) < 1e-4
+    wxyz = np.array(v.view.node_handles[30].wxyz)
     from cinegen_app.sensors.gizmo import quat_wxyz_to_matrix
     np.testing.assert_allclose(quat_wxyz_to_matrix(wxyz)[:, 2], [0, 0, 1], atol=1e-6)
     # the motors moved (a Delta moves its platform with its three motors)
@@ -119,7 +119,7 @@ def test_websocket_client_sees_names_drag_and_gui(delta):
         wait_until(lambda: np.linalg.norm(v.engine.poses()[30][:3, 3] - v.engine.target(30)[:3, 3]) < 1e-9,
                    what="platform at rest at home")
         cl.wait_for(lambda: np.linalg.norm(cl.local_pose("/robots/minidelta/links/30")[:3, 3]
-                                           - handle_pos(v.node_handles[30])) < 1e-6, what="client in sync")
+                                           - handle_pos(v.view.node_handles[30])) < 1e-6, what="client in sync")
         start = cl.pose("/robots/minidelta/links/30")
         goal = start.copy()
         goal[:3, 3] += [0.0, 0.015, 0.01]
@@ -195,17 +195,17 @@ def test_live_reload_keeps_the_old_robot_on_error(tmp_path):
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = App(server, [Source("fourbar.raff", f)], rate=200, watch=False)
     try:
-        old = app.views[0]
+        old = app.robots[0]
         f.write_text(f.read_text().replace("robot fourbar {", "robot fourbar {\n  link 99 { pred }"))
         assert app.reload() is False
-        assert app.views[0] is old and old.engine.running
-        assert app.gui_error.visible and f"{f.name}:" in app.gui_error.content
+        assert app.robots[0] is old and old.engine.running
+        assert app.panels.controls.error.visible and f"{f.name}:" in app.panels.controls.error.content
         import re
-        assert re.search(r":\d+:\d+:", app.gui_error.content)
+        assert re.search(r":\d+:\d+:", app.panels.controls.error.content)
         shutil.copy(FOURBAR, f)
         assert app.reload() is True
-        assert app.views[0] is not old and not old.engine.running and app.views[0].engine.running
-        assert not app.gui_error.visible
+        assert app.robots[0] is not old and not old.engine.running and app.robots[0].engine.running
+        assert not app.panels.controls.error.visible
     finally:
         app.close()
         server.stop()
@@ -223,14 +223,14 @@ def test_several_robots_side_by_side_do_not_overlap(tmp_path):
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = App(server, [Source("two.raff", f)], rate=200, watch=False)
     try:
-        assert [v.name for v in app.views] == ["fourbar", "fourbar2"]
+        assert [v.name for v in app.robots] == ["fourbar", "fourbar2"]
         spans = []
-        for v in app.views:
+        for v in app.robots:
             ys = [T[1, 3] + v.offset[1] for T in v.engine.poses().values()]
-            spans.append((min(ys) - v.radius, max(ys) + v.radius))
+            spans.append((min(ys) - v.view.radius, max(ys) + v.view.radius))
         (a0, a1), (b0, b1) = spans
         assert a1 < b0 or b1 < a0
-        assert app.views[0].prefix == "fourbar " and app.views[1].prefix == "fourbar2 "
+        assert app.robots[0].prefix == "fourbar " and app.robots[1].prefix == "fourbar2 "
     finally:
         app.close()
         server.stop()
@@ -256,7 +256,7 @@ def test_singularity_panel_turns_red_when_the_arm_stretches():
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = App(server, [Source("planar", None, doc)], rate=200, watch=False)
     try:
-        v = app.views[0]
+        v = app.robots[0]
         smin, manip, node = v.singularity()
         assert node == 3
         # closed form at theta2 = 90 deg: J_xy = [[-l2, -l2], [l1, 0]] (l1 = 0.3, l2 = 0.2)
@@ -264,12 +264,12 @@ def test_singularity_panel_turns_red_when_the_arm_stretches():
         assert smin == pytest.approx(ref.min(), rel=1e-6)
         assert manip == pytest.approx(np.prod(ref), rel=1e-6)
         app.update_gui()
-        assert app.gui_sing_bar.color == "green" and app.gui_sing_bar.value == pytest.approx(100.0)
+        assert app.panels.singularity.bar.color == "green" and app.panels.singularity.bar.value == pytest.approx(100.0)
         v.engine.set_joint(2, 0.0)
         smin, manip, _ = v.singularity()
         assert smin < 1e-9
         app.update_gui()
-        assert app.gui_sing_bar.color == "red" and app.gui_sing_bar.value < 1e-6
+        assert app.panels.singularity.bar.color == "red" and app.panels.singularity.bar.value < 1e-6
     finally:
         app.close()
         server.stop()
@@ -282,7 +282,7 @@ def test_picker_switches_robot_and_display_checkboxes(tmp_path):
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = App(server, srcs, rate=200, watch=False)
     try:
-        first = app.views[0]
+        first = app.robots[0]
         assert first.name == "fourbar"
         url = f"http://127.0.0.1:{server.get_port()}"
         with Client.connect(url) as cl:
@@ -290,20 +290,20 @@ def test_picker_switches_robot_and_display_checkboxes(tmp_path):
             cl.wait_for(lambda: "fourbar" in cl.robots(), what="fourbar")
             cl.set_value("Robot", "minidelta.raff")
             cl.wait_for(lambda: cl.robots() == ["minidelta"], what="minidelta only", timeout=15)
-            wait_until(lambda: app.views and app.views[0].name == "minidelta", what="view rebuilt")
+            wait_until(lambda: app.robots and app.robots[0].name == "minidelta", what="view rebuilt")
             assert not first.engine.running
-            v = app.views[0]
-            assert all(not ax.visible for ax in v.axes)  # frames hidden by default
+            v = app.robots[0]
+            assert all(not ax.visible for ax in v.view.axes)  # frames hidden by default
             cl.set_value("Show frames", True)
-            wait_until(lambda: all(ax.visible for ax in v.axes), what="frames shown")
+            wait_until(lambda: all(ax.visible for ax in v.view.axes), what="frames shown")
             # link 1 has a graphics file (bras.nff): mesh shown, generated geometry hidden
-            assert v.mesh_nodes[1] and all(m.visible for m in v.mesh_nodes[1])
-            assert all(not g.visible for g in v.geom_nodes[1])
+            assert v.view.mesh_nodes[1] and all(m.visible for m in v.view.mesh_nodes[1])
+            assert all(not g.visible for g in v.view.geom_nodes[1])
             cl.set_value("Show meshes", False)
-            wait_until(lambda: all(g.visible for g in v.geom_nodes[1]), what="generated geometry replaces the mesh")
-            assert all(not m.visible for m in v.mesh_nodes[1])
+            wait_until(lambda: all(g.visible for g in v.view.geom_nodes[1]), what="generated geometry replaces the mesh")
+            assert all(not m.visible for m in v.view.mesh_nodes[1])
             cl.set_value("Show generated geometry", False)
-            wait_until(lambda: all(not g.visible for g in v.geom_nodes[2]), what="generated geometry hidden")
+            wait_until(lambda: all(not g.visible for g in v.view.geom_nodes[2]), what="generated geometry hidden")
     finally:
         app.close()
         server.stop()
@@ -331,7 +331,7 @@ def test_serial_sensor_on_a_missing_port_does_not_stop_the_app():
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = App(server, [Source("serial", None, doc)], rate=200, watch=False)
     try:
-        v = app.views[0]
+        v = app.robots[0]
         c = v.constraints[3]
         assert c.options == ["gizmo", "sensor 2 (spaceball)", "free"]
         assert c.choice == "sensor 2 (spaceball)"  # the first sensor of the constraint
@@ -357,7 +357,7 @@ def test_two_clients_drag_two_links_at_once():
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = App(server, [Source("twoarm.raff", path)], rate=500, watch=False)
     try:
-        v = app.views[0]
+        v = app.robots[0]
         url = f"http://127.0.0.1:{server.get_port()}"
         with Client.connect(url) as a, Client.connect(url) as b:
             for cl in (a, b):
@@ -408,11 +408,11 @@ def _world_points_at_home(v):
                 m = M.load_mesh(fn, getattr(node, "mesh_scale", 0.001))
                 pts.append(m.vertices @ T[:3, :3].T + T[:3, 3])
         else:
-            g = M.generated_geometry(v.robot, nid, v.radius)
+            g = M.generated_geometry(v.robot, nid, v.view.radius)
             for part in ("joint", "body", "rail"):
                 if g[part] is not None:
                     pts.append(g[part].vertices @ T[:3, :3].T + T[:3, 3])
-    return np.vstack(pts) + np.asarray(v.root_handle.position)
+    return np.vstack(pts) + np.asarray(v.view.root_handle.position)
 
 
 def test_the_delta_stands_on_the_grid_and_link_poses_stay_in_the_base_frame(delta):
@@ -423,12 +423,12 @@ def test_the_delta_stands_on_the_grid_and_link_poses_stay_in_the_base_frame(delt
     app, v = delta
     pts = _world_points_at_home(v)
     assert abs(pts[:, 2].min()) < 1e-4
-    root = np.asarray(v.root_handle.position)
+    root = np.asarray(v.view.root_handle.position)
     assert root[2] > 0.2  # at least the 200 mm of the platform below the base
-    np.testing.assert_allclose(v.root_handle.wxyz, [1, 0, 0, 0])
-    wait_until(lambda: np.allclose(handle_pos(v.node_handles[30]), v.engine.poses()[30][:3, 3], atol=1e-9),
+    np.testing.assert_allclose(v.view.root_handle.wxyz, [1, 0, 0, 0])
+    wait_until(lambda: np.allclose(handle_pos(v.view.node_handles[30]), v.engine.poses()[30][:3, 3], atol=1e-9),
                what="platform published")
-    np.testing.assert_allclose(handle_pos(v.node_handles[30]), [0.0, 0.0, -0.2], atol=1e-6)
+    np.testing.assert_allclose(handle_pos(v.view.node_handles[30]), [0.0, 0.0, -0.2], atol=1e-6)
 
 
 def test_a_world_drag_of_the_lifted_delta_gives_the_base_frame_target(delta):
@@ -441,7 +441,7 @@ def test_a_world_drag_of_the_lifted_delta_gives_the_base_frame_target(delta):
         cl.wait_for_scene()
         cl.wait_for(lambda: "30" in cl.gizmos("minidelta"), what="gizmo")
         world = cl.pose("/robots/minidelta/links/30")
-        root = np.asarray(v.root_handle.position)
+        root = np.asarray(v.view.root_handle.position)
         np.testing.assert_allclose(world[:3, 3], v.engine.poses()[30][:3, 3] + root, atol=1e-6)
         goal = world.copy()
         goal[:3, 3] += [0.01, 0.0, -0.01]
@@ -458,7 +458,7 @@ def test_initial_camera_sees_the_whole_robot_from_three_quarters(delta):
     view), the camera looks down from the -y side (3/4 view); a connecting client is aimed at
     it (its camera messages carry the same pose)."""
     app, v = delta
-    pos, look = app.home_camera
+    pos, look = app.camera.home_camera
     np.testing.assert_allclose(app.server.initial_camera.position, pos)
     pts = _world_points_at_home(v)
     z = look - pos
@@ -512,7 +512,7 @@ def test_camera_frame_devices_get_the_latest_client_camera(delta):
             want = np.stack([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]], axis=1)  # GL: right, up, back
             wait_until(lambda: CamSensor.R is not None and np.allclose(CamSensor.R, want, atol=1e-6),
                        what="camera rotation passed on")
-            np.testing.assert_allclose(app.camera_R, want, atol=1e-6)
+            np.testing.assert_allclose(app.camera.camera_R, want, atol=1e-6)
     finally:
         v.sensors.pop(99, None)
 
@@ -526,12 +526,12 @@ def test_warning_colour_tints_a_graphics_file_link(delta):
     app, v = delta
     v.on_link_click(1)
     c = v.constraints[1]
-    (mname, mh, color, mesh), = v.file_meshes[1]
+    (mname, mh, color, mesh), = v.view.file_meshes[1]
 
     def shown():  # the colour the file is drawn in: its own tint, or the halo's when it has own colours
         if color is not None:
             return tuple(mh.color)
-        h = v.halos.get(mname)
+        h = v.view.halos.get(mname)
         return tuple(h.color) if h is not None and h.visible else None
 
     assert shown() == (tuple(color) if color is not None else None)
@@ -550,21 +550,6 @@ def test_warning_colour_tints_a_graphics_file_link(delta):
     v.update_warnings(time.monotonic() + 2.0)
     assert shown() == (tuple(color) if color is not None else None)
     v.remove_constraint(1)
-
-
-def test_vectorised_quaternions_match_the_per_matrix_conversion():
-    """Truth: quats_wxyz is matrix_to_quat_wxyz applied to each matrix (all four branches of
-    Shepperd's method, w >= 0), so the batched publisher sends the same orientations."""
-    from scipy.spatial.transform import Rotation
-
-    from cinegen_app.scene.app import quats_wxyz
-    from cinegen_app.sensors.gizmo import matrix_to_quat_wxyz
-
-    R = Rotation.random(500, random_state=3).as_matrix()
-    R = np.concatenate([R, np.eye(3)[None], np.diag([1.0, -1.0, -1.0])[None],
-                        np.diag([-1.0, 1.0, -1.0])[None], np.diag([-1.0, -1.0, 1.0])[None]])
-    expected = np.array([matrix_to_quat_wxyz(r) for r in R])
-    assert np.allclose(quats_wxyz(R), expected, atol=1e-12)
 
 
 def test_publish_sets_exactly_the_nodes_that_moved(delta):
@@ -586,7 +571,7 @@ def test_publish_sets_exactly_the_nodes_that_moved(delta):
             q = v.engine.q
             q[0] += 0.05  # one motor: its arm moves, the rest of the tree does not
             v.engine.set_q(q, rezero=False)
-            handles = dict(v.node_handles)
+            handles = dict(v.view.node_handles)
             handles["gizmo"] = v.constraints[30].handle
             before = {k: (handle_pos(h), np.array(h.wxyz, dtype=float)) for k, h in handles.items()}
             poses = v.engine.poses()

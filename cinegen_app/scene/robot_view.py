@@ -1,0 +1,222 @@
+"""A robot's scene nodes: base, links and frames with their axes, graphics files and generated geometry.
+
+A `RobotView` draws one robot under a root path; it knows nothing of engines or sensors:
+poses come in as {node: base_T_node}. The live robot has one at `/robots/<robot>`; a
+second, translucent copy (a measured-robot ghost) is another `RobotView` under
+`/robots/<robot>/measured` with `opacity < 1` and no click callback.
+
+    <root>                  frame (its position is the robot's placement for the live robot)
+    <root>/base             the base (node 0), identity in the robot frame
+    <root>/links/<id>       link or frame <id>: base_T_node (robot base frame)
+        .../axes            its frame axes ("Show frames")
+        .../mesh/<k>        graphics file k ("Show meshes")
+        .../geom/joint|body|rail|axes   generated Kleinfinger geometry ("Show generated geometry")
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from typing import Any, Callable
+
+import numpy as np
+import viser
+
+from ..rotations import matrix_to_quat_wxyz
+from . import meshes as M
+from .publisher import NodePoses
+
+log = logging.getLogger(__name__)
+
+#: Colour of a prismatic joint's rail.
+RAIL_COLOR = (170, 175, 185)
+#: Opacity of the warning halo around a graphics file with its own colours.
+HALO_OPACITY = 0.45
+
+
+def safe_name(name: str) -> str:
+    """A robot name usable as one scene-tree path component."""
+    s = re.sub(r"[^A-Za-z0-9_.-]+", "_", str(name)).strip("_")
+    return s or "robot"
+
+
+class RobotView:
+    """The scene nodes of one robot under `root` (built by `build`, moved by `publish`)."""
+
+    def __init__(self, server: viser.ViserServer, robot, root: str, radius: float,
+                 position=(0.0, 0.0, 0.0), opacity: float = 1.0,
+                 on_click: Callable[[int], None] | None = None, notes: list[str] | None = None):
+        self.server = server
+        self.robot = robot
+        self.root = root
+        self.radius = radius
+        self.position = np.asarray(position, dtype=float)
+        self.opacity = float(opacity)
+        self.on_click = on_click  # called with the node id of a clicked link (None: not clickable)
+        self.notes = notes if notes is not None else []  # user-facing load problems
+        self.root_handle: Any = None
+        self.node_handles: dict[int, Any] = {}
+        self.axes: list[Any] = []
+        self.mesh_nodes: dict[int, list[Any]] = {}
+        self.geom_nodes: dict[int, list[Any]] = {}
+        self.body_meshes: dict[int, tuple[Any, tuple[int, int, int]]] = {}
+        # graphics-file meshes by node: (name, handle, its colour or None when the file has its
+        # own colours, the mesh in the node frame); tinted / haloed with a warning colour
+        self.file_meshes: dict[int, list[tuple[str, Any, Any, Any]]] = {}
+        self.halos: dict[str, Any] = {}  # mesh name -> its warning halo (created on first use)
+        self.bounds = (np.zeros(3), np.zeros(3))  # (lo, hi) of the drawn geometry at build, base frame
+        self.hull = np.zeros((1, 3))  # convex-hull vertices of that geometry, base frame
+        self.poses = NodePoses()  # what was last published of the link nodes
+        self._pts: list[np.ndarray] = []
+
+    # -- building -------------------------------------------------------------------------
+    def build(self, poses: dict[int, np.ndarray]) -> None:
+        """Add the root frame and every node at `poses` (missing nodes at identity)."""
+        sc = self.server.scene
+        self.root_handle = sc.add_frame(self.root, show_axes=False,
+                                        position=tuple(float(x) for x in self.position))
+        sc.add_frame(f"{self.root}/links", show_axes=False)
+        nodes = [0] + sorted(list(self.robot.links) + list(self.robot.frames))
+        self._pts = []
+        built = {nid: np.asarray(poses.get(nid, np.eye(4)), dtype=float) for nid in nodes}
+        for k, nid in enumerate(nodes):
+            self._build_node(nid, k, built[nid])
+        pts = np.vstack(self._pts) if self._pts else np.zeros((1, 3))
+        self.bounds = (pts.min(axis=0), pts.max(axis=0))
+        self.hull = M.hull_points(pts)  # what the initial camera must see
+        self._pts = []
+        self.poses.track({nid: (self.node_name(nid), h) for nid, h in self.node_handles.items()}, built)
+
+    def move_root(self, position) -> None:
+        """Move the root frame (the live robot's placement)."""
+        self.position = np.asarray(position, dtype=float)
+        if self.root_handle is not None:
+            self.root_handle.position = tuple(float(x) for x in self.position)
+
+    def node_name(self, nid: int) -> str:
+        return f"{self.root}/base" if nid == 0 else f"{self.root}/links/{nid}"
+
+    def _mesh(self, name: str, vertices, faces, color, nid: int):
+        kw = {} if self.opacity >= 1.0 else {"opacity": self.opacity}
+        h = self.server.scene.add_mesh_simple(name, vertices, faces, color=color, **kw)
+        self._clickable(h, nid)
+        return h
+
+    def _build_node(self, nid: int, index: int, pose: np.ndarray) -> None:
+        sc = self.server.scene
+        node = self.robot.node(nid)
+        name = self.node_name(nid)
+        h = sc.add_frame(name, show_axes=False, position=tuple(pose[:3, 3]),
+                         wxyz=tuple(matrix_to_quat_wxyz(pose[:3, :3])))
+        self.node_handles[nid] = h
+        ax = sc.add_frame(f"{name}/axes", axes_length=2.5 * self.radius * 2, axes_radius=self.radius * 0.12)
+        self.axes.append(ax)
+        color = M.BASE_COLOR if nid == 0 else M.link_color(index - 1, getattr(node, "color", None))
+
+        # graphics files
+        meshes = []
+        for k, fn in enumerate(getattr(node, "filenames", []) or []):
+            try:
+                mesh = M.load_mesh(fn, getattr(node, "mesh_scale", 0.001))
+            except Exception as exc:
+                log.warning("%s node %s: cannot load %s: %s", self.robot.name, nid, fn, exc)
+                self.notes.append(f"cannot load {fn}: {exc}")
+                continue
+            mname = f"{name}/mesh/{k}"
+            own = M.has_own_colors(mesh)
+            if own and self.opacity >= 1.0:
+                mh = sc.add_mesh_trimesh(mname, mesh)
+                self._clickable(mh, nid)
+            else:  # a translucent copy is drawn in one colour
+                mh = self._mesh(mname, mesh.vertices, mesh.faces, color, nid)
+            meshes.append(mh)
+            self.file_meshes.setdefault(nid, []).append((mname, mh, None if own else color, mesh))
+            self._pts.append(M.transform_points(pose, mesh.vertices))
+        self.mesh_nodes[nid] = meshes
+
+        # generated geometry
+        geom = M.generated_geometry(self.robot, nid, self.radius)
+        if not meshes:  # what is drawn at home (a node with a file shows the file)
+            for part in ("joint", "body", "rail"):
+                if geom[part] is not None:
+                    self._pts.append(M.transform_points(pose, geom[part].vertices))
+            if not any(geom[p] is not None for p in ("joint", "body", "rail")):
+                self._pts.append(pose[:3, 3][None, :])
+        gh = []
+        if geom["joint"] is not None:
+            jc = M.darker(color, 0.55) if nid != 0 else color
+            gh.append(self._mesh(f"{name}/geom/joint", geom["joint"].vertices, geom["joint"].faces, jc, nid))
+        if geom["body"] is not None:
+            g = self._mesh(f"{name}/geom/body", geom["body"].vertices, geom["body"].faces, color, nid)
+            gh.append(g)
+            self.body_meshes[nid] = (g, color)
+        if geom["rail"] is not None:
+            gh.append(self._mesh(f"{name}/geom/rail", geom["rail"].vertices, geom["rail"].faces,
+                                 RAIL_COLOR, nid))
+        if nid in self.robot.frames:  # frames as small axes, part of the generated geometry
+            gh.append(sc.add_frame(f"{name}/geom/axes", axes_length=4 * self.radius,
+                                   axes_radius=0.25 * self.radius))
+        self.geom_nodes[nid] = gh
+
+    def _clickable(self, handle, nid: int) -> None:
+        if nid == 0 or self.on_click is None:
+            return  # the base is fixed
+        on_click = self.on_click
+
+        @handle.on_click
+        async def _(event) -> None:
+            try:
+                on_click(nid)
+            except Exception:
+                log.exception("click on node %s", nid)
+
+    # -- showing --------------------------------------------------------------------------
+    def apply_visibility(self, show_frames: bool, show_meshes: bool, show_geom: bool) -> None:
+        """Frames, graphics files, generated geometry (shown where a node has no file shown)."""
+        for ax in self.axes:
+            ax.visible = show_frames
+        for nid, meshes in self.mesh_nodes.items():
+            for mh in meshes:
+                mh.visible = show_meshes
+            has_mesh = bool(meshes) and show_meshes
+            for g in self.geom_nodes.get(nid, []):
+                g.visible = show_geom and not has_mesh
+
+    def tint(self, nid: int, color: tuple[int, int, int] | None) -> None:
+        """Show node `nid` in a warning colour (None: its own colours again): the generated
+        body and plain graphics files take the colour, a file with its own colours (textures,
+        vertex colours) gets a translucent halo."""
+        bm = self.body_meshes.get(nid)
+        if bm is not None:
+            bm[0].color = bm[1] if color is None else color
+        for mname, mh, own_color, mesh in self.file_meshes.get(nid, []):
+            try:
+                if own_color is not None:
+                    mh.color = own_color if color is None else color
+                    continue
+                halo = self.halos.get(mname)
+                if halo is None:
+                    if color is None:
+                        continue
+                    centre = mesh.bounds.mean(axis=0)
+                    verts = centre + 1.06 * (np.asarray(mesh.vertices) - centre)
+                    halo = self.server.scene.add_mesh_simple(
+                        f"{mname}/halo", verts, mesh.faces, color=color, opacity=HALO_OPACITY,
+                        side="double", cast_shadow=False, receive_shadow=False)
+                    self.halos[mname] = halo
+                if color is not None:
+                    halo.color = color
+                halo.visible = color is not None
+            except Exception:
+                log.debug("tint %s", mname, exc_info=True)
+
+    def publish(self, poses: dict[int, np.ndarray]) -> int:
+        """Queue the link nodes that moved (inside `server.atomic()`); returns how many were set."""
+        return self.poses.publish(poses)
+
+    def remove(self) -> None:
+        """Take every node of this view out of the scene."""
+        try:
+            self.server.scene.remove_by_name(self.root)
+        except Exception:
+            log.debug("remove %s", self.root, exc_info=True)
