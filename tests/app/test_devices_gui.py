@@ -1,8 +1,8 @@
 """The "Devices" GUI of a serial sensor, in-process, on a real pseudo-terminal.
 
 The test plays a Magellan/SpaceMouse on the pty master and answers the host's init commands
-the way the protocol sheet (§3.2-3.4) describes: `vQ` -> the version string, `mQ` -> `m3`
-(3D mode), every other command echoed. Truths: the sheet's status model (connecting -> ok,
+the way docs/devices.md describes: `vQ` -> the version string, `mQ` -> `m3`
+(3D mode), every other command echoed. Truths: the status model of docs/devices.md (connecting -> ok,
 a vanished port -> disconnected, reconnect when it returns) and docs/scene.md for the labels.
 """
 
@@ -98,7 +98,7 @@ def wait_until(pred, timeout=10.0, what="condition"):
 
 
 def test_device_status_in_the_gui_follows_connect_unplug_and_replug(tmp_path):
-    """Truth: the sheet's fault handling: the sensor opens the symlinked pty, runs the init
+    """Truth: the fault handling of docs/devices.md: the sensor opens the symlinked pty, runs the init
     (status ok, model from the `v` reply: Magellan/SpaceMouse); closing the master makes the
     port vanish (status disconnected, with the error); a new pty at the same path reconnects.
     The "Devices" markdown, refreshed by the app at 2 Hz, shows each state; a client sees the

@@ -1,7 +1,7 @@
 """GizmoSensor: client poses validated before they reach the engine.
 
 Truths: the quaternion -> matrix formula checked against scipy's Rotation; the rejection rules
-of the issue (non-finite, |p| > 1e3 m, zero or non-finite quaternion)."""
+of docs/app.md (non-finite, |p| > 1e3 m, zero or non-finite quaternion)."""
 
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ def test_valid_pose_is_pushed_as_a_4x4():
     ([0, 0, 0], None),
 ])
 def test_bad_poses_are_rejected_and_counted(pos, quat):
-    """Truth: the issue's rules; a rejected pose leaves the mailbox empty."""
+    """Truth: the documented rejection rules; a rejected pose leaves the mailbox empty."""
     s = GizmoSensor(1)
     assert validate_pose(pos, quat) is None
     assert not s.push_pose(pos, quat)

@@ -175,3 +175,17 @@ def test_link_colors_from_model_or_palette():
     """Truth: the model colour wins; otherwise the palette cycles."""
     assert M.link_color(0, (1, 2, 3)) == (1, 2, 3)
     assert M.link_color(len(M.PALETTE)) == M.PALETTE[0]
+
+
+def test_a_mesh_file_with_non_finite_vertices_is_refused(tmp_path):
+    """Truth: "no NaN ever": a graphics file with a NaN or inf vertex would make the scene's
+    bounds, the grid and the initial camera NaN; load_mesh must refuse it (the scene then
+    draws generated geometry and notes the file)."""
+    for bad in ("nan", "inf"):
+        f = tmp_path / f"{bad}.nff"
+        f.write_text(f"nff\nversion 2.0\nobj\n3\n0 0 0\n1 0 0\n0 1 {bad}\n1\n3 0 1 2\n")
+        with pytest.raises(ValueError):
+            M.load_mesh(f)
+    ok = tmp_path / "ok.nff"
+    ok.write_text("nff\nversion 2.0\nobj\n3\n0 0 0\n1 0 0\n0 1 0\n1\n3 0 1 2\n")
+    assert np.isfinite(M.load_mesh(ok).vertices).all()

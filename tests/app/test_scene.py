@@ -100,7 +100,7 @@ def test_gizmo_pose_moves_the_published_links_and_loops_stay_closed(delta):
 
 
 def test_websocket_client_sees_names_drag_and_gui(delta):
-    """Truth: the protocol sheet (viser 1.1.1): a real websocket client receives the documented
+    """Truth: the viser 1.1.1 wire format (docs/client.md): a real websocket client receives the documented
     node names and GUI labels; dragging the gizmo moves the platform it sees; a NaN pose is
     rejected (counted, state untouched)."""
     app, v = delta
@@ -146,7 +146,7 @@ def test_websocket_client_sees_names_drag_and_gui(delta):
 
 
 def test_click_attaches_a_gizmo_and_remove_detaches(delta):
-    """Truth: the issue: clicking any link adds a runtime sensor constraint (gizmo at that link,
+    """Truth: docs/scene.md: clicking any link adds a runtime sensor constraint (gizmo at that link,
     listed in the GUI); "remove" takes it away again."""
     app, v = delta
     url = f"http://127.0.0.1:{app.server.get_port()}"
@@ -188,7 +188,7 @@ def test_motor_slider_locks_exactly_free_and_reset_buttons(delta):
 
 
 def test_live_reload_keeps_the_old_robot_on_error(tmp_path):
-    """Truth: the issue: a broken file on disk shows the error (file:line:col) and keeps the
+    """Truth: docs/app.md: a broken file on disk shows the error (file:line:col) and keeps the
     robot; a fixed file rebuilds it."""
     f = tmp_path / "fourbar.raff"
     shutil.copy(FOURBAR, f)
@@ -276,7 +276,7 @@ def test_singularity_panel_turns_red_when_the_arm_stretches():
 
 
 def test_picker_switches_robot_and_display_checkboxes(tmp_path):
-    """Truth: the issue: the dropdown shows one file at a time (scene and engine rebuilt); the
+    """Truth: docs/app.md: the dropdown shows one file at a time (scene and engine rebuilt); the
     display checkboxes hide and show frames / meshes / generated geometry."""
     srcs = [Source("fourbar.raff", FOURBAR), Source("minidelta.raff", MINIDELTA)]
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
@@ -322,7 +322,7 @@ robot arm {
 
 
 def test_serial_sensor_on_a_missing_port_does_not_stop_the_app():
-    """Truth: the issue: a serial device that is absent leaves the app running; the constraint
+    """Truth: docs/app.md: a serial device that is absent leaves the app running; the constraint
     offers gizmo, the device and free; closing the app stops the device's reader thread."""
     import threading
     from cinegen_app import parse_raff
@@ -350,7 +350,7 @@ def test_serial_sensor_on_a_missing_port_does_not_stop_the_app():
 
 
 def test_two_clients_drag_two_links_at_once():
-    """Truth: the issue: two browsers drag the two hands of the two-arm robot at the same time;
+    """Truth: docs/scene.md: two browsers drag the two hands of the two-arm robot at the same time;
     each hand reaches its own (reachable, 2 cm) goal and both clients see both motions."""
     import threading
     path = REPO / "robots" / "twoarm.raff"

@@ -1,6 +1,6 @@
 """`cinegen serve` as a subprocess: bad file, busy port, SIGINT.
 
-Truths: the issue's CLI contract (a RAFF error printed as file:line:column, exit status 2; a
+Truths: the CLI contract (docs/app.md) (a RAFF error printed as file:line:column, exit status 2; a
 busy port is an error naming the port; Ctrl-C exits 0) and the OS (a listening socket makes the
 port busy)."""
 
@@ -79,7 +79,7 @@ def stop(p) -> None:
 
 
 def test_sigint_stops_cleanly_with_status_0():
-    """Truth: the issue: Ctrl-C stops the app (threads joined) and the exit status is 0."""
+    """Truth: the CLI contract: Ctrl-C stops the app (threads joined) and the exit status is 0."""
     p, url = start_fourbar()
     try:
         assert url, p.stderr.read() if p.poll() is not None else "no URL printed"
@@ -94,7 +94,7 @@ def test_sigint_stops_cleanly_with_status_0():
 
 
 def test_a_storm_of_signals_still_stops_cleanly():
-    """Truth: the issue (Ctrl-C stops cleanly, status 0) and Python's signal rules: a handler runs
+    """Truth: the CLI contract (Ctrl-C stops cleanly, status 0) and Python's signal rules: a handler runs
     between bytecodes of the main thread, so one that takes a threading lock the main thread may
     hold (Event.set while the main thread is in Event.wait) can deadlock. Many SIGINT/SIGTERM in a
     burst (an impatient user, then a supervisor) must still end the process with status 0."""
@@ -128,3 +128,19 @@ def test_helpers():
             reserve_port("127.0.0.1", s.getsockname()[1])
     finally:
         s.close()
+
+
+#: The four-bar with a 500 mm rocker: ground 200, crank 60, coupler 180 cannot reach it.
+UNCLOSABLE = ("parameters { d 150 }", "parameters { d 500 }")
+
+
+def test_serve_a_file_whose_loop_cannot_close_prints_the_error_and_exits_2(tmp_path):
+    """Truth: the CLI contract (a file with errors: message on stderr, exit status 2; the
+    error names the loop and the residual in mm): no traceback."""
+    f = tmp_path / "open.raff"
+    f.write_text((REPO / "robots" / "fourbar.raff").read_text().replace(*UNCLOSABLE))
+    r = subprocess.run([sys.executable, "-m", "cinegen_app.cli", "serve", str(f), "--port", "0"],
+                       cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    assert "loop 3-5" in r.stderr and " mm" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr, r.stderr
