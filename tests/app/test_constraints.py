@@ -7,7 +7,10 @@ from __future__ import annotations
 
 import time
 
-from fourbar_session import barrier, fb  # noqa: F401 (the fixture)
+import numpy as np
+
+from cinegen_app.client import Client
+from scene_sessions import barrier, delta, delta_app, fb, wait_until  # noqa: F401 (fixtures)
 
 
 def test_late_gizmo_update_after_remove_does_not_reattach(fb):
@@ -61,3 +64,42 @@ def test_a_constraint_removed_during_the_warning_update_leaves_the_link_its_colo
     finally:
         v.engine.reset()
         v.engine.start()
+
+
+def test_click_attaches_a_gizmo_and_remove_detaches(delta):
+    """Truth: docs/scene.md: clicking any link adds a runtime sensor constraint (gizmo at that link,
+    listed in the GUI); "remove" takes it away again."""
+    app, v = delta
+    url = f"http://127.0.0.1:{app.server.get_port()}"
+    with Client.connect(url) as cl:
+        cl.wait_for_scene()  # the replay may deliver a node's newest pose after other nodes
+        cl.wait_for(lambda: "minidelta" in cl.robots(), what="scene")
+        cl.click("/robots/minidelta/links/2/geom/joint")
+        cl.wait_for(lambda: "2" in cl.gizmos("minidelta"), what="gizmo on link 2")
+        assert 2 in v.engine.attachments()
+        cl.wait_for(lambda: "constraint 2" in cl.gui_labels(), what="constraint listed")
+        cl.set_value("constraint 2", "free")
+        wait_until(lambda: 2 not in v.engine.attachments(), what="link 2 free")
+        cl.press("remove 2")
+        cl.wait_for(lambda: "2" not in cl.gizmos("minidelta"), what="gizmo removed")
+        assert 2 not in v.constraints
+
+
+def test_a_world_drag_of_the_lifted_delta_gives_the_base_frame_target(delta):
+    """Truth: frame composition: a gizmo dragged to a WORLD position p_w (the browser's view)
+    sets the target p_w - placement in the robot base frame; an offset error in the lift
+    would show as a target off by the lift (> 200 mm)."""
+    app, v = delta
+    url = f"http://127.0.0.1:{app.server.get_port()}"
+    with Client.connect(url) as cl:
+        cl.wait_for_scene()
+        cl.wait_for(lambda: "30" in cl.gizmos("minidelta"), what="gizmo")
+        world = cl.pose("/robots/minidelta/links/30")
+        root = np.asarray(v.view.root_handle.position)
+        np.testing.assert_allclose(world[:3, 3], v.engine.poses()[30][:3, 3] + root, atol=1e-6)
+        goal = world.copy()
+        goal[:3, 3] += [0.01, 0.0, -0.01]
+        cl.drag("/robots/minidelta/gizmos/30", [goal])
+        wait_until(lambda: v.engine.target(30) is not None
+                   and np.linalg.norm(v.engine.target(30)[:3, 3] - (goal[:3, 3] - root)) < 1e-9,
+                   what="base-frame target")

@@ -12,8 +12,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from fourbar_session import barrier, fb  # noqa: F401 (the fixture)
-from polling import wait_until
+from cinegen_app.client import Client
+from scene_sessions import barrier, delta, delta_app, fb, loop_gap, wait_until  # noqa: F401 (fixtures)
 
 
 def test_slider_value_beyond_its_range_is_clamped_to_the_range(fb):
@@ -115,3 +115,26 @@ def test_device_gain_and_frame_from_a_client_stay_within_the_gui_options(fb):
     finally:
         for h in (fr, tg, rg):
             h.remove()
+
+
+def test_motor_slider_locks_exactly_free_and_reset_buttons(delta):
+    """Truth: an actuated joint's slider holds that joint at the slider value exactly (the
+    solver removes it from the variables), loops stay closed; "free" releases every lock;
+    "Reset to home" returns q to kin.home()."""
+    app, v = delta
+    url = f"http://127.0.0.1:{app.server.get_port()}"
+    i1 = v.joints.index(1)
+    with Client.connect(url) as cl:
+        cl.wait_for_scene()  # the replay may deliver a node's newest pose after other nodes
+        cl.wait_for(lambda: "joint 1" in cl.gui_labels(), what="sliders")
+        cl.set_value("joint 1", 45.0)
+        wait_until(lambda: v.engine.locks.get(1) is not None, what="lock")
+        wait_until(lambda: abs(v.engine.q[i1] - np.radians(45.0)) < 1e-12, what="joint at the slider value")
+        time.sleep(0.1)
+        with app.build_lock:
+            assert loop_gap(v) < 1e-5
+        assert v.engine.q[i1] == v.engine.locks[1]
+        cl.press("free")
+        wait_until(lambda: not v.engine.locks, what="locks released")
+        cl.press("Reset to home")
+        wait_until(lambda: np.allclose(v.engine.q, v.engine.home, atol=1e-9), what="home")
