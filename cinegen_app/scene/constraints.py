@@ -3,8 +3,9 @@
     /robots/<robot>/gizmos/<id>         transform controls driving node <id> (robot base frame)
         .../status                      small sphere: green ok, orange limited, red unreachable
 
-Every client event goes through `ConstraintSet.allow(client_id, action, node)` first (a
-permission check, e.g. operator roles, replaces it); a denied gizmo drag is put back.
+Every client event ("gizmo" drags, "click"s on links) goes through
+`ConstraintSet.allow(client_id, action, node)` first (the app wires it to `App.allow`, where a
+permission check such as operator roles goes); a denied gizmo drag is put back.
 """
 
 from __future__ import annotations
@@ -251,7 +252,10 @@ class ConstraintSet(Mapping):
         # (no wake-up on updates: the engine wakes the publisher when q changes, and an
         # early empty publish would delay the real one by a display frame)
 
-    def on_link_click(self, nid: int) -> None:
+    def on_link_click(self, nid: int, client_id: int | None = None) -> None:
+        """A click on link `nid`: give it a gizmo (if it has none) and show its task."""
+        if not self.allow(client_id, "click", nid):
+            return
         if nid not in self.by_node:
             self.add(nid, (), runtime=True)
         self.dragged = nid

@@ -99,8 +99,8 @@ class LiveRobot:
     def set_choice(self, node: int, choice: str) -> None:
         self.constraints.set_choice(node, choice)
 
-    def on_link_click(self, nid: int) -> None:
-        self.constraints.on_link_click(nid)
+    def on_link_click(self, nid: int, client_id: int | None = None) -> None:
+        self.constraints.on_link_click(nid, client_id)
 
     # -- per frame --------------------------------------------------------------------------
     def publish(self) -> int:

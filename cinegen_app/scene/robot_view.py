@@ -45,14 +45,14 @@ class RobotView:
 
     def __init__(self, server: viser.ViserServer, robot, root: str, radius: float,
                  position=(0.0, 0.0, 0.0), opacity: float = 1.0,
-                 on_click: Callable[[int], None] | None = None, notes: list[str] | None = None):
+                 on_click: Callable[[int, int | None], None] | None = None, notes: list[str] | None = None):
         self.server = server
         self.robot = robot
         self.root = root
         self.radius = radius
         self.position = np.asarray(position, dtype=float)
         self.opacity = float(opacity)
-        self.on_click = on_click  # called with the node id of a clicked link (None: not clickable)
+        self.on_click = on_click  # called with (node id, client id) of a clicked link (None: not clickable)
         self.notes = notes if notes is not None else []  # user-facing load problems
         self.root_handle: Any = None
         self.node_handles: dict[int, Any] = {}
@@ -166,7 +166,7 @@ class RobotView:
         @handle.on_click
         async def _(event) -> None:
             try:
-                on_click(nid)
+                on_click(nid, getattr(event, "client_id", None))
             except Exception:
                 log.exception("click on node %s", nid)
 

@@ -103,3 +103,35 @@ def test_a_world_drag_of_the_lifted_delta_gives_the_base_frame_target(delta):
         wait_until(lambda: v.engine.target(30) is not None
                    and np.linalg.norm(v.engine.target(30)[:3, 3] - (goal[:3, 3] - root)) < 1e-9,
                    what="base-frame target")
+
+
+def test_a_client_the_app_does_not_allow_moves_nothing(fb):
+    """Truth: the engine's targets and locks: with `App.allow` answering no, a gizmo drag
+    leaves the target where it was (the gizmo is put back) and a joint slider locks nothing;
+    the hook is asked with the client's id and the action."""
+    app, v, cl = fb
+    asked = []
+
+    def deny(client_id, action, node=None):
+        asked.append((client_id, action, node))
+        return False
+    name = "/robots/fourbar/gizmos/6"
+    before = v.engine.target(6)
+    app.allow = deny
+    try:
+        pose = cl.pose(name)
+        pose[:3, 3] += [0.02, 0.0, 0.0]
+        cl.drag_start(name)
+        cl.drag_update(name, pose)
+        cl.drag_end(name)
+        cl.set_value("joint 2", 30.0)
+        barrier(app, cl)
+        np.testing.assert_allclose(v.engine.target(6), before, atol=1e-12)
+        assert 2 not in v.engine.locks
+        np.testing.assert_allclose(v.constraints[6].handle.position, v.constraints[6].last_pose[:3, 3], atol=1e-12)
+        actions = {a for _, a, _ in asked}
+        assert {"gizmo", "joint"} <= actions, asked
+        assert all(cid is not None for cid, _, _ in asked)
+    finally:
+        del app.allow
+        v.engine.reset()
