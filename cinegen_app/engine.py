@@ -17,7 +17,7 @@ last good q is kept.
 
 Every public method is thread-safe: viser callbacks arrive from a thread pool, out of order.
 The solver runs outside the state lock, so API calls never wait for a step; a `reset()` or
-`set_joint()` issued during a step wins (the step's result is discarded).
+`set_joint()` called during a step wins (the step's result is discarded).
 
 Kinematics and solver are injected (`Engine(kin, solver)`, typed by the `KinematicsModel`
 and `StepSolver` protocols); the engine imports neither viser nor a device driver.
@@ -472,26 +472,18 @@ class Engine:
         rate = 0.0
         if len(stamps) >= 2 and stamps[-1] > stamps[0]:
             rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+        def us(x: np.ndarray, pct: float | None = None) -> float:
+            if not x.size:
+                return 0.0
+            return float((np.median(x) if pct is None else np.percentile(x, pct)) * 1e6)
         return EngineStats(
-            rate_hz=rate,
-            target_rate_hz=self.rate,
-            step_median_us=float(np.median(times) * 1e6) if times.size else 0.0,
-            step_p99_us=float(np.percentile(times, 99) * 1e6) if times.size else 0.0,
-            solve_median_us=float(np.median(solves) * 1e6) if solves.size else 0.0,
-            solve_p99_us=float(np.percentile(solves, 99) * 1e6) if solves.size else 0.0,
-            tick_count=int(times.size),
-            solve_count=int(solves.size),
-            idle=idle,
-            missed=missed,
-            errors=errors,
-            last_error=last_error,
-            ticks=ticks,
-            steps=steps,
-            status=getattr(res, "status", None),
-            loop_error=_float(getattr(res, "loop_error", None)),
-            target_error=_float(getattr(res, "target_error", None)),
-            running=self.running,
-        )
+            rate_hz=rate, target_rate_hz=self.rate,
+            step_median_us=us(times), step_p99_us=us(times, 99),
+            solve_median_us=us(solves), solve_p99_us=us(solves, 99),
+            tick_count=int(times.size), solve_count=int(solves.size), idle=idle,
+            missed=missed, errors=errors, last_error=last_error, ticks=ticks, steps=steps,
+            status=getattr(res, "status", None), loop_error=_float(getattr(res, "loop_error", None)),
+            target_error=_float(getattr(res, "target_error", None)), running=self.running)
 
     # -- one tick ---------------------------------------------------------------------------
     def tick(self) -> StepResult | None:
