@@ -260,8 +260,9 @@ class ConstraintSet(Mapping):
             self.add(nid, (), runtime=True)
         self.dragged = nid
 
-    def publish(self, poses: dict[int, np.ndarray]) -> int:
-        """Move the gizmos nobody drags onto their nodes (what moved); returns how many."""
+    def publish(self, poses: dict[int, np.ndarray], quat=None) -> int:
+        """Move the gizmos nobody drags onto their nodes (what moved); returns how many.
+        `quat(poses, node)`, when given, supplies the node's quaternion (already computed)."""
         with self.lock:
             cons = list(self.by_node.values())
         n = 0
@@ -270,5 +271,6 @@ class ConstraintSet(Mapping):
                 continue
             T = poses.get(c.node)
             if T is not None:
-                n += self.gizmo_poses.set_pose(self.gizmo_name(c.node), c.handle, T)
+                q = None if quat is None else quat(poses, c.node)
+                n += self.gizmo_poses.set_pose(self.gizmo_name(c.node), c.handle, T, q)
         return n

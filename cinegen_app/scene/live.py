@@ -107,7 +107,8 @@ class LiveRobot:
         """Queue pose updates of nodes and released gizmos that moved (inside atomic());
         returns how many nodes were set (0: nothing to send)."""
         poses = self.engine.poses()
-        return self.view.publish(poses) + self.constraints.publish(poses)
+        n = self.view.publish(poses)
+        return n + self.constraints.publish(poses, self.view.poses.quat)
 
     def update_warnings(self, now: float) -> None:
         """Colour each gizmo's status marker (and the link: body, graphics files)."""

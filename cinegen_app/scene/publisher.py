@@ -48,12 +48,16 @@ class NodePoses:
         self.handles: list[Any] = []
         self.p = np.zeros((0, 3))
         self.q = np.zeros((0, 4))
+        self._row: dict[int, int] = {}
+        self._now: tuple[Any, list[int], np.ndarray] | None = None  # (poses, rows, Q) of the last call
 
     def track(self, nodes: dict[int, tuple[str, Any]], poses: dict[int, np.ndarray]) -> None:
         """Follow {node: (scene name, handle)}, each last published at `poses[node]`."""
         self.ids = list(nodes)
         self.names = [nodes[n][0] for n in self.ids]
         self.handles = [nodes[n][1] for n in self.ids]
+        self._row = {nid: i for i, nid in enumerate(self.ids)}
+        self._now = None
         k = len(self.ids)
         self.p = np.full((k, 3), np.nan)
         self.q = np.full((k, 4), np.nan)
@@ -79,6 +83,7 @@ class NodePoses:
             idx = None
         P = np.ascontiguousarray(T[:, :3, 3], dtype=float)
         Q = quats_wxyz(T[:, :3, :3])
+        self._now = (poses, idx, Q)
         last_p = self.p if idx is None else self.p[idx]
         last_q = self.q if idx is None else self.q[idx]
         dp = np.abs(P - last_p).max(axis=1)
@@ -102,6 +107,20 @@ class NodePoses:
         return int(moved.size)
 
 
+    def quat(self, poses: dict[int, np.ndarray], nid: int) -> np.ndarray:
+        """The quaternion of `poses[nid]`, from the last `publish(poses)` when it computed it
+        (one batch conversion serves the nodes and the gizmos on them)."""
+        now = self._now
+        if now is not None and now[0] is poses:
+            i = self._row.get(nid)
+            if i is not None:
+                if now[1] is None:
+                    return now[2][i]
+                if i in now[1]:
+                    return now[2][now[1].index(i)]
+        return matrix_to_quat_wxyz(poses[nid][:3, :3])
+
+
 class PoseMemo:
     """Last published poses of single handles by scene name (gizmos)."""
 
@@ -115,10 +134,11 @@ class PoseMemo:
         """The next `set_pose` of `name` sends (a released gizmo snaps onto its link)."""
         self.sent.pop(name, None)
 
-    def set_pose(self, name: str, h, T: np.ndarray) -> int:
-        """Set `h` to `T` unless that is what was last sent; 1 when set, else 0."""
+    def set_pose(self, name: str, h, T: np.ndarray, q: np.ndarray | None = None) -> int:
+        """Set `h` to `T` (its quaternion `q` when known) unless that is what was last sent;
+        1 when set, else 0."""
         p = np.asarray(T[:3, 3], dtype=float)
-        q = matrix_to_quat_wxyz(T[:3, :3])
+        q = matrix_to_quat_wxyz(T[:3, :3]) if q is None else np.asarray(q, dtype=float)
         last = self.sent.get(name)
         if last is not None:
             dp = float(np.abs(last[0] - p).max())
