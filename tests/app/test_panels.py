@@ -138,3 +138,29 @@ def test_motor_slider_locks_exactly_free_and_reset_buttons(delta):
         wait_until(lambda: not v.engine.locks, what="locks released")
         cl.press("Reset to home")
         wait_until(lambda: np.allclose(v.engine.q, v.engine.home, atol=1e-9), what="home")
+
+
+def test_an_added_panel_is_built_rebuilt_and_refreshed(fb):
+    """`Panels.add`: a new panel is built at once, rebuilt with the shown robots and refreshed
+    by the GUI thread at its rate; a connected client sees its control."""
+    from cinegen_app.scene.panels import Panel
+    app, v, cl = fb
+
+    class Counter(Panel):
+        def build(self):
+            self.builds, self.rebuilds, self.refreshes = 1, 0, 0
+            self.button = self.gui.add_button("test panel button")
+
+        def rebuild(self):
+            self.rebuilds += 1
+
+        def refresh(self, now):
+            self.refreshes += 1
+    p = app.panels.add(Counter(app))
+    try:
+        assert p.builds == 1 and p.rebuilds == 1
+        wait_until(lambda: p.refreshes >= 2, timeout=5.0, what="refreshed by the GUI thread")
+        cl.wait_for(lambda: "test panel button" in cl.gui_labels(), what="panel control")
+    finally:
+        app.panels.panels.remove(p)
+        p.button.remove()

@@ -69,3 +69,26 @@ def test_publish_sets_exactly_the_nodes_that_moved(delta):
     finally:
         v.engine.reset()
         v.engine.start()
+
+
+def test_an_added_source_runs_in_every_batch(delta):
+    """`Publisher.add_source`: the source is called inside each batch and its count is part of
+    what `publish_once` reports; once removed it is not called (the background publisher may
+    run batches too: removal under the build lock, which every batch holds)."""
+    app, v = delta
+    calls = []
+
+    def source():
+        calls.append(app.server)
+        return 1
+    app.publisher.add_source(source)
+    try:
+        n_before = len(calls)
+        assert app.publish_once() >= 1
+        assert len(calls) >= n_before + 1
+    finally:
+        with app.build_lock:
+            app.publisher.remove_source(source)
+            n_after = len(calls)
+    app.publish_once()
+    assert len(calls) == n_after

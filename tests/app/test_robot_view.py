@@ -8,6 +8,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import pytest
 
 from cinegen_app import load_raff
 from scene_sessions import MINIDELTA, delta, delta_app, handle_pos, wait_until, world_points_at_home  # noqa: F401 (fixtures)
@@ -77,3 +78,29 @@ def test_warning_colour_tints_a_graphics_file_link(delta):
     v.update_warnings(time.monotonic() + 2.0)
     assert shown() == (tuple(color) if color is not None else None)
     v.remove_constraint(1)
+
+
+def test_a_second_translucent_view_follows_its_own_poses(delta):
+    """A second RobotView of the same robot (a measured-robot copy) under its own root: the
+    documented names below that root, translucent meshes, and its nodes at the poses it is
+    given (truth: kin.forward at another q), while the live view keeps the engine's poses."""
+    from cinegen_app.scene.robot_view import RobotView
+    app, v = delta
+    ghost = RobotView(app.server, v.robot, f"{v.root}/measured", v.view.radius, opacity=0.4)
+    try:
+        with app.server.atomic():
+            ghost.build(v.engine.poses())
+        assert set(ghost.node_handles) == set(v.view.node_handles)
+        assert {ghost.node_name(n) for n in ghost.node_handles if n} == \
+            {f"/robots/minidelta/measured/links/{n}" for n in v.view.node_handles if n}
+        assert ghost.body_meshes and all(m.opacity == pytest.approx(0.4) for m, _ in ghost.body_meshes.values())
+        other = v.kin.forward(v.engine.home + 0.05)
+        with app.server.atomic():
+            assert ghost.publish(other) > 0
+        for nid, h in ghost.node_handles.items():
+            np.testing.assert_allclose(h.position, other[nid][:3, 3], atol=1e-12)
+        live = v.engine.poses()
+        for nid, h in v.view.node_handles.items():
+            np.testing.assert_allclose(h.position, live[nid][:3, 3], atol=1e-9)
+    finally:
+        ghost.remove()
