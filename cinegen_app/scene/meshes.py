@@ -27,6 +27,7 @@ import numpy as np
 import trimesh
 
 from ..kinematics.transforms import kk_transform
+from ..rotations import look_at
 from .nff import NFFError, read_nff  # noqa: F401 (NFFError: part of load_mesh's contract)
 
 log = logging.getLogger(__name__)
@@ -272,9 +273,7 @@ def camera_for_bounds(lo, hi, fov: float = 75.0 * np.pi / 180.0, aspect: float =
     centre = (lo + hi) / 2.0
     az, el = np.radians(azimuth_deg), np.radians(elevation_deg)
     w = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])  # centre -> camera
-    u = np.cross([0.0, 0.0, 1.0], w)
-    u /= np.linalg.norm(u)
-    v = np.cross(w, u)
+    u, v, _ = look_at(centre + w, centre).T  # the view basis: right, up (back = w)
     t = np.tan(fov / 2.0)
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     c = (corners if points is None else np.asarray(points, dtype=float).reshape(-1, 3)) - centre
