@@ -27,7 +27,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from cinegen_app.client import Client, ClientError, ServerProcess  # noqa: E402
+from cinegen_app.client import Client, ClientError  # noqa: E402
+from cinegen_app.testing import ServerProcess  # noqa: E402
 
 
 def measure(url: str, n: int = 200, robot: str | None = None, gizmo: str | None = None, step: float = 0.001,

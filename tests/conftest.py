@@ -1,11 +1,2 @@
-"""Puts tests/ on sys.path so every test directory can `import truth` (the shared independent
-reference code, tests/truth.py) under --import-mode=importlib."""
-
-from __future__ import annotations
-
-import os
-import sys
-
-_TESTS = os.path.dirname(os.path.abspath(__file__))
-if _TESTS not in sys.path:
-    sys.path.insert(0, _TESTS)
+"""Test-suite root. The helper modules (truth.py, polling.py and the per-directory ones) are put on
+sys.path by the `pythonpath` setting in pyproject.toml, so any test can `import truth`."""

@@ -1,4 +1,4 @@
-"""Polling helper shared by the in-process tests (tests/conftest.py puts tests/ on sys.path)."""
+"""Polling helper shared by the in-process tests (tests/ is on sys.path: pyproject.toml pythonpath)."""
 
 from __future__ import annotations
 

@@ -9,7 +9,7 @@ the tests only feed it numbers (parsed models, cited dimensions) and compare cin
 - Craig's modified-DH link matrix, entries as printed in Craig (eq. 3.6).
 - Closed-form Delta kinematics: forward by three-sphere intersection, inverse per arm.
 
-Importable as `truth` from any test: tests/conftest.py puts tests/ on sys.path.
+Importable as `truth` from any test: tests/ is on sys.path (pyproject.toml: pythonpath).
 """
 
 from __future__ import annotations

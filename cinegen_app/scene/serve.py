@@ -58,13 +58,6 @@ def reserve_port(host: str, port: int) -> int:
         s.close()
 
 
-def library_dir() -> Path:
-    here = Path.cwd() / "robots"
-    if here.is_dir():
-        return here
-    return Path(__file__).resolve().parents[2] / "robots"
-
-
 def url_of(host: str, port: int) -> str:
     shown = "127.0.0.1" if host in ("0.0.0.0", "") else ("[::1]" if host == "::" else host)
     if ":" in shown and not shown.startswith("["):
@@ -76,6 +69,7 @@ def main(args) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("websockets").setLevel(logging.WARNING)
     from .. import RaffError, load_raff
+    from ..library import robots_dir
     from ..kinematics.tree import KinematicsError
     from .app import App, Source
 
@@ -111,7 +105,7 @@ def main(args) -> int:
                 return EXIT_BAD_FILE
             sources.append(Source(label=path.name, path=path, doc=doc, mtime=path.stat().st_mtime))
     else:
-        lib = library_dir()
+        lib = robots_dir()
         for path in sorted(lib.glob("*.raff")):
             try:
                 doc = load_raff(path)

@@ -54,9 +54,7 @@ def main(args) -> int:
 
     sensor = SerialDeviceSensor(0, args.port, args.device, baud=getattr(args, "baud", None),
                                 on_event=lambda ev: say(describe(ev)), on_status=on_status)
-    say(f"cinegen sensor: {args.device} on {args.port} "
-        f"({sensor.settings['baudrate']} {sensor.settings['bytesize']}{sensor.settings['parity']}"
-        f"{sensor.settings['stopbits']}); Ctrl-C to quit")
+    say(f"cinegen sensor: {args.device} on {args.port} ({sensor.line.describe()}); Ctrl-C to quit")
     t0 = last = time.monotonic()
     seen = None
     sensor.start()

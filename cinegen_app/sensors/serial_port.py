@@ -1,20 +1,21 @@
 """`SerialDeviceSensor`: a Spaceball or Magellan/SpaceMouse on a serial port, as a Sensor.
 
-One daemon thread per sensor owns the port: it opens it with the device's line settings
-(protocol sheet §1), runs the init sequence (§2.4 / §3.4 "suggested"), reads, decodes
-(`SpaceballDecoder` / `MagellanDecoder`), maps counts to motion (`DeviceMapping`) and pushes
-`Reading`s. It survives the faults of §5:
+One daemon thread per sensor owns the port: it opens it with the device's line settings, runs
+the device's init script, reads, decodes, maps counts to motion (`DeviceMapping`) and pushes
+`Reading`s. Everything device-specific (line settings, decoder, init script, heartbeat, goodbye)
+comes from the device's `DeviceProtocol` (protocols.py; the protocol facts are in
+docs/serial-devices-protocol.md). It survives the faults of a serial link:
 
 - unplugged adapter / vanished pty: the read or write raises (pyserial `SerialException`,
   `OSError` EIO) -> the port is closed, `status = "disconnected"` (logged once), and the
-  thread retries with exponential back-off (`retry_initial` .. `retry_max` s) until the
+  thread retries with exponential back-off (`Timing.retry_initial` .. `retry_max` s) until the
   path exists and opens again; then init runs again and `status = "ok"`;
-- silent cable: after `heartbeat_interval` s without a byte the thread sends the heartbeat
-  (Spaceball `%ping\\r`, echoed; Magellan `mQ\\r`, answered `m<mode>`); no byte within
+- silent cable: after `heartbeat_interval` s without a byte the thread sends the protocol's
+  heartbeat (Spaceball `%ping\\r`, echoed; Magellan `mQ\\r`, answered `m<mode>`); no byte within
   `heartbeat_timeout` s -> treated as lost. A device that did not answer the heartbeat probe
   at init (e.g. a 2003 without `%`) is watched by read errors only (logged);
 - device reset (`@` greeting; a Magellan answering `mQ` with another mode): init re-runs;
-- stuck XOFF: writes have a `write_timeout`;
+- stuck XOFF: writes have a `Timing.write_timeout`;
 - RTS/CTS on a pseudo-terminal may stall writes: it is never enabled on a pty.
 
 `status`: "connecting" (port open, init running), "ok", "disconnected". `model` is the
@@ -24,31 +25,41 @@ closes the port.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 import re
 import threading
 import time
+from dataclasses import dataclass
 from typing import Callable
 
 import serial
 
 from .base import Sensor, SensorInfo
-from .events import Reply, Reset
-from .magellan import MagellanDecoder
+from .events import Reply
 from .mapping import DeviceMapping
-from .spaceball import SpaceballDecoder
+from .protocols import PROTOCOLS, DeviceOptions, LineSettings
 
 log = logging.getLogger(__name__)
 
-DEVICES = ("spaceball", "magellan")
+DEVICES = tuple(PROTOCOLS)
 
-#: Line settings per device (sheet §1). Spaceball: XON/XOFF only (RTS/CTS off by default:
-#: nothing may drive CTS). Magellan: 8N2 and RTS/CTS.
-LINE_SETTINGS = {
-    "spaceball": dict(baudrate=9600, bytesize=8, parity="N", stopbits=1, xonxoff=True, rtscts=False),
-    "magellan": dict(baudrate=9600, bytesize=8, parity="N", stopbits=2, xonxoff=False, rtscts=True),
-}
+
+@dataclass(frozen=True)
+class Timing:
+    """How long the sensor waits (s): reconnect back-off from `retry_initial` doubling up to
+    `retry_max`; heartbeat after `heartbeat_interval` of silence, lost after `heartbeat_timeout`
+    more; a command's reply (`reply_timeout`), the reset greeting (`reset_timeout`), a write
+    blocked by flow control (`write_timeout`)."""
+
+    retry_initial: float = 0.1
+    retry_max: float = 2.0
+    heartbeat_interval: float = 1.0
+    heartbeat_timeout: float = 1.0
+    reply_timeout: float = 0.5
+    reset_timeout: float = 3.0
+    write_timeout: float = 0.5
 
 _PTY_RE = re.compile(r"^/dev/(pts/\d+|ptmx|ttys\d+|tty[p-za-e][0-9a-f])$")
 
@@ -66,48 +77,35 @@ class SerialDeviceSensor(Sensor):
     """A serial 6-dof device as a `Sensor`.
 
     SerialDeviceSensor(sensor_id, port, device="spaceball"|"magellan", baud=None,
-    translation=3, rotation=3, mapping=None, name=None, *, xonxoff=None, rtscts=None,
-    compressed=False, retry_initial=0.1, retry_max=2.0, heartbeat_interval=1.0,
-    heartbeat_timeout=1.0, reply_timeout=0.5, reset_timeout=3.0, write_timeout=0.5,
-    beep=True, on_event=None, on_status=None, autostart=False)
+    translation=3, rotation=3, mapping=None, name=None, *, line=None, timing=Timing(),
+    options=DeviceOptions(), on_event=None, on_status=None, autostart=False)
 
-    `mapping` (a `DeviceMapping`, default one for the device) gets the sensor's
+    `line` (a `LineSettings`) replaces the device's line settings; `baud` overrides only the
+    baud rate. `timing` (a `Timing`) and `options` (a `DeviceOptions`: compressed, beep) group
+    the rest. `mapping` (a `DeviceMapping`, default one for the device) gets the sensor's
     translation / rotation limits. `on_event(event)` is called from the reader thread for
     every decoded event (the monitor uses it), `on_status(status)` on every status change.
     """
 
     def __init__(self, sensor_id: int, port: str, device: str = "spaceball", baud: int | None = None,
                  translation: int = 3, rotation: int = 3, mapping: DeviceMapping | None = None,
-                 name: str | None = None, *, xonxoff: bool | None = None, rtscts: bool | None = None,
-                 compressed: bool = False, retry_initial: float = 0.1, retry_max: float = 2.0,
-                 heartbeat_interval: float = 1.0, heartbeat_timeout: float = 1.0,
-                 reply_timeout: float = 0.5, reset_timeout: float = 3.0, write_timeout: float = 0.5,
-                 beep: bool = True, on_event: Callable | None = None,
-                 on_status: Callable[[str], None] | None = None, autostart: bool = False):
-        if device not in DEVICES:
+                 name: str | None = None, *, line: LineSettings | None = None,
+                 timing: Timing = Timing(), options: DeviceOptions = DeviceOptions(),
+                 on_event: Callable | None = None, on_status: Callable[[str], None] | None = None,
+                 autostart: bool = False):
+        if device not in PROTOCOLS:
             raise ValueError(f"device must be one of {DEVICES}, not {device!r}")
         self.device = device
+        self.protocol = PROTOCOLS[device]
         super().__init__(sensor_id, translation, rotation, name)
         self.port = str(port)
-        self.settings = dict(LINE_SETTINGS[device])
-        if baud:
-            self.settings["baudrate"] = int(baud)
-        if xonxoff is not None:
-            self.settings["xonxoff"] = bool(xonxoff)
-        if rtscts is not None:
-            self.settings["rtscts"] = bool(rtscts)
-        self.compressed = compressed
+        line = line or self.protocol.line
+        self.line = dataclasses.replace(line, baudrate=int(baud)) if baud else line
+        self.timing = timing
+        self.options = options
         self.mapping = mapping or DeviceMapping(device)
         self.mapping.translation = translation
         self.mapping.rotation = rotation
-        self.retry_initial = retry_initial
-        self.retry_max = retry_max
-        self.heartbeat_interval = heartbeat_interval
-        self.heartbeat_timeout = heartbeat_timeout
-        self.reply_timeout = reply_timeout
-        self.reset_timeout = reset_timeout
-        self.write_timeout = write_timeout
-        self.beep = beep
         self.on_event = on_event
         self.on_status = on_status
         self.status = "disconnected"
@@ -117,7 +115,7 @@ class SerialDeviceSensor(Sensor):
         self._problem_logged = -1e9
         self.connects = 0  # successful (re)connections
         self.heartbeat_supported: bool | None = None
-        self._decoder = self._new_decoder()
+        self.decoder = self.protocol.new_decoder()
         self._bad_prev = [0, 0, 0]  # bad_bytes, bad_packets, packets of previous connections
         self._ser: serial.Serial | None = None
         self._stop = threading.Event()
@@ -130,15 +128,15 @@ class SerialDeviceSensor(Sensor):
     # -- public ---------------------------------------------------------------------------
     @property
     def bad_bytes(self) -> int:
-        return self._bad_prev[0] + self._decoder.bad_bytes
+        return self._bad_prev[0] + self.decoder.bad_bytes
 
     @property
     def bad_packets(self) -> int:
-        return self._bad_prev[1] + self._decoder.bad_packets
+        return self._bad_prev[1] + self.decoder.bad_packets
 
     @property
     def packets(self) -> int:
-        return self._bad_prev[2] + self._decoder.packets
+        return self._bad_prev[2] + self.decoder.packets
 
     def set_camera(self, R, convention: str = "opengl") -> None:
         """base_R_camera of the viewer for frame "camera" (see DeviceMapping.set_camera)."""
@@ -177,11 +175,8 @@ class SerialDeviceSensor(Sensor):
                 except Exception:  # a monitor's print must not kill the reader
                     log.exception("on_status callback failed")
 
-    def _new_decoder(self):
-        return SpaceballDecoder() if self.device == "spaceball" else MagellanDecoder()
-
     def _run(self) -> None:
-        delay = self.retry_initial
+        delay = self.timing.retry_initial
         reported = False
         while not self._stop.is_set():
             try:
@@ -191,7 +186,7 @@ class SerialDeviceSensor(Sensor):
                 self._set_status("ok")
                 self.connects += 1
                 reported = False
-                delay = self.retry_initial
+                delay = self.timing.retry_initial
                 log.info("%s: %s connected (%s)", self.name, self.port, self.model or "model unknown")
                 self._serve()
             except (_Lost, serial.SerialException, OSError, ValueError) as exc:
@@ -210,25 +205,25 @@ class SerialDeviceSensor(Sensor):
                 break
             self._set_status("disconnected")
             self._stop.wait(delay)
-            delay = min(delay * 2.0, self.retry_max)
+            delay = min(delay * 2.0, self.timing.retry_max)
         self._set_status("disconnected")
 
     def _open(self) -> None:
         if not os.path.exists(self.port):
             raise _Lost("port not found")
-        s = dict(self.settings)
+        s = self.line.pyserial()
         if is_pty(self.port):
             s["rtscts"] = False  # nothing drives CTS on a pty: writes could stall
-        ser = serial.Serial(timeout=0.05, write_timeout=self.write_timeout, **s)
+        ser = serial.Serial(timeout=0.05, write_timeout=self.timing.write_timeout, **s)
         ser.port = self.port
         ser.open()
         self._ser = ser
         self._rtscts = s["rtscts"]
         # a fresh decoder per connection (another model may have been plugged in)
-        d = self._decoder
+        d = self.decoder
         self._bad_prev = [self._bad_prev[0] + d.bad_bytes, self._bad_prev[1] + d.bad_packets,
                           self._bad_prev[2] + d.packets]
-        self._decoder = self._new_decoder()
+        self.decoder = self.protocol.new_decoder()
         self.model = None
         self.mapping.reset_state()
 
@@ -241,23 +236,26 @@ class SerialDeviceSensor(Sensor):
                 pass
 
     def _goodbye(self) -> None:
-        """On shutdown: switch ball data off (Spaceball `-`), best effort."""
-        if self._ser is not None and self.device == "spaceball" and self.status == "ok":
+        """On shutdown: the protocol's goodbye (Spaceball: ball data off), best effort."""
+        goodbye = self.protocol.goodbye
+        if self._ser is not None and goodbye is not None and self.status == "ok":
             try:
-                self._ser.write(b"-\r")
+                self._ser.write(goodbye)
                 self._ser.flush()
             except Exception:
                 pass
 
-    def _write(self, data: bytes) -> None:
+    # -- the Link an init script uses (protocols.Link) ------------------------------------
+    def write(self, data: bytes) -> None:
+        """Send bytes to the device (`_Lost` when the port is closed or the sensor is closing)."""
         ser = self._ser
         if ser is None:
             raise _Lost("port closed")
         if self._stop.is_set():  # closing: send nothing more (each write may block, stuck XOFF)
             raise _Lost("closing")
         try:
-            if self.device == "magellan" and not self._rtscts:
-                for i in range(len(data)):  # without CTS: at most one byte per ms (§5)
+            if self.protocol.paced_without_cts and not self._rtscts:
+                for i in range(len(data)):  # without CTS: at most one byte per ms
                     ser.write(data[i:i + 1])
                     time.sleep(0.001)
             else:
@@ -272,7 +270,7 @@ class SerialDeviceSensor(Sensor):
         return ser.read(max(1, ser.in_waiting))
 
     def _handle(self, data: bytes) -> list:
-        dec = self._decoder
+        dec = self.decoder
         seen = getattr(dec, "problem_count", 0)
         events = dec.feed(data)
         if getattr(dec, "problem_count", 0) != seen:
@@ -282,7 +280,7 @@ class SerialDeviceSensor(Sensor):
                 self._problem_logged = now
                 log.warning("%s on %s: %s; %d bad bytes in all", self.name, self.port,
                             self.last_problem, self.bad_bytes)
-        self.model = self._decoder.model
+        self.model = self.decoder.model
         for ev in events:
             if self.on_event is not None:
                 try:
@@ -290,21 +288,19 @@ class SerialDeviceSensor(Sensor):
                 except Exception:
                     log.exception("on_event callback failed")
             if not self._initialising:
-                if isinstance(ev, Reset):
-                    log.info("%s: device reset (%s); re-initialising", self.name, ev.text)
-                    self._need_init = True
-                elif (self.device == "magellan" and isinstance(ev, Reply) and ev.header == "m"
-                      and ev.payload != b"3"):
-                    log.info("%s: device mode changed to %r; re-initialising", self.name, ev.payload)
+                reason = self.protocol.reinit_reason(ev)
+                if reason is not None:
+                    log.info("%s: %s; re-initialising", self.name, reason)
                     self._need_init = True
             reading = self.mapping.process(ev)
             if reading is not None:
                 self.push(reading)
         return events
 
-    def _wait(self, match: Callable, timeout: float):
-        """Read and handle until an event satisfies `match` (returned) or timeout (None)."""
-        deadline = time.monotonic() + timeout
+    def wait(self, match: Callable, timeout: float | None = None):
+        """Read and handle until an event satisfies `match` (returned) or `timeout` s (default:
+        the reply timeout) pass (None)."""
+        deadline = time.monotonic() + (self.timing.reply_timeout if timeout is None else timeout)
         while not self._stop.is_set() and time.monotonic() < deadline:
             data = self._read()
             if data:
@@ -314,74 +310,40 @@ class SerialDeviceSensor(Sensor):
                         return ev
         return None
 
-    def _command(self, cmd: bytes, header: str | None, timeout: float | None = None):
-        self._write(cmd)
+    def command(self, cmd: bytes, header: str | None, timeout: float | None = None):
+        """Send `cmd`; return the first reply with `header` (None: none in time, or no header)."""
+        self.write(cmd)
         if header is None:
             return None
-        return self._wait(lambda ev: isinstance(ev, Reply) and ev.header == header,
-                          self.reply_timeout if timeout is None else timeout)
+        return self.wait(lambda ev: isinstance(ev, Reply) and ev.header == header, timeout)
 
     def _initialise(self, after_reset: bool = False) -> None:
-        """Run the init sequence; after a device reset the `@` command is skipped."""
+        """Run the protocol's init script and the heartbeat probe (after a device reset the
+        reset command is skipped)."""
         self._initialising = True
         self._need_init = False
         self._got_bytes = False
         try:
             if not after_reset:
                 self._ser.reset_input_buffer()
-                self._decoder.reset()
+                self.decoder.reset()
             self.mapping.reset_state()
-            if self.device == "spaceball":
-                self._init_spaceball(after_reset)
-            else:
-                self._init_magellan()
+            p = self.protocol
+            p.init_script(self, after_reset, self.options, self.timing.reset_timeout)
+            self.heartbeat_supported = self.command(p.heartbeat, p.heartbeat_reply) is not None
+            if not self.heartbeat_supported:
+                log.info("%s: no answer to %s; silent-cable detection off", self.name,
+                         p.heartbeat.decode("ascii").strip())
             if not self._got_bytes:
                 raise _Lost("no answer from the device")
         finally:
             self._initialising = False
-        self.model = self._decoder.model
-
-    def _init_spaceball(self, after_reset: bool) -> None:
-        self._write(b"\r")
-        if not after_reset:
-            # reset; the @2 line closes the greeting (ball data is off after it)
-            self._command(b"@\r", "@", self.reset_timeout)
-        self._command(b"hm\r", "H")
-        if self._decoder.family == "4000":
-            self._write(b'"\r')
-            self._wait(lambda ev: isinstance(ev, Reply) and ev.header == '"' and ev.payload[:1] == b"4",
-                       self.reply_timeout)
-            self._command(b"YS\r", "Y")
-            self._command(b"M\r", "M")
-        else:
-            self._command(b"CB\r", "C")
-            self._command(b"MSSV\r", "M")
-        self._command(b"Z\r", "Z")
-        if self.beep:
-            self._command(b"BcCcC\r", "B", 0.1)
-        self.heartbeat_supported = self._command(b"%ping\r", "%") is not None
-        if not self.heartbeat_supported:
-            log.info("%s: no answer to %%ping; silent-cable detection off", self.name)
-
-    def _init_magellan(self) -> None:
-        self._write(b"\r")
-        self._command(b"vQ\r", "v")
-        self._command(b"m3\r", "m")
-        self._command(b"c33\r" if self.compressed else b"c3B\r", "c")
-        self._command(b"pAA\r", "p")
-        self._command(b"q00\r", "q")
-        self._command(b"nH\r", "n")
-        self._command(b"z\r", "z")
-        if self.beep:
-            self._command(b"bH\r", "b", 0.1)
-        self.heartbeat_supported = self._command(b"mQ\r", "m") is not None
-        if not self.heartbeat_supported:
-            log.info("%s: no answer to mQ; silent-cable detection off", self.name)
+        self.model = self.decoder.model
 
     def _serve(self) -> None:
         last_rx = time.monotonic()
         ping_sent: float | None = None
-        ping = b"%ping\r" if self.device == "spaceball" else b"mQ\r"
+        ping = self.protocol.heartbeat
         while not self._stop.is_set():
             data = self._read()
             now = time.monotonic()
@@ -397,8 +359,8 @@ class SerialDeviceSensor(Sensor):
             if not self.heartbeat_supported:
                 continue
             if ping_sent is None:
-                if now - last_rx > self.heartbeat_interval:
-                    self._write(ping)
+                if now - last_rx > self.timing.heartbeat_interval:
+                    self.write(ping)
                     ping_sent = now
-            elif now - ping_sent > self.heartbeat_timeout:
+            elif now - ping_sent > self.timing.heartbeat_timeout:
                 raise _Lost("no answer to the heartbeat")

@@ -1,6 +1,6 @@
 """Fixtures for the end-to-end tests: `cinegen serve` as a subprocess, one per robot per module.
 
-`cinegen_app.client.ServerProcess` picks a free port (bind 127.0.0.1:0), starts
+`cinegen_app.testing.ServerProcess` picks a free port (bind 127.0.0.1:0), starts
 `python -m cinegen_app.cli serve FILE --host 127.0.0.1 --port P`, waits for the URL line and a scene
 with robots; teardown sends SIGINT (Ctrl-C must stop the app cleanly) and kills after a grace period.
 """
@@ -8,26 +8,25 @@ with robots; teardown sends SIGINT (Ctrl-C must stop the app cleanly) and kills 
 from __future__ import annotations
 
 import signal
-import sys
 from pathlib import Path
 
 import pytest
 
 import truth
 
-from cinegen_app.client import ServerProcess
+from cinegen_app.testing import ServerProcess
+
+from cinegen_app.library import robots_dir
 
 REPO = Path(__file__).resolve().parents[2]
-if str(Path(__file__).resolve().parent) not in sys.path:
-    sys.path.insert(0, str(Path(__file__).resolve().parent))  # e2e_helpers, browser_helpers
-ROBOTS = REPO / "robots"
+ROBOTS = robots_dir()
 ARTIFACTS = REPO / "test-artifacts"
 
 
 def serve(name: str):
     path = ROBOTS / f"{name}.raff"
     if not path.exists():
-        pytest.fail(f"robot file {path} is missing (robots/ is provided by the robot-library helper)")
+        pytest.fail(f"robot file {path} is missing from the robot library")
     srv = ServerProcess([path], cwd=REPO)
     try:
         yield srv

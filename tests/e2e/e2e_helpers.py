@@ -1,5 +1,5 @@
-"""Shared by the headless-client e2e tests (test_panda.py, test_minidelta.py); tests/e2e/conftest.py
-puts this directory on sys.path."""
+"""Shared by the headless-client e2e tests (test_panda.py, test_minidelta.py); tests/e2e is on
+sys.path through the `pythonpath` setting in pyproject.toml."""
 
 from __future__ import annotations
 

@@ -14,15 +14,13 @@ import os
 import sys
 import time
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import browser_helpers as B  # noqa: E402
+import browser_helpers as B
 
-from cinegen_app.client import Client  # noqa: E402
+from cinegen_app.client import Client
 
 pytestmark = [pytest.mark.browser, pytest.mark.e2e]
 

@@ -1,7 +1,7 @@
 """End to end: `cinegen fake-device spaceball` on a pty drives `cinegen serve robots/rv-m1-spaceball.raff`.
 
 The whole path of the issue's promise, each part a real process: the fake device (its own pty and a
-symlink we control), the server (a subprocess through `cinegen_app.client.ServerProcess`), the
+symlink we control), the server (a subprocess through `cinegen_app.testing.ServerProcess`), the
 headless client (the browser's protocol). Unplug = stop the fake device (the pty master closes and its
 link goes away); replug = a new fake device on the same link.
 
@@ -31,7 +31,8 @@ import numpy as np
 import pytest
 
 from cinegen_app import load_raff
-from cinegen_app.client import Client, ClientError, ServerProcess
+from cinegen_app.client import Client, ClientError
+from cinegen_app.testing import ServerProcess
 
 pytestmark = pytest.mark.e2e
 

@@ -3,16 +3,10 @@ robots: `library_robots()`)."""
 
 from __future__ import annotations
 
-import os
-import sys
-
+import kinfixtures  # tests/kinematics is on sys.path (pyproject.toml: pythonpath)
 import pytest
 
-sys.path.insert(0, os.path.dirname(__file__))
-
-import kinfixtures  # noqa: E402
-
-from cinegen_app.kinematics import Kinematics, warmup  # noqa: E402
+from cinegen_app.kinematics import Kinematics, warmup
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -18,7 +18,7 @@ from cinegen_app.sensors import monitor
 from cinegen_app.sensors.events import Buttons, DeviceError, Motion, Reply, Reset
 from cinegen_app.sensors.fake_device import CYCLE, MagellanEmulator, SpaceballEmulator
 from cinegen_app.sensors.magellan import MagellanDecoder
-from cinegen_app.sensors.serial_port import SerialDeviceSensor
+from cinegen_app.sensors.serial_port import SerialDeviceSensor, Timing
 from cinegen_app.sensors.spaceball import SpaceballDecoder
 
 
@@ -93,7 +93,7 @@ def test_fake_device_subprocess_drives_the_sensor(tmp_path, device, model):
     receives motion; on SIGTERM the process exits 0 and removes its link."""
     link = tmp_path / device
     p = start_fake(device, link, 20.0)
-    s = SerialDeviceSensor(1, str(link), device, retry_initial=0.05, reply_timeout=0.3)
+    s = SerialDeviceSensor(1, str(link), device, timing=Timing(retry_initial=0.05, reply_timeout=0.3))
     try:
         s.start()
         deadline = time.monotonic() + 2.5

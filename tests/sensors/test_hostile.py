@@ -12,7 +12,7 @@ import random
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import encoders as enc  # tests/sensors/encoders.py (conftest.py puts it on sys.path)
+import encoders as enc  # tests/sensors/encoders.py (on sys.path: pyproject.toml pythonpath)
 
 from cinegen_app.sensors.magellan import MagellanDecoder
 from cinegen_app.sensors.spaceball import (Buttons, DeviceError, Motion, Reply, Reset,

@@ -6,6 +6,7 @@ Truths: the velocity law of mapping.py computed here by hand, the sheet's fault 
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import select
@@ -17,12 +18,14 @@ import numpy as np
 import pytest
 
 from cinegen_app.sensors.mapping import DeviceMapping
-from cinegen_app.sensors.serial_port import SerialDeviceSensor, is_pty
+from cinegen_app.sensors.protocols import DeviceOptions
+from cinegen_app.sensors.serial_port import SerialDeviceSensor, Timing, is_pty
 
-import encoders as enc  # tests/sensors/encoders.py (conftest.py puts it on sys.path)
+import encoders as enc  # tests/sensors/encoders.py (on sys.path: pyproject.toml pythonpath)
 
-FAST = dict(retry_initial=0.05, retry_max=0.2, reply_timeout=0.2, reset_timeout=0.5,
-            heartbeat_interval=0.3, heartbeat_timeout=0.3, beep=False)
+FAST_TIMING = Timing(retry_initial=0.05, retry_max=0.2, reply_timeout=0.2, reset_timeout=0.5,
+                     heartbeat_interval=0.3, heartbeat_timeout=0.3)
+FAST = dict(timing=FAST_TIMING, options=DeviceOptions(beep=False))
 
 
 class FakeLine:
@@ -298,8 +301,9 @@ def test_close_joins_promptly_while_writes_block_on_a_stuck_xoff(tmp_path, clean
     tty.setraw(slave)
     os.symlink(os.ttyname(slave), link)
     try:
-        s = SerialDeviceSensor(6, str(link), "spaceball", **dict(FAST, reply_timeout=0.5, reset_timeout=3.0),
-                               write_timeout=0.5)
+        s = SerialDeviceSensor(6, str(link), "spaceball", options=DeviceOptions(beep=False),
+                               timing=dataclasses.replace(FAST_TIMING, reply_timeout=0.5, reset_timeout=3.0,
+                                                          write_timeout=0.5))
         cleanup.append(s)
         s.start()
         assert wait_for(lambda: s.status == "connecting", 2.0), s.status
@@ -363,7 +367,7 @@ def test_bad_input_is_logged_with_device_port_and_byte_offset(tmp_path, cleanup,
     cleanup.append(s)
     s.start()
     assert wait_for(lambda: s.status == "ok"), s.status
-    before = s._decoder.offset
+    before = s.decoder.offset
     with caplog.at_level(logging.WARNING, logger="cinegen_app.sensors.serial_port"):
         line.write(b"\x07")
         assert wait_for(lambda: s.last_problem is not None)

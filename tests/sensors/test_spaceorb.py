@@ -6,7 +6,7 @@ import random
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import encoders as enc  # tests/sensors/encoders.py (conftest.py puts it on sys.path)
+import encoders as enc  # tests/sensors/encoders.py (on sys.path: pyproject.toml pythonpath)
 from cinegen_app.sensors.spaceorb import Buttons, Motion, Reset, SpaceOrbDecoder
 
 NAMES = ["A", "B", "C", "D", "E", "F", "reset"]
