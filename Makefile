@@ -7,7 +7,7 @@ ROBOT ?= robots/minidelta.raff
 HOST ?= 127.0.0.1
 PORT ?= 8080
 
-.PHONY: run test bench check clean demo-spaceball
+.PHONY: run test test-install bench check clean demo-spaceball
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,8 +25,13 @@ demo-spaceball: $(STAMP)
 	trap 'kill $$fake 2>/dev/null; wait $$fake 2>/dev/null' EXIT; trap 'exit 130' INT TERM; \
 	$(VENV)/bin/cinegen serve robots/rv-m1-spaceball.raff --host $(HOST) --port $(PORT)
 
+# Includes tests/test_install.py: a wheel built from this checkout, installed into a fresh
+# virtual environment, runs `cinegen check` and `cinegen serve` from another directory.
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+test-install: $(STAMP)
+	$(PY) -m pytest -q -m install
 
 bench: $(STAMP)
 	$(PY) benchmarks/run.py
@@ -35,4 +40,4 @@ check: $(STAMP)
 	$(VENV)/bin/cinegen check robots/*.raff
 
 clean:
-	rm -rf $(VENV) .pytest_cache test-artifacts
+	rm -rf $(VENV) .pytest_cache test-artifacts build *.egg-info

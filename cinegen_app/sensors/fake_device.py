@@ -1,7 +1,7 @@
 """`cinegen fake-device spaceball|magellan`: a serial 6-dof device on a pseudo-terminal.
 
 Creates a pty, prints the slave's path (first line of stdout; `--link PATH` also makes PATH
-a symlink to it), answers the host's commands as the real device would (protocol sheet
+a symlink to it), answers the host's commands as the real device would (docs/serial-devices-protocol.md
 §2.2-2.4 for a Spaceball 4000 FLX, §3.2-3.3 for a Magellan/SpaceMouse Plus) and, once the
 host has switched data on, streams a scripted motion: smooth push and twist bumps on one
 axis at a time (each followed later by its opposite, so the target comes back), with a
@@ -10,7 +10,7 @@ cycle. Between bumps the device is at rest and, like the real one, silent (one a
 packet when it comes to rest).
 
 The encoders here are the fake device's own; the tests decode their output with the
-decoders and check the decoders against the sheet's fixed vectors and a separate test
+decoders and check the decoders against the fixed vectors of its §7 and a separate test
 encoder.
 """
 

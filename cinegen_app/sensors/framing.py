@@ -1,4 +1,4 @@
-"""CR framing shared by the Spaceball and Magellan decoders (docs/spaceball-protocol.md §2, §3, §5).
+"""CR framing shared by the Spaceball and Magellan decoders (docs/serial-devices-protocol.md §2, §3, §5).
 
 Both protocols end every packet with a raw CR and never put a raw XON / XOFF inside one, so:
 

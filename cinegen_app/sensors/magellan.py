@@ -1,7 +1,7 @@
 """Incremental decoder for the serial Magellan / SpaceMouse protocol (also the serial
 Spaceball 5000 and the CadMan), standard and compressed `d` packets.
 
-Facts from docs/spaceball-protocol.md §3 and §5:
+Facts from docs/serial-devices-protocol.md §3 and §5:
 
 - packets end with a raw CR; the standard format carries 4 bits per byte in the *nibble
   code* `0AB3D56GH9:K<MN?` (high nibble 3 or 4 for even parity), the compressed format 6
@@ -69,7 +69,7 @@ _KEY_MAPS = {
 
 
 def model_from_version(text: str) -> tuple[str, str]:
-    """(model, key-map family) from a `v` reply (SND's rule, sheet §3.4)."""
+    """(model, key-map family) from a `v` reply (SND's rule, §3.4)."""
     up = text.upper()
     if "SPACEBALL" in up:
         return "Spaceball 5000", "spaceball5000"

@@ -9,7 +9,7 @@ with dt = the packet period when the device reports it (Spaceball `D`), else the
 the previous packet, always capped at `max_dt` (a first packet after a rest uses
 `default_dt`). Order of the steps, all on the six counts in the device's own axes:
 
-1. `signs` per model (protocol sheet §2.7: the Magellan's Z axes are flipped to match the
+1. `signs` per model (docs/serial-devices-protocol.md §2.7: the Magellan's Z axes are flipped to match the
    Spaceball's, as spacenavd does; both are then x right, y up, z toward the user);
 2. `deadband` (counts): |c| <= deadband -> 0, larger values shifted toward 0 by it, so the
    velocity starts continuously at the edge;
@@ -55,10 +55,10 @@ _CV_TO_GL = np.diag([1.0, -1.0, -1.0])
 #: Per-device defaults: full scale (translation, rotation) in counts, speeds at full scale
 #: (m/s, rad/s), deadband (counts), axis signs, default packet period (s).
 DEVICE_DEFAULTS = {
-    # KSB registers +-8000 / +-1600; the 4000 sends every 50 ms (sheet §2.6, §2.7)
+    # KSB registers +-8000 / +-1600; the 4000 sends every 50 ms (docs/serial-devices-protocol.md §2.6, §2.7)
     "spaceball": dict(full_scale=(8000.0, 1600.0), speeds=(0.25, 1.5), deadband=20,
                       signs=(1, 1, 1, 1, 1, 1), default_dt=0.05),
-    # linear output ~ +-400; Z flipped to match the Spaceball (sheet §2.7, §3.3)
+    # linear output ~ +-400; Z flipped to match the Spaceball (docs/serial-devices-protocol.md §2.7, §3.3)
     "magellan": dict(full_scale=(400.0, 400.0), speeds=(0.25, 1.5), deadband=0,
                      signs=(1, 1, -1, 1, 1, -1), default_dt=0.04),
     "spaceorb": dict(full_scale=(508.0, 508.0), speeds=(0.25, 1.5), deadband=10,

@@ -1,6 +1,6 @@
 """Incremental decoder for the serial Spaceball 2003 / 3003 / 4000 FLX protocol.
 
-Facts from docs/spaceball-protocol.md (the shared protocol sheet), §2 and §5:
+Facts from docs/serial-devices-protocol.md, §2 and §5:
 
 - every packet is a printable header byte, a body, and a raw CR (0x0D); inside the body the
   device quotes CR, XON, XOFF and `^` as `^M`, `^Q`, `^S`, `^^`;
@@ -49,7 +49,7 @@ MODELS = {
     "Spaceball 4000 FLX": "4000",
 }
 
-#: `@2 Firmware version X.YY` -> model (SND's table, sheet §2.5). 2.42 is used by both the
+#: `@2 Firmware version X.YY` -> model (SND's table, §2.5). 2.42 is used by both the
 #: 2003C and the 4000 FLX, so it decides nothing.
 FIRMWARE_MODELS = {
     "2.02": "Spaceball 1003",

@@ -1,4 +1,4 @@
-"""Incremental decoder for the SpaceOrb 360 / SpaceBall Avenger (protocol sheet §4).
+"""Incremental decoder for the SpaceOrb 360 / SpaceBall Avenger (docs/serial-devices-protocol.md §4).
 
 Framing (KSO): a byte with bit 7 clear starts a packet, every later byte of the packet has
 bit 7 set and carries 7 bits; the XOR of all 7-bit bytes, header included, is 0. Fixed

@@ -1,12 +1,12 @@
 """End to end: `cinegen fake-device spaceball` on a pty drives `cinegen serve robots/rv-m1-spaceball.raff`.
 
-The whole path of the issue's promise, each part a real process: the fake device (its own pty and a
+The whole path from a serial device to the robot, each part a real process: the fake device (its own pty and a
 symlink we control), the server (a subprocess through `cinegen_app.testing.ServerProcess`), the
 headless client (the browser's protocol). Unplug = stop the fake device (the pty master closes and its
 link goes away); replug = a new fake device on the same link.
 
 Truths:
-- the device protocol sheet and docs/devices.md: the fake device answers the init as a Spaceball 4000
+- docs/serial-devices-protocol.md and docs/devices.md: the fake device answers the init as a Spaceball 4000
   FLX and its scripted motion is not zero (smooth pushes along x and y, twists about z and y, several
   thousand counts, so tens of mm at the default gains), so the flange must move;
 - the RAFF file's joint limits (degrees in the file), joint values recovered from the published link
@@ -117,7 +117,7 @@ def _watch_motion(c: Client, robot, limits, joints_from_poses, min_move: float, 
 
 
 def test_fake_spaceball_moves_rv_m1_unplug_and_replug(tmp_path, joints_from_poses):
-    """Truth: module docstring (protocol sheet's non-zero scripted motion and Spaceball 4000 FLX
+    """Truth: module docstring (the fake device's non-zero scripted motion and Spaceball 4000 FLX
     replies; the RAFF file's joint limits; docs/scene.md labels and status text; docs/devices.md
     disconnect / reconnect)."""
     link = tmp_path / "sb"

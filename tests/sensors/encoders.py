@@ -1,5 +1,5 @@
-"""Device-side encoders used ONLY by the tests (the truth they follow is the protocol sheet,
-docs/spaceball-protocol.md; they share no code with the decoders or the fake device).
+"""Device-side encoders used ONLY by the tests (the truth they follow is
+docs/serial-devices-protocol.md; they share no code with the decoders or the fake device).
 """
 
 from __future__ import annotations

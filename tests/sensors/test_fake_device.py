@@ -1,5 +1,5 @@
-"""`cinegen fake-device` and `cinegen sensor`. Truths: the protocol sheet (the fake device's
-answers and packets must decode with the decoders, which are checked against the sheet's
+"""`cinegen fake-device` and `cinegen sensor`. Truths: docs/serial-devices-protocol.md (the fake
+device's answers and packets must decode with the decoders, which are checked against its §7
 fixed vectors elsewhere, with zero bad bytes), and the script's own symmetry (each bump is
 undone by its opposite)."""
 

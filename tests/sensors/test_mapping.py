@@ -1,5 +1,5 @@
 """DeviceMapping: counts -> Reading.delta. Truths: the velocity law delta = gain*counts*dt
-stated in mapping.py's contract (the task), the sheet's axis conventions (§2.7: Magellan Z
+stated in mapping.py's contract, the axis conventions of docs/serial-devices-protocol.md (§2.7: Magellan Z
 flipped to the Spaceball's), hand-computed axis permutations and camera rotations."""
 
 import numpy as np

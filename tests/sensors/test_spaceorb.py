@@ -1,4 +1,4 @@
-"""SpaceOrb 360 decoder. Truths: the sheet's §7 vectors and §4 framing (bit-7 framing, XOR
+"""SpaceOrb 360 decoder. Truths: docs/serial-devices-protocol.md, its §7 vectors and §4 framing (bit-7 framing, XOR
 check, "SpaceWare" key, contiguous 10-bit layout) via the test encoder."""
 
 import random

@@ -1,7 +1,7 @@
 """SerialDeviceSensor end to end through real pseudo-terminals: the sensor opens a symlink to
 a pty slave like a real port; the test plays the device on the master with the test encoder
-(tests/sensors/encoders.py, from the protocol sheet) and answers the init commands.
-Truths: the velocity law of mapping.py computed here by hand, the sheet's fault handling
+(tests/sensors/encoders.py, from docs/serial-devices-protocol.md) and answers the init commands.
+Truths: the velocity law of mapping.py computed here by hand, the fault handling of that page
 (§5: unplug -> reconnect, silent cable -> heartbeat, reset -> re-init)."""
 
 from __future__ import annotations

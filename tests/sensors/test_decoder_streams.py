@@ -1,8 +1,8 @@
-"""Hostile streams (docs/spaceball-protocol.md, last paragraph of §7 and §5): random packets
+"""Hostile streams (docs/serial-devices-protocol.md, last paragraph of §7 and §5): random packets
 that need quoting, random read boundaries 1..64, XON/XOFF anywhere, stray LF, garbage
 bursts, truncated packets (with and without CR), device resets mid-packet, single-bit
-errors. Truth: the test encoder (tests/sensors/encoders.py, written from the sheet) and the
-sheet's rule that every packet not directly preceded by damage comes out exactly, in order.
+errors. Truth: the test encoder (tests/sensors/encoders.py, written from that page) and its
+rule that every packet not directly preceded by damage comes out exactly, in order.
 """
 
 from __future__ import annotations

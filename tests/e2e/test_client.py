@@ -1,8 +1,8 @@
 """The headless client against a plain, in-process viser server.
 
 Truth: the server-side viser API (what we set there must be what the client reads; what the client
-sends must arrive in the server's callbacks) and the protocol sheet (../shared/docs/viser-protocol.md:
-version mismatch closes with 1002).
+sends must arrive in the server's callbacks) and docs/viser-wire.md (the
+dragging client gets no echo; a version mismatch closes with 1002).
 """
 
 from __future__ import annotations
@@ -117,7 +117,7 @@ def test_drag_fires_server_callbacks_with_sent_poses(server):
 
 
 def test_other_client_sees_the_drag(server):
-    """Protocol sheet: the dragging client gets no echo, other clients do (SetPosition of the gizmo)."""
+    """docs/viser-wire.md: the dragging client gets no echo, other clients do (SetPosition of the gizmo)."""
     with Client.connect(server["url"]) as a, Client.connect(server["url"]) as b:
         a.wait_for_scene(5)
         b.wait_for_scene(5)
@@ -147,7 +147,7 @@ def test_press_and_set_value_reach_callbacks(server):
 
 
 def test_version_mismatch_is_a_clear_error(server):
-    """Protocol sheet: another viser version in the subprotocol -> server closes 1002 'Version mismatch'."""
+    """docs/viser-wire.md: another viser version in the subprotocol -> server closes 1002 'Version mismatch'."""
     with pytest.raises(ClientError, match=r"different viser version \(1\.1\.1\).*0\.0\.1"):
         Client.connect(server["url"], version="0.0.1", timeout=5)
 

@@ -1,4 +1,4 @@
-"""Fixed test vectors of the protocol sheet (docs/spaceball-protocol.md §7) and the
+"""Fixed test vectors of docs/serial-devices-protocol.md §7 and the
 model-detection / button-map rules of §2.3, §2.5, §3.2 and §3.4 (the independent truth)."""
 
 import pytest
