@@ -1,8 +1,12 @@
-"""The package imports and its command line parses (truth: the documented CLI contract)."""
+"""The package imports, its command line parses (truth: the documented CLI contract), and in a
+source checkout the robot library is the top-level robots/ folder (truth: the repository layout)."""
+
+from pathlib import Path
 
 import pytest
 
 from cinegen_app.cli import build_parser
+from cinegen_app.library import library_files, robots_dir
 
 
 def test_cli_has_documented_commands():
@@ -16,3 +20,10 @@ def test_cli_has_documented_commands():
     assert p.parse_args(["fake-device", "spaceball"]).device == "spaceball"
     with pytest.raises(SystemExit):
         p.parse_args(["fake-device", "joystick"])
+
+
+def test_library_in_a_checkout_is_the_top_level_robots_folder():
+    repo = Path(__file__).resolve().parents[1]
+    assert robots_dir() == repo / "robots"
+    assert library_files() == sorted((repo / "robots").glob("*.raff"))
+    assert {p.name for p in library_files()} >= {"minidelta.raff", "panda.raff", "twoarm.raff"}

@@ -24,6 +24,7 @@ sys.path.insert(0, str(REPO))
 import browser_helpers as B  # noqa: E402
 
 from cinegen_app.client import Client  # noqa: E402
+from cinegen_app.library import robots_dir  # noqa: E402
 from cinegen_app.testing import ServerProcess  # noqa: E402
 
 GIZMO = "/robots/minidelta/gizmos/30"
@@ -43,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     from playwright.sync_api import sync_playwright
 
-    with ServerProcess([REPO / "robots" / "minidelta.raff"], cwd=REPO) as srv, Client.connect(srv.url) as c, sync_playwright() as p:
+    with ServerProcess([robots_dir() / "minidelta.raff"], cwd=REPO) as srv, Client.connect(srv.url) as c, sync_playwright() as p:
         c.wait_for_scene()
         browser = B.launch(p)
         try:

@@ -32,12 +32,13 @@ import pytest
 
 from cinegen_app import load_raff
 from cinegen_app.client import Client, ClientError
+from cinegen_app.library import robots_dir
 from cinegen_app.testing import ServerProcess
 
 pytestmark = pytest.mark.e2e
 
 REPO = Path(__file__).resolve().parents[2]
-SOURCE = REPO / "robots" / "rv-m1-spaceball.raff"
+SOURCE = robots_dir() / "rv-m1-spaceball.raff"
 ROOT = "/robots/rv_m1"
 FLANGE = f"{ROOT}/links/6"
 GIZMO = f"{ROOT}/gizmos/6"
