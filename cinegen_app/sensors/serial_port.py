@@ -61,6 +61,7 @@ class Timing:
     reset_timeout: float = 3.0
     write_timeout: float = 0.5
 
+
 _PTY_RE = re.compile(r"^/dev/(pts/\d+|ptmx|ttys\d+|tty[p-za-e][0-9a-f])$")
 
 
