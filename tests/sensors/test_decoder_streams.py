@@ -196,7 +196,7 @@ def test_magellan_single_bit_errors_rejected(data):
 
 
 def test_buffer_cap_and_resync():
-    """§5 'cap buffer and resync on CR': a long CR-less garbage burst is dropped and the next
+    """§5 line noise (cap the buffer, resynchronise on CR): a long CR-less garbage burst is dropped and the next
     packet after the next CR decodes."""
     d = SpaceballDecoder()
     good = enc.sb_d((1, 2, 3), (4, 5, 6), 800)

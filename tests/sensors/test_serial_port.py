@@ -292,9 +292,9 @@ def test_engine_attach_moves_the_target(tmp_path, cleanup):
 
 
 def test_close_joins_promptly_while_writes_block_on_a_stuck_xoff(tmp_path, cleanup):
-    """§5 'stuck XOFF: host writes block ... use a write timeout'. The device sends XOFF as soon
+    """§5 stuck XOFF: writes block, so they have a timeout. The device sends XOFF as soon
     as the port is open and never answers, so every init write blocks for write_timeout.
-    close() must still join the reader thread within ~1 s and close the port (it used to go
+    close() must still join the reader thread within ~1 s and close the port (rather than go
     on sending the rest of the init sequence, one blocked write after another)."""
     link = tmp_path / "sb"
     master, slave = os.openpty()
