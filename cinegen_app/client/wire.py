@@ -2,6 +2,8 @@
 
 Server -> client frames are zstd-compressed msgpack with out-of-band binary buffers; client ->
 server frames are plain msgpack. docs/viser-wire.md describes the format and its sources.
+Written by hand: viser ships only a browser client, and importing viser's server-side message
+classes would tie the client to the server's process and version.
 """
 
 from __future__ import annotations
