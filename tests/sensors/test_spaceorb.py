@@ -1,4 +1,4 @@
-"""SpaceOrb 360 decoder. Truths: the sheet's §7 vectors and §4 framing (bit-7 framing, XOR
+"""SpaceOrb 360 decoder. Truths: docs/serial-devices-protocol.md, its §7 vectors and §4 framing (bit-7 framing, XOR
 check, "SpaceWare" key, contiguous 10-bit layout) via the test encoder."""
 
 import random
@@ -6,7 +6,7 @@ import random
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import encoders as enc  # tests/sensors/encoders.py (conftest.py puts it on sys.path)
+import encoders as enc  # tests/sensors/encoders.py (on sys.path: pyproject.toml pythonpath)
 from cinegen_app.sensors.spaceorb import Buttons, Motion, Reset, SpaceOrbDecoder
 
 NAMES = ["A", "B", "C", "D", "E", "F", "reset"]

@@ -1,11 +1,12 @@
 """SerialDeviceSensor end to end through real pseudo-terminals: the sensor opens a symlink to
 a pty slave like a real port; the test plays the device on the master with the test encoder
-(tests/sensors/encoders.py, from the protocol sheet) and answers the init commands.
-Truths: the velocity law of mapping.py computed here by hand, the sheet's fault handling
+(tests/sensors/encoders.py, from docs/serial-devices-protocol.md) and answers the init commands.
+Truths: the velocity law of mapping.py computed here by hand, the fault handling of that page
 (§5: unplug -> reconnect, silent cable -> heartbeat, reset -> re-init)."""
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import select
@@ -17,12 +18,14 @@ import numpy as np
 import pytest
 
 from cinegen_app.sensors.mapping import DeviceMapping
-from cinegen_app.sensors.serial_port import SerialDeviceSensor, is_pty
+from cinegen_app.sensors.protocols import DeviceOptions
+from cinegen_app.sensors.serial_port import SerialDeviceSensor, Timing, is_pty
 
-import encoders as enc  # tests/sensors/encoders.py (conftest.py puts it on sys.path)
+import encoders as enc  # tests/sensors/encoders.py (on sys.path: pyproject.toml pythonpath)
 
-FAST = dict(retry_initial=0.05, retry_max=0.2, reply_timeout=0.2, reset_timeout=0.5,
-            heartbeat_interval=0.3, heartbeat_timeout=0.3, beep=False)
+FAST_TIMING = Timing(retry_initial=0.05, retry_max=0.2, reply_timeout=0.2, reset_timeout=0.5,
+                     heartbeat_interval=0.3, heartbeat_timeout=0.3)
+FAST = dict(timing=FAST_TIMING, options=DeviceOptions(beep=False))
 
 
 class FakeLine:
@@ -289,17 +292,18 @@ def test_engine_attach_moves_the_target(tmp_path, cleanup):
 
 
 def test_close_joins_promptly_while_writes_block_on_a_stuck_xoff(tmp_path, cleanup):
-    """§5 'stuck XOFF: host writes block ... use a write timeout'. The device sends XOFF as soon
+    """§5 stuck XOFF: writes block, so they have a timeout. The device sends XOFF as soon
     as the port is open and never answers, so every init write blocks for write_timeout.
-    close() must still join the reader thread within ~1 s and close the port (it used to go
+    close() must still join the reader thread within ~1 s and close the port (rather than go
     on sending the rest of the init sequence, one blocked write after another)."""
     link = tmp_path / "sb"
     master, slave = os.openpty()
     tty.setraw(slave)
     os.symlink(os.ttyname(slave), link)
     try:
-        s = SerialDeviceSensor(6, str(link), "spaceball", **dict(FAST, reply_timeout=0.5, reset_timeout=3.0),
-                               write_timeout=0.5)
+        s = SerialDeviceSensor(6, str(link), "spaceball", options=DeviceOptions(beep=False),
+                               timing=dataclasses.replace(FAST_TIMING, reply_timeout=0.5, reset_timeout=3.0,
+                                                          write_timeout=0.5))
         cleanup.append(s)
         s.start()
         assert wait_for(lambda: s.status == "connecting", 2.0), s.status
@@ -363,7 +367,7 @@ def test_bad_input_is_logged_with_device_port_and_byte_offset(tmp_path, cleanup,
     cleanup.append(s)
     s.start()
     assert wait_for(lambda: s.status == "ok"), s.status
-    before = s._decoder.offset
+    before = s.decoder.offset
     with caplog.at_level(logging.WARNING, logger="cinegen_app.sensors.serial_port"):
         line.write(b"\x07")
         assert wait_for(lambda: s.last_problem is not None)

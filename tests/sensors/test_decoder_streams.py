@@ -1,8 +1,8 @@
-"""Hostile streams (docs/spaceball-protocol.md, last paragraph of §7 and §5): random packets
+"""Hostile streams (docs/serial-devices-protocol.md, last paragraph of §7 and §5): random packets
 that need quoting, random read boundaries 1..64, XON/XOFF anywhere, stray LF, garbage
 bursts, truncated packets (with and without CR), device resets mid-packet, single-bit
-errors. Truth: the test encoder (tests/sensors/encoders.py, written from the sheet) and the
-sheet's rule that every packet not directly preceded by damage comes out exactly, in order.
+errors. Truth: the test encoder (tests/sensors/encoders.py, written from that page) and its
+rule that every packet not directly preceded by damage comes out exactly, in order.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import random
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import encoders as enc  # tests/sensors/encoders.py (conftest.py puts it on sys.path)
+import encoders as enc  # tests/sensors/encoders.py (on sys.path: pyproject.toml pythonpath)
 
 from cinegen_app.sensors.magellan import MagellanDecoder
 from cinegen_app.sensors.spaceball import (Buttons, DeviceError, Motion, Reply, Reset,
@@ -196,7 +196,7 @@ def test_magellan_single_bit_errors_rejected(data):
 
 
 def test_buffer_cap_and_resync():
-    """§5 'cap buffer and resync on CR': a long CR-less garbage burst is dropped and the next
+    """§5 line noise (cap the buffer, resynchronise on CR): a long CR-less garbage burst is dropped and the next
     packet after the next CR decodes."""
     d = SpaceballDecoder()
     good = enc.sb_d((1, 2, 3), (4, 5, 6), 800)
