@@ -10,18 +10,17 @@ from .tree import Kinematics, KinematicsError
 
 __all__ = ["Kinematics", "KinematicsError", "Solver", "SolverOptions", "SolveResult", "Target",
            "LoopClosure", "TargetTask", "LockedJoint", "TaskAnalysis", "analyse", "analyse_task",
-           "mobility", "warmup"]
+           "mobility", "prepare", "warmup"]
+
+
+def prepare(progress=None) -> float:
+    """Compile (or load from the disk cache) every kernel the app uses, by running each on a tiny
+    robot with a loop, a mimic joint and pose / position targets. `progress(done, total, label)` is
+    called before each phase and once at the end (done == total). Returns the seconds spent."""
+    from .prepare import prepare as _prepare
+    return _prepare(progress)
 
 
 def warmup() -> None:
-    """Compile (or load from cache) the numba kernels once, on a two-joint robot."""
-    from ..model import Link, LoopConstraint, Robot
-    robot = Robot(name="warmup", links={1: Link(id=1, pred=0, d=0.1), 2: Link(id=2, pred=1, d=0.1),
-                                        3: Link(id=3, pred=0, joint="prismatic", r=0.1)},
-                  loops=[LoopConstraint(2, 3, "spherical")])
-    kin = Kinematics(robot)
-    solver = Solver(kin)
-    q = kin.q_file
-    kin.jacobian(q, 2)
-    solver.step(q, {2: (0.1, 0.1, 0.0)})
-    solver.solve(q, {2: (0.1, 0.1, 0.0)}, max_iterations=2)
+    """`prepare()` without progress reports."""
+    prepare()

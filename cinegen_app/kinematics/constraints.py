@@ -1,10 +1,11 @@
 """Constraint rows as small objects: loop closures, targets, locked joints.
 
 Each object gives `residual(kin, q)` (what must become zero) and `jacobian(kin, q)` (its
-derivative with respect to q, rows matching the residual), in plain numpy. They are the
-readable reference: the solver's compiled kernel builds the same rows from flat arrays
-(`Solver` compiles these objects with `pack_loops` / `pack_targets`), and the tests check
-both against each other and against finite differences.
+derivative with respect to q, rows matching the residual), in plain numpy on the model's
+own forward kinematics and Jacobians (`Kinematics.forward_reference` / `jacobian_reference`,
+no compiled code). They are the readable reference: the solver's compiled kernels build the
+same rows from flat arrays (`pack_loops` / `pack_targets`), and the tests check both against
+each other and against finite differences.
 
 Priorities (highest first): loops, locked joints, targets, then the secondary objective.
 
@@ -22,13 +23,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .kernels.layout import LOOP_KIND_CODES, LOOP_ROW_COUNT, LoopArrays, TargetArrays
 from .transforms import axis_error, nearest_rotation, so3_log
 
 __all__ = ["Target", "LoopClosure", "TargetTask", "LockedJoint", "as_target", "pack_targets",
            "pack_loops", "LOOP_KIND_CODES"]
 
-LOOP_KIND_CODES = {"rigid": 0, "revolute": 1, "spherical": 2}
-LOOP_ROW_COUNT = {"rigid": 6, "revolute": 5, "spherical": 3}
 
 #: Target coordinates beyond this (m) are clipped, so targets "at infinity" stay finite.
 TARGET_CLIP_M = 1e6
@@ -98,7 +98,7 @@ class LoopClosure:
         self.rows = LOOP_ROW_COUNT[kind]
 
     def residual(self, kin, q) -> np.ndarray:
-        poses = kin.forward(q)
+        poses = kin.forward_reference(q)
         A, B = poses[self.a], poses[self.b]
         e = [B[:3, 3] - A[:3, 3]]
         if self.kind == "rigid":
@@ -109,17 +109,17 @@ class LoopClosure:
         return np.concatenate(e)
 
     def jacobian(self, kin, q) -> np.ndarray:
-        dJ = kin.jacobian(q, self.b) - kin.jacobian(q, self.a)
+        dJ = kin.jacobian_reference(q, self.b) - kin.jacobian_reference(q, self.a)
         if self.kind == "rigid":
             return dJ
         if self.kind == "spherical":
             return dJ[:3]
-        A = kin.forward(q)[self.a]
+        A = kin.forward_reference(q)[self.a]
         return np.vstack([dJ[:3], A[:3, 0] @ dJ[3:], A[:3, 1] @ dJ[3:]])
 
     def errors(self, kin, q) -> tuple[float, float]:
         """(position error m, rotation error rad) of this closure."""
-        poses = kin.forward(q)
+        poses = kin.forward_reference(q)
         A, B = poses[self.a], poses[self.b]
         pos = float(np.linalg.norm(B[:3, 3] - A[:3, 3]))
         if self.kind == "rigid":
@@ -143,7 +143,7 @@ class TargetTask:
         self.rows = self.target.translation + self.target.rotation
 
     def residual(self, kin, q) -> np.ndarray:
-        X = kin.forward(q)[self.node]
+        X = kin.forward_reference(q)[self.node]
         P = self.target.pose
         Rt = P[:3, :3]
         nt, nr = self.target.translation, self.target.rotation
@@ -157,7 +157,7 @@ class TargetTask:
         return np.concatenate(e)
 
     def jacobian(self, kin, q) -> np.ndarray:
-        J = kin.jacobian(q, self.node)
+        J = kin.jacobian_reference(q, self.node)
         Rt = self.target.pose[:3, :3]
         nt, nr = self.target.translation, self.target.rotation
         rows = [(Rt.T @ J[:3])[:nt]]
@@ -181,17 +181,17 @@ class LockedJoint:
         self.joint, self.value = joint, float(value)
 
 
-def pack_loops(kin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Flat loop arrays (node index a, node index b, kind code) for the kernel."""
+def pack_loops(kin) -> LoopArrays:
+    """The loops as flat arrays (node index a, node index b, kind code) for the kernels."""
     loops = kin.robot.loops
     la = np.array([kin.index[lp.a] for lp in loops], dtype=np.int64)
     lb = np.array([kin.index[lp.b] for lp in loops], dtype=np.int64)
     lk = np.array([LOOP_KIND_CODES[lp.kind] for lp in loops], dtype=np.int64)
-    return la, lb, lk
+    return LoopArrays(la, lb, lk)
 
 
-def pack_targets(kin, targets, clip_m: float = TARGET_CLIP_M):
-    """Flat target arrays (node index, 4x4 pose, translation dof, rotation dof) for the kernel.
+def pack_targets(kin, targets, clip_m: float = TARGET_CLIP_M) -> TargetArrays:
+    """The targets as flat arrays (node index, 4x4 pose, translation dof, rotation dof).
 
     Same validation as `as_target` (NaN -> ValueError, rotation re-orthonormalised, position
     clipped), done in one compiled pass over all targets.
@@ -217,7 +217,7 @@ def pack_targets(kin, targets, clip_m: float = TARGET_CLIP_M):
             tnt[t] = nt
             tnr[t] = nr
         sanitize_or_raise(tp, targets, clip_m)
-    return ti, tp, tnt, tnr
+    return TargetArrays(ti, tp, tnt, tnr)
 
 
 def target_entry(kin, index, node, value):
@@ -240,10 +240,14 @@ def target_entry(kin, index, node, value):
 def sanitize_or_raise(tp, targets, clip_m: float = TARGET_CLIP_M) -> None:
     """Compiled in-place validation of packed target poses (re-orthonormalise, clip); a NaN or a
     degenerate rotation raises ValueError naming the node."""
-    from . import _kernels as K
-    code = K.sanitize_targets(tp, clip_m)
+    from .kernels import sanitize_targets
+    raise_bad_target(sanitize_targets(tp, clip_m), targets)
+
+
+def raise_bad_target(code: int, targets) -> None:
+    """Raise the ValueError of a `sanitize_targets` code (0: nothing to raise)."""
     if code != 0:
-        node = list(targets)[abs(code) - 1]
+        node = list(targets)[abs(int(code)) - 1]
         if code > 0:
             raise ValueError(f"target of node {node} contains NaN")
         raise ValueError(f"target rotation of node {node} is not finite or all zeros")

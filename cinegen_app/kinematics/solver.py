@@ -4,7 +4,7 @@
     res = solver.solve(q0, targets={7: pose_4x4, 9: (x, y, z), 5: Target(pose, 3, 0)}, locked={11: 0.3})
     res = solver.step(q, targets, locked)   # one real-time tick: bounded motion, never worse
 
-Each step stacks rows by priority (paper section 3.3, DESIGN.md):
+Each step stacks rows by priority:
 1. loop closures (a mechanism never comes apart),
 2. locked joints (held exactly: removed from the variables),
 3. targets (full pose or only the declared dof; several at once),
@@ -19,14 +19,17 @@ a few Newton corrections.
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from . import _kernels as K
-from .constraints import _EYE4, TARGET_CLIP_M, pack_loops, pack_targets, sanitize_or_raise, target_entry
+from . import kernels as K
+from .constraints import _EYE4, TARGET_CLIP_M, pack_loops, pack_targets, raise_bad_target, target_entry
+from .kernels import layout as L
+from .kernels.layout import TargetArrays
 from .tree import Kinematics
 
 __all__ = ["Solver", "SolverOptions", "SolveResult"]
@@ -63,26 +66,27 @@ class SolverOptions:
     solve_secondary: bool = False  # `solve` too (off: minimum-norm steps, nearest solution)
 
     def vector(self, for_solve: bool = False) -> np.ndarray:
-        o = np.zeros(K.N_OPTS)
-        o[K.O_MAX_STEP_RAD] = self.solve_max_step_rad if for_solve else self.max_step_rad
-        o[K.O_MAX_STEP_M] = self.solve_max_step_m if for_solve else self.max_step_m
-        o[K.O_TOL_M] = self.tolerance_m
-        o[K.O_TOL_RAD] = self.tolerance_rad
-        o[K.O_LOOP_TOL] = self.loop_tolerance
-        o[K.O_CLAMP_M] = self.translation_error_clamp_m
-        o[K.O_CLAMP_RAD] = self.rotation_error_clamp_rad
-        o[K.O_RANK_TOL] = self.rank_tolerance
-        o[K.O_DAMP_EPS] = self.singular_threshold
-        o[K.O_DAMP_MAX] = self.solve_max_damping if for_solve else self.max_damping
-        o[K.O_LOOP_DAMP_MAX] = self.loop_max_damping
-        o[K.O_NULL_GAIN] = self.solve_nullspace_gain if for_solve else self.nullspace_gain
-        o[K.O_LIMIT_GAIN] = self.limit_gain
-        o[K.O_LIMIT_MARGIN] = self.limit_margin
-        o[K.O_STALL_RATIO] = self.stall_ratio
-        o[K.O_MAX_HALVINGS] = self.max_halvings
-        o[K.O_MAX_CORRECTIONS] = self.max_corrections
-        o[K.O_MAX_ITERATIONS] = self.max_iterations
-        o[K.O_STALL_WINDOW] = self.stall_window
+        o = np.zeros(L.N_OPTS)
+        o[L.O_MAX_STEP_RAD] = self.solve_max_step_rad if for_solve else self.max_step_rad
+        o[L.O_MAX_STEP_M] = self.solve_max_step_m if for_solve else self.max_step_m
+        o[L.O_TOL_M] = self.tolerance_m
+        o[L.O_TOL_RAD] = self.tolerance_rad
+        o[L.O_LOOP_TOL] = self.loop_tolerance
+        o[L.O_CLAMP_M] = self.translation_error_clamp_m
+        o[L.O_CLAMP_RAD] = self.rotation_error_clamp_rad
+        o[L.O_RANK_TOL] = self.rank_tolerance
+        o[L.O_DAMP_EPS] = self.singular_threshold
+        o[L.O_DAMP_MAX] = self.solve_max_damping if for_solve else self.max_damping
+        o[L.O_LOOP_DAMP_MAX] = self.loop_max_damping
+        o[L.O_NULL_GAIN] = self.solve_nullspace_gain if for_solve else self.nullspace_gain
+        o[L.O_LIMIT_GAIN] = self.limit_gain
+        o[L.O_LIMIT_MARGIN] = self.limit_margin
+        o[L.O_STALL_RATIO] = self.stall_ratio
+        o[L.O_MAX_HALVINGS] = self.max_halvings
+        o[L.O_MAX_CORRECTIONS] = self.max_corrections
+        o[L.O_MAX_ITERATIONS] = self.max_iterations
+        o[L.O_STALL_WINDOW] = self.stall_window
+        o[L.O_TARGET_CLIP_M] = TARGET_CLIP_M
         return o
 
 
@@ -144,17 +148,17 @@ class Solver:
             if k not in names:
                 raise TypeError(f"unknown solver option {k!r}")
         self.options = replace(options or SolverOptions(), **overrides)
-        self._la, self._lb, self._lk = pack_loops(kin)
+        self.loops = pack_loops(kin)
         self._opts_cache: dict = {}
         self._home = None
-        self._free_all = np.ones(kin.n, dtype=np.bool_)
-        self._names = K.STATUS_NAMES
-        # `step` reuses its packed target arrays while the target layout (nodes, dof, kind)
-        # stays the same (a drag: one new pose per tick); one caller at a time, others pack
-        # afresh (the arrays are written in place).
+        self._free_all = ~kin.mimic_columns  # mimic joints follow their masters: never free
+        self._names = L.STATUS_NAMES
+        # `step` reuses its packed target arrays and its workspace while the target layout
+        # (nodes, dof, kind) stays the same (a drag: one new pose per tick); one caller at a
+        # time, others pack afresh (the arrays are written in place).
         self._pack_lock = threading.Lock()
         self._pack_key: tuple | None = None
-        self._pack_arrays: tuple | None = None
+        self._pack: tuple[TargetArrays, L.Workspace] | None = None
 
     # ------------------------------------------------------------------ helpers
     def _options(self, for_solve: bool) -> np.ndarray:
@@ -169,26 +173,24 @@ class Solver:
     def _home_q(self) -> np.ndarray:
         if self._home is None:
             kin = self.kin
-            if kin._home is not None:
-                self._home = kin._home.copy()
-            else:
-                self._home = kin.clip(kin.q_file)
+            self._home = kin._home.copy() if kin._home is not None else kin.clip(kin.q_file)
         return self._home
 
     def set_rest(self, q) -> None:
         """The configuration the secondary objective pulls toward (default: kin.home())."""
         self._home = self.kin.clip(self.kin._check_q(q))
 
-    def _pack_reused(self, targets):
-        """`pack_targets(kin, targets)` (same validation, same errors) into arrays kept from the
-        previous call when the layout did not change. Caller holds self._pack_lock."""
+    def _workspace(self, targets: TargetArrays) -> L.Workspace:
+        return L.make_workspace(len(self.kin.nodes), self.kin.n, self.loops, targets)
+
+    def _pack_step(self, targets, reuse: bool) -> tuple[TargetArrays, L.Workspace]:
+        """Target arrays and a workspace for `step`, validated by the kernel (`sanitize_targets`).
+        With reuse (caller holds self._pack_lock) both are kept while the layout is unchanged."""
         kin = self.kin
-        if not targets:
-            return pack_targets(kin, targets)
         index = kin.index
         key = []
         poses = []
-        for node, value in targets.items():
+        for node, value in (targets or {}).items():
             idx, pose, nt, nr = target_entry(kin, index, node, value)
             shape = pose.shape
             if shape == (3,):
@@ -198,99 +200,98 @@ class Solver:
             key.append((idx, nt, nr))
             poses.append(pose)
         key = tuple(key)
-        if key != self._pack_key:
+        if not reuse or key != self._pack_key:
             n_t = len(key)
-            ti = np.array([k[0] for k in key], dtype=np.int64)
-            tnt = np.array([k[1] for k in key], dtype=np.int64)
-            tnr = np.array([max(k[2], 0) for k in key], dtype=np.int64)
-            tp = np.empty((n_t, 4, 4))
-            tp[:] = _EYE4
-            self._pack_arrays = (ti, tp, tnt, tnr)
+            tg = TargetArrays(np.array([k[0] for k in key], dtype=np.int64),
+                              np.empty((n_t, 4, 4)),
+                              np.array([k[1] for k in key], dtype=np.int64),
+                              np.array([max(k[2], 0) for k in key], dtype=np.int64))
+            tg.pose[:] = _EYE4
+            pack = (tg, self._workspace(tg))
+            if not reuse:
+                return self._fill(pack, key, poses)
+            self._pack = pack
             self._pack_key = key
-        ti, tp, tnt, tnr = self._pack_arrays
+        return self._fill(self._pack, key, poses)
+
+    @staticmethod
+    def _fill(pack, key, poses):
+        tp = pack[0].pose
         for t, pose in enumerate(poses):
             if key[t][2] < 0:
                 tp[t, :3, 3] = pose  # rotation stays identity (sanitize keeps it), last row too
             else:
                 tp[t] = pose
-        try:
-            sanitize_or_raise(tp, targets, TARGET_CLIP_M)
-        except ValueError:
-            self._pack_key = None  # the arrays are rebuilt from scratch next time
-            raise
-        return ti, tp, tnt, tnr
+        return pack
 
     def _prepare_q(self, q, locked):
         kin = self.kin
-        q = np.array(q, dtype=float)
+        q = np.array(q, dtype=float) if locked else np.ascontiguousarray(q, dtype=float)
         if q.shape != (kin.n,):
             raise ValueError(f"q must have shape ({kin.n},) for robot {kin.name!r}, not {q.shape}")
         # finite check through a Python sum (no ufunc reduction: cheaper on a cold cache)
         if not math.isfinite(sum(q.tolist())) and not np.isfinite(q).all():
             raise ValueError("q contains NaN or inf")
         if locked:
+            lo, hi = kin.arrays.lo, kin.arrays.hi
             free = self._free_all.copy()
             for j, value in locked.items():
                 c = kin.joint_index.get(j)
                 if c is None:
                     raise ValueError(f"cannot lock {j!r}: not a movable joint (joints: {kin.joints})")
+                if j in kin.mimic:
+                    raise ValueError(f"cannot lock joint {j}: it follows joint {kin.mimic[j][0]} (mimic); "
+                                     "lock its master")
                 value = float(value)
                 if not math.isfinite(value):
                     raise ValueError(f"locked value of joint {j} is not finite: {value!r}")
-                q[c] = min(max(value, kin._lo[c]), kin._hi[c])
+                q[c] = min(max(value, lo[c]), hi[c])
                 free[c] = False
         else:
             free = self._free_all
         return q, free
 
-    def _prepare(self, q, targets, locked):
-        q, free = self._prepare_q(q, locked)
-        ti, tp, tnt, tnr = pack_targets(self.kin, targets)
-        return q, free, ti, tp, tnt, tnr
-
     def _result(self, q_out, info, sv, hit, restarts=0) -> SolveResult:
         kin = self.kin
         inf = info.tolist()
-        worst = int(inf[K.I_WORST_LOOP])
+        worst = int(inf[L.I_WORST_LOOP])
+        limited = [kin.joints[c] for c in np.flatnonzero(hit).tolist()] if hit.any() else []
         return SolveResult(
-            q_out, self._names[int(inf[K.I_STATUS])], inf[K.I_LOOP_ERR],
-            max(inf[K.I_TERR_M], inf[K.I_TERR_RAD]), sv[:int(inf[K.I_NSV])], int(inf[K.I_ITER]),
-            inf[K.I_TERR_M], inf[K.I_TERR_RAD], inf[K.I_LOOP_ERR_M], inf[K.I_LOOP_ERR_RAD],
-            [kin.joints[c] for c, h in enumerate(hit.tolist()) if h],
-            kin.loops[worst] if 0 <= worst < len(kin.loops) else None,
-            restarts,
+            q_out, self._names[int(inf[L.I_STATUS])], inf[L.I_LOOP_ERR],
+            max(inf[L.I_TERR_M], inf[L.I_TERR_RAD]), sv[:int(inf[L.I_NSV])].copy(), int(inf[L.I_ITER]),
+            inf[L.I_TERR_M], inf[L.I_TERR_RAD], inf[L.I_LOOP_ERR_M], inf[L.I_LOOP_ERR_RAD],
+            limited, kin.loops[worst] if 0 <= worst < len(kin.loops) else None, restarts,
         )
 
-    def _run(self, kernel, q, free, ti, tp, tnt, tnr, opts, use_null, lo=None, hi=None):
-        kin = self.kin
-        lo = kin._lo if lo is None else lo
-        hi = kin._hi if hi is None else hi
-        sv = np.zeros(max(6 * len(ti), 1))
-        q_out = np.empty(kin.n)
-        info = np.zeros(K.N_INFO)
-        hit = np.zeros(kin.n, dtype=np.bool_)
-        kernel(kin._parent, kin._C, kin._jtype, kin._qidx, kin._th0, kin._r0, lo, hi,
-               self._home_q(), kin._colrev, self._la, self._lb, self._lk, ti, tp, tnt, tnr,
-               q, free, opts, use_null, q_out, info, sv, hit)
-        return q_out, info, sv, hit
+    def _run(self, kernel, q, free, tg, ws, opts, use_null, targets, rb=None):
+        """Run a step or solve kernel; returns copies of (q_out, info, sv, hit)."""
+        kernel(self.kin.arrays if rb is None else rb, self.loops, tg, ws, q, free, self._home_q(),
+               opts, use_null)
+        if ws.info[L.I_BAD_TARGET] != 0.0:
+            raise_bad_target(ws.info[L.I_BAD_TARGET], targets)
+        return ws.q_out.copy(), ws.info.copy(), ws.sv, ws.hit.copy()
 
     # ------------------------------------------------------------------ public
     def step(self, q, targets=None, locked=None) -> SolveResult:
         """One real-time tick from q: bounded joint motion (max_step_rad / max_step_m), loop error
         then target error never grow, limits never exceeded."""
+        opts = self._options(False)
+        use_null = bool(self.options.secondary)
         if not self._pack_lock.acquire(blocking=False):  # another thread is stepping
-            q, free, ti, tp, tnt, tnr = self._prepare(q, targets, locked)
-            out = self._run(K.step_kernel, q, free, ti, tp, tnt, tnr, self._options(False),
-                            bool(self.options.secondary))
-            return self._result(*out)
+            q, free = self._prepare_q(q, locked)
+            tg, ws = self._pack_step(targets, reuse=False)
+            return self._result(*self._run(K.step_kernel, q, free, tg, ws, opts, use_null, targets))
         try:
             q, free = self._prepare_q(q, locked)
-            ti, tp, tnt, tnr = self._pack_reused(targets)
-            out = self._run(K.step_kernel, q, free, ti, tp, tnt, tnr, self._options(False),
-                            bool(self.options.secondary))
+            tg, ws = self._pack_step(targets, reuse=True)
+            try:
+                out = self._run(K.step_kernel, q, free, tg, ws, opts, use_null, targets)
+            except ValueError:
+                self._pack_key = None  # the arrays are rebuilt from scratch next time
+                raise
+            return self._result(*out)
         finally:
             self._pack_lock.release()
-        return self._result(*out)
 
     def solve(self, q0, targets=None, locked=None, *, tolerance_m: float | None = None,
               tolerance_rad: float | None = None, max_iterations: int | None = None,
@@ -303,56 +304,55 @@ class Solver:
         then from random configurations (uniform in the central 70 % of finite limits, home +- pi
         / 0.1 m otherwise). secondary: use the null-space objective (default options.solve_secondary).
         """
-        q, free, ti, tp, tnt, tnr = self._prepare(q0, targets, locked)
+        q, free = self._prepare_q(q0, locked)
+        tg = pack_targets(self.kin, targets)
+        ws = self._workspace(tg)
         opts = self._options(True).copy()
-        if tolerance_m is not None:
-            opts[K.O_TOL_M] = tolerance_m
-        if tolerance_rad is not None:
-            opts[K.O_TOL_RAD] = tolerance_rad
-        if max_iterations is not None:
-            opts[K.O_MAX_ITERATIONS] = max_iterations
-        if max_step_rad is not None:
-            opts[K.O_MAX_STEP_RAD] = max_step_rad
-        if max_step_m is not None:
-            opts[K.O_MAX_STEP_M] = max_step_m
+        for index, value in ((L.O_TOL_M, tolerance_m), (L.O_TOL_RAD, tolerance_rad),
+                             (L.O_MAX_ITERATIONS, max_iterations), (L.O_MAX_STEP_RAD, max_step_rad),
+                             (L.O_MAX_STEP_M, max_step_m)):
+            if value is not None:
+                opts[index] = value
         use_null = bool(self.options.solve_secondary if secondary is None else secondary)
-        best = self._run(K.solve_kernel, q, free, ti, tp, tnt, tnr, opts, use_null)
+        run = functools.partial(self._run, K.solve_kernel, free=free, tg=tg, ws=ws, opts=opts,
+                                use_null=use_null, targets=targets)
+        best = _copy_sv(run(q))
         tries = 0
-        total_iter = int(best[1][K.I_ITER])
-        if restarts and int(best[1][K.I_STATUS]) != K.S_CONVERGED:
+        total_iter = int(best[1][L.I_ITER])
+        if restarts and int(best[1][L.I_STATUS]) != L.S_CONVERGED:
             rng = np.random.default_rng(seed)
-            kin = self.kin
+            ra = self.kin.arrays
             # seeds: the central 70 % of each limited joint's range, home +- pi (0.1 m) otherwise
-            mid = np.where(np.isfinite(kin._lo + kin._hi), 0.5 * (kin._lo + kin._hi), self._home_q())
-            half = np.where(np.isfinite(kin._hi - kin._lo), 0.35 * (kin._hi - kin._lo),
-                            np.where(kin._colrev, np.pi, 0.1))
+            mid = np.where(np.isfinite(ra.lo + ra.hi), 0.5 * (ra.lo + ra.hi), self._home_q())
+            half = np.where(np.isfinite(ra.hi - ra.lo), 0.35 * (ra.hi - ra.lo),
+                            np.where(ra.revolute, np.pi, 0.1))
             lo, hi = mid - half, mid + half
             while tries < restarts:
                 tries += 1
-                if tries == 1 and np.isfinite(kin._lo[kin._colrev]).any():
-                    qr = self._wrapped_seed(q, free, ti, tp, tnt, tnr, opts, use_null)
+                if tries == 1 and np.isfinite(ra.lo[ra.revolute]).any():
+                    qr = self._wrapped_seed(q, run)
                 else:
                     qr = rng.uniform(lo, hi)
                 qr[~free] = q[~free]
-                out = self._run(K.solve_kernel, qr, free, ti, tp, tnt, tnr, opts, use_null)
-                total_iter += int(out[1][K.I_ITER])
+                out = _copy_sv(run(qr))
+                total_iter += int(out[1][L.I_ITER])
                 if _better(out[1], best[1]):
                     best = out
-                if int(best[1][K.I_STATUS]) == K.S_CONVERGED:
+                if int(best[1][L.I_STATUS]) == L.S_CONVERGED:
                     break
-        best[1][K.I_ITER] = total_iter
+        best[1][L.I_ITER] = total_iter
         return self._result(*best, restarts=tries)
 
-    def _wrapped_seed(self, q, free, ti, tp, tnt, tnr, opts, use_null) -> np.ndarray:
+    def _wrapped_seed(self, q, run) -> np.ndarray:
         """A seed from the solve without revolute limits, angles wrapped by 2 pi into their
         range where they fit (revolute joints are 2 pi periodic), then clipped."""
-        kin = self.kin
-        lo = np.where(kin._colrev, -np.inf, kin._lo)
-        hi = np.where(kin._colrev, np.inf, kin._hi)
-        qu = self._run(K.solve_kernel, q, free, ti, tp, tnt, tnr, opts, use_null, lo, hi)[0]
-        lim = kin._colrev & np.isfinite(kin._lo)
-        wrapped = np.where(lim, kin._lo + np.mod(qu - kin._lo, 2 * np.pi), qu)
-        return kin.clip(wrapped)
+        ra = self.kin.arrays
+        unlimited = ra._replace(lo=np.where(ra.revolute, -np.inf, ra.lo),
+                                hi=np.where(ra.revolute, np.inf, ra.hi))
+        qu = run(q, rb=unlimited)[0]
+        lim = ra.revolute & np.isfinite(ra.lo)
+        wrapped = np.where(lim, ra.lo + np.mod(qu - ra.lo, 2 * np.pi), qu)
+        return self.kin.clip(wrapped)
 
     def analyse(self, q, targets, locked=None) -> dict:
         """Per target: singular values, manipulability, condition number, nearest-singular
@@ -361,11 +361,16 @@ class Solver:
         return analyse(self.kin, self.kin.clip(self.kin._check_q(q)), targets, locked)
 
 
+def _copy_sv(out):
+    q, info, sv, hit = out
+    return q, info, sv.copy(), hit
+
+
 def _better(a, b) -> bool:
     """Is solve info a better than b (converged first, then loop error, then target merit)."""
-    ca, cb = a[K.I_STATUS] == K.S_CONVERGED, b[K.I_STATUS] == K.S_CONVERGED
+    ca, cb = a[L.I_STATUS] == L.S_CONVERGED, b[L.I_STATUS] == L.S_CONVERGED
     if ca != cb:
         return bool(ca)
-    if abs(a[K.I_LOOP_ERR] - b[K.I_LOOP_ERR]) > 1e-12:
-        return bool(a[K.I_LOOP_ERR] < b[K.I_LOOP_ERR])
-    return bool(a[K.I_MERIT] < b[K.I_MERIT])
+    if abs(a[L.I_LOOP_ERR] - b[L.I_LOOP_ERR]) > 1e-12:
+        return bool(a[L.I_LOOP_ERR] < b[L.I_LOOP_ERR])
+    return bool(a[L.I_MERIT] < b[L.I_MERIT])

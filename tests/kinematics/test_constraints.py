@@ -1,4 +1,4 @@
-"""Constraint rows: loop closures, targets, locks (constraints.py vs the compiled kernel)."""
+"""Constraint rows: loop closures, targets, locks (constraints.py vs the compiled kernels)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,9 @@ import pytest
 
 import kinfixtures as fx
 from cinegen_app.kinematics import Kinematics, LoopClosure, Target, TargetTask
-from cinegen_app.kinematics import _kernels as K
+from cinegen_app.kinematics import kernels as K
+from cinegen_app.kinematics.kernels import layout as L
+from cinegen_app.kinematics.kernels.layout import make_workspace
 from cinegen_app.kinematics.constraints import as_target, pack_loops, pack_targets
 from cinegen_app.kinematics.transforms import so3_exp
 from cinegen_app.model import LoopConstraint
@@ -26,18 +28,14 @@ def fd_rows(obj, kin, q, h=1e-6):
 
 
 def kernel_rows(kin, q, targets):
-    la, lb, lk = pack_loops(kin)
-    ti, tp, tnt, tnr = pack_targets(kin, targets)
-    m1, m2 = K.count_rows(lk, tnt, tnr)
-    T = np.empty((len(kin.nodes), 3, 4))
-    J1, v1, J2, v2 = np.zeros((m1, kin.n)), np.zeros(m1), np.zeros((m2, kin.n)), np.zeros(m2)
-    opts = np.zeros(K.N_OPTS)
-    opts[K.O_CLAMP_M] = opts[K.O_CLAMP_RAD] = 1e9
-    out = np.zeros(7)
-    K.evaluate(kin._parent, kin._C, kin._jtype, kin._qidx, kin._th0, kin._r0, la, lb, lk, ti, tp,
-               tnt, tnr, opts, q, T, True, True, J1, v1, J2, v2, np.zeros((len(la), 2)),
-               np.zeros((len(ti), 3)), np.empty((6, kin.n)), np.empty((6, kin.n)), out)
-    return J1, v1, J2, v2, out
+    loops = pack_loops(kin)
+    tg = pack_targets(kin, targets)
+    ws = make_workspace(len(kin.nodes), kin.n, loops, tg)
+    opts = np.zeros(L.N_OPTS)
+    opts[L.O_CLAMP_M] = opts[L.O_CLAMP_RAD] = 1e9
+    out = np.zeros(L.N_EVAL)
+    K.evaluate(kin.arrays, loops, tg, opts, q, ws, True, True, out)
+    return ws.J1, ws.v1, ws.J2, ws.v2, out
 
 
 def closed_loop_kin(seed, kind):

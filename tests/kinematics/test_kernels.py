@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cinegen_app.kinematics import _kernels as K
+from cinegen_app.kinematics import kernels as K
 
 
 def run_priority(J1, v1, J2, v2, free=None, z=None, eps=1e-6, lam1=0.0, lam2=0.0, rank_tol=1e-10):

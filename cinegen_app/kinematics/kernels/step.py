@@ -1,0 +1,355 @@
+"""Compiled step and solve drivers: secondary objective, limit clamping, step acceptance, iteration."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .fk import sync_mimic
+from .layout import (E_LOOP, E_LOOP_M, E_LOOP_RAD, E_MERIT, E_TERR_M, E_TERR_RAD, E_WORST_LOOP,
+                     I_ACCEPTED, I_BAD_TARGET, I_ITER, I_LOOP_ERR, I_LOOP_ERR_M, I_LOOP_ERR_RAD,
+                     I_MERIT, I_NSV, I_STATUS, I_STEP_FRAC, I_TERR_M, I_TERR_RAD, I_WORST_LOOP,
+                     O_CLAMP_M, O_DAMP_EPS, O_DAMP_MAX, O_LIMIT_GAIN, O_LIMIT_MARGIN, O_LOOP_DAMP_MAX,
+                     O_LOOP_TOL, O_MAX_CORRECTIONS, O_MAX_HALVINGS, O_MAX_ITERATIONS, O_MAX_STEP_M,
+                     O_MAX_STEP_RAD, O_NULL_GAIN, O_RANK_TOL, O_STALL_RATIO, O_STALL_WINDOW,
+                     O_TARGET_CLIP_M, O_TOL_M, O_TOL_RAD, S_CONVERGED, S_DIVERGED, S_LIMITED,
+                     S_MAX_ITER, S_STALLED, V_DQ, V_DQC, V_DQCN, V_DQN, V_FIXED_DQ, V_FREEC, V_FREEF,
+                     V_QT, V_Z, V_Z0, kernel)
+from .linalg import priority_solve
+from .rows import evaluate, sanitize_targets
+
+
+@kernel
+def clip(q, lo, hi):
+    """Clip q into [lo, hi] in place."""
+    for j in range(q.shape[0]):
+        if q[j] < lo[j]:
+            q[j] = lo[j]
+        elif q[j] > hi[j]:
+            q[j] = hi[j]
+
+
+@kernel
+def step_scale(dq, dqn, revolute, max_step_rad, max_step_m):
+    """Largest factor <= 1 keeping every |dq + dqn| within its per-joint bound."""
+    srad = 0.0
+    sm = 0.0
+    for j in range(dq.shape[0]):
+        a = abs(dq[j] + dqn[j])
+        if revolute[j]:
+            if a > srad:
+                srad = a
+        elif a > sm:
+            sm = a
+    scale = 1.0
+    if srad > max_step_rad:
+        scale = max_step_rad / srad
+    if sm > max_step_m and max_step_m / sm < scale:
+        scale = max_step_m / sm
+    return scale
+
+
+@kernel
+def secondary_objective(rb, q, free, home, opts, z):
+    """z: the null-space motion back toward home and out of the limit margins, bounded per joint."""
+    gain = opts[O_NULL_GAIN]
+    margin = opts[O_LIMIT_MARGIN]
+    lgain = opts[O_LIMIT_GAIN]
+    lo, hi = rb.lo, rb.hi
+    for j in range(q.shape[0]):
+        z[j] = 0.0
+        if free[j]:
+            z[j] = gain * (home[j] - q[j])
+            span = hi[j] - lo[j]
+            if span < 1e300:
+                band = margin * span
+                if q[j] < lo[j] + band:
+                    z[j] += lgain * (lo[j] + band - q[j])
+                elif q[j] > hi[j] - band:
+                    z[j] -= lgain * (q[j] - hi[j] + band)
+            lim = opts[O_MAX_STEP_RAD] if rb.revolute[j] else opts[O_MAX_STEP_M]
+            if z[j] > lim:
+                z[j] = lim
+            elif z[j] < -lim:
+                z[j] = -lim
+
+
+@kernel
+def clamp_limits(rb, ws, q, free, opts):
+    """The step direction (dq, dqn in ws.vec) with hard limits: joints that would cross a limit
+    are clamped onto it and the rest re-solved without them, then the per-joint step bound is
+    applied by uniform scaling. Marks ws.hit; returns (number of singular values, any hit)."""
+    n = q.shape[0]
+    m1 = ws.J1.shape[0]
+    m2 = ws.J2.shape[0]
+    J1, v1, J2, v2, v1e, v2e, hit = ws.J1, ws.v1, ws.J2, ws.v2, ws.v1e, ws.v2e, ws.hit
+    lo, hi = rb.lo, rb.hi
+    freef = ws.vec[V_FREEF]
+    fixed_dq = ws.vec[V_FIXED_DQ]
+    dq = ws.vec[V_DQ]
+    dqn = ws.vec[V_DQN]
+    z = ws.vec[V_Z]
+    for j in range(n):
+        freef[j] = 1.0 if free[j] else 0.0
+        hit[j] = False
+        fixed_dq[j] = 0.0
+    max_step_rad = opts[O_MAX_STEP_RAD]
+    max_step_m = opts[O_MAX_STEP_M]
+    nsv = 0
+    any_hit = False
+    for it in range(n + 1):
+        for i in range(m1):
+            acc = v1[i]
+            for j in range(n):
+                acc -= J1[i, j] * fixed_dq[j]
+            v1e[i] = acc
+        for i in range(m2):
+            acc = v2[i]
+            for j in range(n):
+                acc -= J2[i, j] * fixed_dq[j]
+            v2e[i] = acc
+        nsv = priority_solve(J1, v1e, J2, v2e, freef, z, opts[O_RANK_TOL], opts[O_DAMP_EPS],
+                             opts[O_LOOP_DAMP_MAX], opts[O_DAMP_MAX], dq, dqn, ws.sv)
+        for j in range(n):
+            if freef[j] == 0.0 and free[j]:
+                dq[j] = fixed_dq[j]
+                dqn[j] = 0.0
+        # the per-joint step bound first (uniform scaling keeps the direction), then the limits
+        scale = step_scale(dq, dqn, rb.revolute, max_step_rad, max_step_m)
+        violated = False
+        for j in range(n):
+            if freef[j] > 0.0:
+                nq = q[j] + scale * (dq[j] + dqn[j])
+                if nq > hi[j]:
+                    freef[j] = 0.0
+                    fixed_dq[j] = hi[j] - q[j]
+                    violated = True
+                elif nq < lo[j]:
+                    freef[j] = 0.0
+                    fixed_dq[j] = lo[j] - q[j]
+                    violated = True
+                if freef[j] == 0.0:  # clamped: the limit blocked this joint
+                    hit[j] = True
+                    any_hit = True
+        if not violated:
+            break
+    for j in range(n):
+        if freef[j] == 0.0 and free[j]:
+            dq[j] = fixed_dq[j]
+            dqn[j] = 0.0
+    scale = step_scale(dq, dqn, rb.revolute, max_step_rad, max_step_m)
+    for j in range(n):
+        dq[j] *= scale
+        dqn[j] *= scale
+    return nsv, any_hit
+
+
+@kernel
+def accept_step(rb, lp, tg, ws, q, free, opts, use_null):
+    """Try q + s (dq + dqn), halving s, re-closing loops by Newton corrections, until the loop error
+    (first) and the target merit (then) do not grow; the trial ends in ws.vec[V_QT] and its
+    summary in ws.ev. Returns whether a step was accepted."""
+    n = q.shape[0]
+    m1 = ws.J1.shape[0]
+    ev0, ev = ws.ev0, ws.ev
+    lo, hi = rb.lo, rb.hi
+    dq = ws.vec[V_DQ]
+    dqn = ws.vec[V_DQN]
+    qt = ws.vec[V_QT]
+    freec = ws.vec[V_FREEC]  # the corrector may move every unlocked joint
+    z0 = ws.vec[V_Z0]
+    dqc = ws.vec[V_DQC]
+    dqcn = ws.vec[V_DQCN]
+    for j in range(n):
+        freec[j] = 1.0 if free[j] else 0.0
+        z0[j] = 0.0
+    rank_tol = opts[O_RANK_TOL]
+    eps = opts[O_DAMP_EPS]
+    lam = opts[O_DAMP_MAX]
+    lam1 = opts[O_LOOP_DAMP_MAX]
+    loop_allowed = max(ev0[E_LOOP], opts[O_LOOP_TOL])
+    small = min(opts[O_TOL_M], opts[O_TOL_RAD])
+    merit_allowed = max(ev0[E_MERIT], 0.25 * small * small)
+    max_corr = int(opts[O_MAX_CORRECTIONS])
+    max_halv = int(opts[O_MAX_HALVINGS])
+    J0 = ws.J1[:0]  # no second block in the corrections
+    v0 = ws.v1[:0]
+    with_null = use_null
+    s = 1.0
+    attempts = 0
+    while attempts <= max_halv + 1:
+        attempts += 1
+        for j in range(n):
+            qt[j] = q[j] + s * dq[j] + (s * dqn[j] if with_null else 0.0)
+        clip(qt, lo, hi)
+        evaluate(rb, lp, tg, opts, qt, ws, m1 > 0, False, ev)
+        c = 0
+        while m1 > 0 and ev[E_LOOP] > loop_allowed and ev[E_LOOP] > 1e-15 and c < max_corr:
+            priority_solve(ws.J1, ws.v1, J0, v0, freec, z0, rank_tol, eps, lam1, lam, dqc, dqcn, ws.svc)
+            for j in range(n):
+                qt[j] += dqc[j]
+            clip(qt, lo, hi)
+            evaluate(rb, lp, tg, opts, qt, ws, True, False, ev)
+            c += 1
+        if (with_null and ev[E_LOOP] <= loop_allowed * (1.0 + 1e-12)
+                and ev[E_MERIT] > merit_allowed * (1.0 + 1e-12)):
+            # the null-space motion drifted the targets (second order): one Newton correction
+            evaluate(rb, lp, tg, opts, qt, ws, True, True, ev)
+            priority_solve(ws.J1, ws.v1, ws.J2, ws.v2, freec, z0, rank_tol, eps, lam1, lam, dqc, dqcn,
+                           ws.svc)
+            for j in range(n):
+                qt[j] += dqc[j]
+            clip(qt, lo, hi)
+            evaluate(rb, lp, tg, opts, qt, ws, m1 > 0, False, ev)
+        finite = True
+        for j in range(n):
+            if not math.isfinite(qt[j]):
+                finite = False
+        if (finite and ev[E_LOOP] <= loop_allowed * (1.0 + 1e-12)
+                and ev[E_MERIT] <= merit_allowed * (1.0 + 1e-12)):
+            return True
+        if with_null:
+            with_null = False
+        else:
+            s *= 0.5
+    return False
+
+
+@kernel
+def step_status(accepted, any_hit, frac, evv, opts):
+    """The S_* status of a step from its outcome and its final evaluation summary."""
+    loop_tol = opts[O_LOOP_TOL]
+    if evv[E_LOOP] <= loop_tol and evv[E_TERR_M] <= opts[O_TOL_M] and evv[E_TERR_RAD] <= opts[O_TOL_RAD]:
+        return S_CONVERGED
+    if not accepted:
+        if evv[E_LOOP] > loop_tol:
+            return S_DIVERGED
+        return S_LIMITED if any_hit else S_STALLED
+    if any_hit:
+        return S_LIMITED
+    if frac == 0.0:  # accepted, but nothing can move: no progress possible
+        return S_DIVERGED if evv[E_LOOP] > loop_tol else S_STALLED
+    return S_MAX_ITER
+
+
+@kernel
+def step_kernel(rb, lp, tg, ws, q_in, free, home, opts, use_null):
+    """One bounded, never-worse step from q_in (see `Solver.step`) into ws.q_out, ws.info, ws.sv,
+    ws.hit. Targets are validated first (info[I_BAD_TARGET] != 0: nothing else is done)."""
+    info = ws.info
+    bad = sanitize_targets(tg.pose, opts[O_TARGET_CLIP_M])
+    info[I_BAD_TARGET] = bad
+    if bad != 0:
+        return
+    n = q_in.shape[0]
+    q = ws.q
+    for j in range(n):
+        q[j] = q_in[j]
+    clip(q, rb.lo, rb.hi)
+    sync_mimic(rb, q)
+    evaluate(rb, lp, tg, opts, q, ws, True, True, ws.ev0)
+    if use_null:
+        secondary_objective(rb, q, free, home, opts, ws.vec[V_Z])
+    else:
+        ws.vec[V_Z][:] = 0.0
+    nsv, any_hit = clamp_limits(rb, ws, q, free, opts)
+    accepted = accept_step(rb, lp, tg, ws, q, free, opts, use_null)
+    q_out = ws.q_out
+    frac = 0.0
+    if accepted:
+        qt = ws.vec[V_QT]
+        for j in range(n):
+            q_out[j] = qt[j]
+            bound = opts[O_MAX_STEP_RAD] if rb.revolute[j] else opts[O_MAX_STEP_M]
+            f = abs(qt[j] - q[j]) / bound
+            if f > frac:
+                frac = f
+        evv = ws.ev
+    else:
+        for j in range(n):
+            q_out[j] = q[j]
+        evv = ws.ev0
+    sync_mimic(rb, q_out)
+    info[I_STATUS] = step_status(accepted, any_hit, frac, evv, opts)
+    info[I_LOOP_ERR] = evv[E_LOOP]
+    info[I_TERR_M] = evv[E_TERR_M]
+    info[I_TERR_RAD] = evv[E_TERR_RAD]
+    info[I_NSV] = nsv
+    info[I_MERIT] = evv[E_MERIT]
+    info[I_ITER] = 1
+    info[I_ACCEPTED] = 1.0 if accepted else 0.0
+    info[I_LOOP_ERR_M] = evv[E_LOOP_M]
+    info[I_LOOP_ERR_RAD] = evv[E_LOOP_RAD]
+    info[I_WORST_LOOP] = evv[E_WORST_LOOP]
+    info[I_STEP_FRAC] = frac
+
+
+@kernel
+def solve_kernel(rb, lp, tg, ws, q0, free, home, opts, use_null):
+    """Iterate `step_kernel` from q0 until converged, stuck (stalled / limited / diverged) or out of
+    iterations; results in ws like a step (hit: any joint clamped in any step). The stall test:
+    merit (loop error, then target error norm) improved by less than the stall ratio over the
+    stall window, while not moving at (near) full speed."""
+    n = q0.shape[0]
+    info = ws.info
+    q = q0.copy()
+    clip(q, rb.lo, rb.hi)
+    max_it = int(opts[O_MAX_ITERATIONS])
+    window = max(int(opts[O_STALL_WINDOW]), 1)
+    ratio = opts[O_STALL_RATIO]
+    loop_tol = opts[O_LOOP_TOL]
+    hist_l = np.zeros(max_it + 1)
+    hist_t = np.zeros(max_it + 1)
+    hist_s = np.zeros(max_it + 1)
+    hit_any = np.zeros(n, dtype=np.bool_)
+    status = S_MAX_ITER
+    it = 0
+    while it < max_it:
+        step_kernel(rb, lp, tg, ws, q, free, home, opts, use_null)
+        if info[I_BAD_TARGET] != 0:
+            return
+        it += 1
+        for j in range(n):
+            q[j] = ws.q_out[j]
+            if ws.hit[j]:
+                hit_any[j] = True
+        st = int(info[I_STATUS])
+        hist_l[it] = info[I_LOOP_ERR]
+        hist_t[it] = info[I_MERIT]
+        hist_s[it] = info[I_STEP_FRAC]
+        if st == S_CONVERGED:
+            status = st
+            break
+        if info[I_ACCEPTED] == 0.0 or st == S_STALLED or st == S_DIVERGED:
+            status = st
+            break
+        if it > window:
+            lo_old = hist_l[it - window]
+            t_old = hist_t[it - window]
+            # stuck: the error norm fell by less than (1 - ratio) of itself (or of the error
+            # clamp, for far targets) over the window
+            if hist_l[it] > loop_tol:
+                stuck = lo_old - hist_l[it] < (1.0 - ratio) * min(lo_old, opts[O_CLAMP_M])
+            else:
+                e_old = math.sqrt(t_old)
+                stuck = e_old - math.sqrt(hist_t[it]) < (1.0 - ratio) * min(e_old, opts[O_CLAMP_M])
+            if stuck:  # not stuck while still moving at (near) full speed
+                moving = 0.0
+                for k in range(it - window + 1, it + 1):
+                    moving = max(moving, hist_s[k])
+                if moving > 0.5:
+                    stuck = False
+            if stuck:
+                if hist_l[it] > loop_tol:
+                    status = S_DIVERGED
+                elif st == S_LIMITED:
+                    status = S_LIMITED
+                else:
+                    status = S_STALLED
+                break
+    for j in range(n):
+        ws.q_out[j] = q[j]
+        ws.hit[j] = hit_any[j]
+    info[I_STATUS] = status
+    info[I_ITER] = it
