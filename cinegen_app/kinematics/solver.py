@@ -65,6 +65,10 @@ class SolverOptions:
     secondary: bool = True  # `step` uses the null-space objective (redundant robots)
     solve_secondary: bool = False  # `solve` too (off: minimum-norm steps, nearest solution)
 
+    def __setattr__(self, name, value):
+        object.__setattr__(self, name, value)
+        object.__setattr__(self, "_version", self.__dict__.get("_version", 0) + 1)
+
     def vector(self, for_solve: bool = False) -> np.ndarray:
         o = np.zeros(L.N_OPTS)
         o[L.O_MAX_STEP_RAD] = self.solve_max_step_rad if for_solve else self.max_step_rad
@@ -159,16 +163,17 @@ class Solver:
         self._pack_lock = threading.Lock()
         self._pack_key: tuple | None = None
         self._pack: tuple[TargetArrays, L.Workspace] | None = None
+        self._bound = None  # step_kernel's entry point for the kept pack (see kernels.bind)
 
     # ------------------------------------------------------------------ helpers
     def _options(self, for_solve: bool) -> np.ndarray:
         """The option vector, rebuilt only when an option changed."""
-        current = self.options.__dict__
+        o = self.options
         cached = self._opts_cache.get(for_solve)
-        if cached is None or cached[0] != current:
-            cached = (dict(current), self.options.vector(for_solve))
+        if cached is None or cached[0] is not o or cached[1] != o._version:
+            cached = (o, o._version, o.vector(for_solve))
             self._opts_cache[for_solve] = cached
-        return cached[1]
+        return cached[2]
 
     def _home_q(self) -> np.ndarray:
         if self._home is None:
@@ -190,7 +195,17 @@ class Solver:
         index = kin.index
         key = []
         poses = []
-        for node, value in (targets or {}).items():
+        for node, value in (targets.items() if targets else ()):
+            if type(value) is np.ndarray and node in index:  # the common case, checked cheaply
+                shape = value.shape
+                if shape == (4, 4):
+                    key.append((index[node], 3, 3))
+                    poses.append(value)
+                    continue
+                if shape == (3,):
+                    key.append((index[node], 3, -1))
+                    poses.append(value)
+                    continue
             idx, pose, nt, nr = target_entry(kin, index, node, value)
             shape = pose.shape
             if shape == (3,):
@@ -212,6 +227,7 @@ class Solver:
                 return self._fill(pack, key, poses)
             self._pack = pack
             self._pack_key = key
+            self._bound = None
         return self._fill(self._pack, key, poses)
 
     @staticmethod
@@ -226,12 +242,9 @@ class Solver:
 
     def _prepare_q(self, q, locked):
         kin = self.kin
-        q = np.array(q, dtype=float) if locked else np.ascontiguousarray(q, dtype=float)
+        q = np.array(q, dtype=float)  # a fresh writable C array: the bound kernels rely on its type
         if q.shape != (kin.n,):
             raise ValueError(f"q must have shape ({kin.n},) for robot {kin.name!r}, not {q.shape}")
-        # finite check through a Python sum (no ufunc reduction: cheaper on a cold cache)
-        if not math.isfinite(sum(q.tolist())) and not np.isfinite(q).all():
-            raise ValueError("q contains NaN or inf")
         if locked:
             lo, hi = kin.arrays.lo, kin.arrays.hi
             free = self._free_all.copy()
@@ -255,7 +268,7 @@ class Solver:
         kin = self.kin
         inf = info.tolist()
         worst = int(inf[L.I_WORST_LOOP])
-        limited = [kin.joints[c] for c in np.flatnonzero(hit).tolist()] if hit.any() else []
+        limited = [kin.joints[c] for c, h in enumerate(hit.tolist()) if h]
         return SolveResult(
             q_out, self._names[int(inf[L.I_STATUS])], inf[L.I_LOOP_ERR],
             max(inf[L.I_TERR_M], inf[L.I_TERR_RAD]), sv[:int(inf[L.I_NSV])].copy(), int(inf[L.I_ITER]),
@@ -267,8 +280,7 @@ class Solver:
         """Run a step or solve kernel; returns copies of (q_out, info, sv, hit)."""
         kernel(self.kin.arrays if rb is None else rb, self.loops, tg, ws, q, free, self._home_q(),
                opts, use_null)
-        if ws.info[L.I_BAD_TARGET] != 0.0:
-            raise_bad_target(ws.info[L.I_BAD_TARGET], targets)
+        _raise_bad_input(ws.info, targets)
         return ws.q_out.copy(), ws.info.copy(), ws.sv, ws.hit.copy()
 
     # ------------------------------------------------------------------ public
@@ -284,12 +296,16 @@ class Solver:
         try:
             q, free = self._prepare_q(q, locked)
             tg, ws = self._pack_step(targets, reuse=True)
-            try:
-                out = self._run(K.step_kernel, q, free, tg, ws, opts, use_null, targets)
-            except ValueError:
+            args = (self.kin.arrays, self.loops, tg, ws, q, free, self._home_q(), opts, use_null)
+            if self._bound is None:
+                self._bound = K.bind(K.step_kernel, *args)
+            else:
+                self._bound(*args)
+            info = ws.info
+            if info[L.I_BAD_TARGET] != 0.0 or info[L.I_BAD_Q] != 0.0:
                 self._pack_key = None  # the arrays are rebuilt from scratch next time
-                raise
-            return self._result(*out)
+                _raise_bad_input(info, targets)
+            return self._result(ws.q_out.copy(), info, ws.sv, ws.hit)
         finally:
             self._pack_lock.release()
 
@@ -359,6 +375,14 @@ class Solver:
         directions (`analysis.TaskAnalysis`), for the GUI at display rate (numpy)."""
         from .analysis import analyse
         return analyse(self.kin, self.kin.clip(self.kin._check_q(q)), targets, locked)
+
+
+def _raise_bad_input(info, targets) -> None:
+    """The ValueError of a kernel that refused its input (non-finite q, bad target)."""
+    if info[L.I_BAD_Q] != 0.0:
+        raise ValueError("q contains NaN or inf")
+    if info[L.I_BAD_TARGET] != 0.0:
+        raise_bad_target(info[L.I_BAD_TARGET], targets)
 
 
 def _copy_sv(out):

@@ -153,7 +153,8 @@ I_LOOP_ERR_RAD = 9
 I_WORST_LOOP = 10
 I_STEP_FRAC = 11
 I_BAD_TARGET = 12  # sanitize code: 0 fine, t+1 NaN in target t, -(t+1) degenerate rotation
-N_INFO = 13
+I_BAD_Q = 13  # 1 when the start q has a NaN or inf entry (nothing else is done)
+N_INFO = 14
 
 # ---- evaluation summary layout (`evaluate`'s out vector) -------------------------------------
 E_LOOP = 0  # worst loop error, max of m and rad

@@ -8,7 +8,7 @@ import numpy as np
 
 from .fk import sync_mimic
 from .layout import (E_LOOP, E_LOOP_M, E_LOOP_RAD, E_MERIT, E_TERR_M, E_TERR_RAD, E_WORST_LOOP,
-                     I_ACCEPTED, I_BAD_TARGET, I_ITER, I_LOOP_ERR, I_LOOP_ERR_M, I_LOOP_ERR_RAD,
+                     I_ACCEPTED, I_BAD_Q, I_BAD_TARGET, I_ITER, I_LOOP_ERR, I_LOOP_ERR_M, I_LOOP_ERR_RAD,
                      I_MERIT, I_NSV, I_STATUS, I_STEP_FRAC, I_TERR_M, I_TERR_RAD, I_WORST_LOOP,
                      O_CLAMP_M, O_DAMP_EPS, O_DAMP_MAX, O_LIMIT_GAIN, O_LIMIT_MARGIN, O_LOOP_DAMP_MAX,
                      O_LOOP_TOL, O_MAX_CORRECTIONS, O_MAX_HALVINGS, O_MAX_ITERATIONS, O_MAX_STEP_M,
@@ -236,13 +236,19 @@ def step_status(accepted, any_hit, frac, evv, opts):
 @kernel
 def step_kernel(rb, lp, tg, ws, q_in, free, home, opts, use_null):
     """One bounded, never-worse step from q_in (see `Solver.step`) into ws.q_out, ws.info, ws.sv,
-    ws.hit. Targets are validated first (info[I_BAD_TARGET] != 0: nothing else is done)."""
+    ws.hit. q_in and the targets are validated first (info[I_BAD_Q] / info[I_BAD_TARGET] != 0:
+    nothing else is done)."""
     info = ws.info
+    n = q_in.shape[0]
+    info[I_BAD_Q] = 0.0
+    for j in range(n):
+        if not math.isfinite(q_in[j]):
+            info[I_BAD_Q] = 1.0
+            return
     bad = sanitize_targets(tg.pose, opts[O_TARGET_CLIP_M])
     info[I_BAD_TARGET] = bad
     if bad != 0:
         return
-    n = q_in.shape[0]
     q = ws.q
     for j in range(n):
         q[j] = q_in[j]
@@ -307,7 +313,7 @@ def solve_kernel(rb, lp, tg, ws, q0, free, home, opts, use_null):
     it = 0
     while it < max_it:
         step_kernel(rb, lp, tg, ws, q, free, home, opts, use_null)
-        if info[I_BAD_TARGET] != 0:
+        if info[I_BAD_TARGET] != 0 or info[I_BAD_Q] != 0:
             return
         it += 1
         for j in range(n):

@@ -1,0 +1,21 @@
+"""Bind a kernel to one set of argument types: its compiled entry point, without numba's per-call dispatch."""
+
+from __future__ import annotations
+
+
+def bind(kernel, *args):
+    """Run `kernel(*args)` once through numba's dispatcher (compiling or loading it) and return the
+    compiled entry point for exactly these argument types.
+
+    numba's dispatcher computes the type of every argument at every call; for named tuples of
+    arrays this costs several microseconds (most of a solver step). The entry point skips it, so
+    the caller must pass arguments of the same types every time (same dtypes, dimensions,
+    C-contiguous, writable arrays; the same named-tuple classes). Falls back to the dispatcher
+    itself when numba is missing or does not expose the entry point.
+    """
+    kernel(*args)
+    try:
+        sig = tuple(kernel.typeof_pyval(a) for a in args)
+        return kernel.overloads[sig].entry_point
+    except (AttributeError, KeyError):  # pragma: no cover - plain Python or another numba layout
+        return kernel
