@@ -164,6 +164,7 @@ class Solver:
         self._pack_key: tuple | None = None
         self._pack: tuple[TargetArrays, L.Workspace] | None = None
         self._bound = None  # step_kernel's entry point for the kept pack (see kernels.bind)
+        self._last_step: tuple | None = None  # (q, targets, locked) of the latest step, for rehearse()
 
     # ------------------------------------------------------------------ helpers
     def _options(self, for_solve: bool) -> np.ndarray:
@@ -287,6 +288,7 @@ class Solver:
     def step(self, q, targets=None, locked=None) -> SolveResult:
         """One real-time tick from q: bounded joint motion (max_step_rad / max_step_m), loop error
         then target error never grow, limits never exceeded."""
+        self._last_step = (q, targets, locked)
         opts = self._options(False)
         use_null = bool(self.options.secondary)
         if not self._pack_lock.acquire(blocking=False):  # another thread is stepping
@@ -308,6 +310,20 @@ class Solver:
             return self._result(ws.q_out.copy(), info, ws.sv, ws.hit)
         finally:
             self._pack_lock.release()
+
+    def rehearse(self) -> bool:
+        """Repeat the latest `step` and discard its result: keeps the step's code and data in the
+        CPU caches between sparse steps (a drag sends a new target every ~16 ms; a step after such
+        an idle gap costs several times a back-to-back one). Returns False when there was no step
+        yet or another thread is stepping (nothing done); never raises."""
+        last = self._last_step
+        if last is None or self._pack_lock.locked():
+            return False
+        try:
+            self.step(*last)
+        except Exception:  # the real step reports the error
+            return False
+        return True
 
     def solve(self, q0, targets=None, locked=None, *, tolerance_m: float | None = None,
               tolerance_rad: float | None = None, max_iterations: int | None = None,
