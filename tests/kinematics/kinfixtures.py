@@ -17,7 +17,7 @@ import numpy as np
 import truth
 
 from cinegen_app.kinematics.transforms import kk_from_axis, kk_transform
-from cinegen_app.model import Frame, Link, LoopConstraint, Robot
+from cinegen_app.model import Frame, Link, LoopConstraint, Mimic, Robot
 
 PI = math.pi
 
@@ -316,3 +316,17 @@ def random_tree(seed, n_nodes=8):
         else:
             links[nid] = Link(id=nid, pred=pred, joint=str(kind), **pars)
     return Robot(name=f"tree{seed}", links=links, frames=frames)
+
+
+def gripper(multiplier=1.0, offset=0.0, b_limits=(0.0, 0.03)) -> Robot:
+    """A turning wrist (z, 0.1 m up) with two prismatic fingers along -y and +y of the wrist;
+    finger b mimics finger a."""
+    links = {
+        1: Link(id=1, pred=0, r=0.1, limits=(-math.pi, math.pi), name="wrist"),
+        2: Link(id=2, pred=1, joint="prismatic", alpha=math.pi / 2, limits=(0.0, 0.04), name="finger_a_joint",
+                node_name="finger_a"),
+        3: Link(id=3, pred=1, joint="prismatic", alpha=-math.pi / 2, limits=b_limits, name="finger_b_joint",
+                node_name="finger_b", mimic=Mimic(2, multiplier, offset)),
+    }
+    frames = {4: Frame(id=4, pred=2, r=0.01, name="tip_a")}
+    return Robot(name="gripper", links=links, frames=frames)
