@@ -374,3 +374,16 @@ def test_property_loop_error_never_grows_over_a_drag(name, waypoints):
             assert err <= max(prev, 1e-9) * (1 + 1e-9)
             assert res.loop_error == pytest.approx(err, abs=1e-12)
             q, prev = res.q, err
+
+
+def test_rehearse_repeats_the_latest_step_without_effect(panda_kin):
+    """Truth: determinism: the step after a rehearsal returns what it returns without one."""
+    solver = Solver(panda_kin)
+    assert solver.rehearse() is False  # nothing to repeat yet
+    q = panda_kin.home()
+    goal = panda_kin.forward(q)[panda_kin.nodes[-1]].copy()
+    goal[:3, 3] += (0.02, 0.0, -0.01)
+    first = solver.step(q, {panda_kin.nodes[-1]: goal})
+    assert solver.rehearse() is True
+    again = solver.step(q, {panda_kin.nodes[-1]: goal})
+    assert np.array_equal(first.q, again.q) and first.status == again.status

@@ -1,0 +1,84 @@
+"""The kernels run as plain Python (`py_func`) give the compiled results; the numpy references use no kernel."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import kinfixtures as fx
+from cinegen_app.kinematics import Kinematics, LoopClosure, Solver, TargetTask
+from cinegen_app.kinematics import kernels
+from cinegen_app.kinematics.kernels import fk, linalg, rows, step
+from cinegen_app.kinematics.kernels.layout import I_ITER, I_STATUS, O_MAX_ITERATIONS, S_CONVERGED
+
+
+@pytest.fixture
+def plain_python(monkeypatch):
+    """Every compiled kernel replaced by its plain-Python function, so they call each other as Python."""
+    for module in (fk, rows, linalg, step):
+        for name, obj in list(vars(module).items()):
+            if hasattr(obj, "py_func"):
+                monkeypatch.setattr(module, name, obj.py_func)
+
+
+def run(kernel, solver, q, targets, locked=None, opts=None):
+    q, free = solver._prepare_q(q, locked)
+    tg, ws = solver._pack_step(targets, reuse=False)
+    o = solver._options(kernel is step.solve_kernel).copy()
+    for key, value in (opts or {}).items():
+        o[key] = value
+    kernel(solver.kin.arrays, solver.loops, tg, ws, q, free, solver._home_q(), o, True)
+    return ws.q_out.copy(), ws.info.copy()
+
+
+def cases(panda_kin, delta_setup):
+    delta, _ = delta_setup
+    grip = Kinematics(fx.gripper(-1.0, 0.01, (-0.02, 0.05)))
+    qp = panda_kin.home()
+    goal = panda_kin.forward(qp)[panda_kin.nodes[-1]].copy()
+    goal[:3, 3] += (0.05, -0.03, 0.02)
+    qd = delta.home()
+    tip = delta.nodes[-1]
+    return [(panda_kin, qp, {panda_kin.nodes[-1]: goal}, {panda_kin.joints[2]: 0.1}),
+            (delta, qd, {tip: delta.forward(qd)[tip][:3, 3] + 0.01}, None),
+            (grip, grip.clip(np.zeros(grip.n)), {2: np.array([0.0, -0.03, 0.1])}, None)]
+
+
+def test_step_and_solve_as_plain_python(panda_kin, delta_setup, plain_python):
+    """Truth: the compiled kernels (numba) on the same inputs: a serial arm with a lock, a closed
+    loop mechanism, a mimic gripper; one step and a 4-iteration solve."""
+    for kin, q, targets, locked in cases(panda_kin, delta_setup):
+        solver = Solver(kin)
+        for plain, compiled in ((step.step_kernel, kernels.step_kernel),
+                                (step.solve_kernel, kernels.solve_kernel)):
+            extra = {} if plain is step.step_kernel else {O_MAX_ITERATIONS: 4}
+            qp, ip = run(plain, solver, q, targets, locked, extra)
+            qc, ic = run(compiled, solver, q, targets, locked, extra)
+            assert np.allclose(qp, qc, atol=1e-10)
+            assert ip[I_STATUS] == ic[I_STATUS]
+            # round-off may tip the convergence test one iteration earlier or later
+            assert abs(ip[I_ITER] - ic[I_ITER]) <= (1 if ic[I_STATUS] == S_CONVERGED else 0)
+            assert not np.array_equal(qp, q)  # the step moved
+
+
+def test_references_use_no_kernel(delta_setup, panda_kin, monkeypatch):
+    """Truth: the compiled forward kinematics is disabled; the numpy reference rows still work and
+    equal the kernel rows computed before."""
+    delta, _ = delta_setup
+    q = delta.home() + 0.01
+    lp = delta.loops[0]
+    lc = LoopClosure(lp.a, lp.b, lp.kind)
+    tt = TargetTask(panda_kin.nodes[-1], np.eye(4))
+    qp = panda_kin.home()
+    before = [lc.residual(delta, q), lc.jacobian(delta, q), tt.residual(panda_kin, qp), tt.jacobian(panda_kin, qp)]
+
+    def disabled(*args):
+        raise AssertionError("a numpy reference called a compiled kernel")
+
+    monkeypatch.setattr(kernels, "fk", disabled)
+    monkeypatch.setattr(kernels, "node_jacobian", disabled)
+    after = [lc.residual(delta, q), lc.jacobian(delta, q), tt.residual(panda_kin, qp), tt.jacobian(panda_kin, qp)]
+    for a, b in zip(before, after):
+        assert np.allclose(a, b, atol=1e-12)
+    with pytest.raises(AssertionError, match="compiled kernel"):
+        delta.forward(q)
