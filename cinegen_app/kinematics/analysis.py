@@ -1,8 +1,10 @@
 """Analysis for the GUI: singular values, manipulability, condition number, nearest-singular
 direction and mobility (numpy; display-rate, not the real-time path).
 
-All task Jacobians here are taken with locked joints removed and projected on the null space
-of the loop closures (the motions the mechanism can actually make), like the solver's.
+All task Jacobians here are taken with locked and mimic joints removed and projected on the
+null space of the loop closures (the motions the mechanism can actually make), like the
+solver's. The rows come from the compiled kernels (as in the solver step), the decompositions
+from numpy.
 """
 
 from __future__ import annotations
@@ -11,7 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .constraints import LoopClosure, TargetTask
+from . import kernels as K
+from .constraints import as_target, pack_loops
+from .kernels.layout import TargetArrays, make_workspace
 
 __all__ = ["TaskAnalysis", "loop_jacobian", "constrained_basis", "task_jacobian", "analyse_task",
            "analyse", "mobility", "manipulability", "condition_number"]
@@ -54,7 +58,7 @@ def condition_number(singular_values) -> float:
 
 
 def _free_mask(kin, locked) -> np.ndarray:
-    free = np.ones(kin.n, dtype=bool)
+    free = ~kin.mimic_columns  # a mimic joint moves only with its master
     for j in (locked or {}):
         free[kin.joint_index[j]] = False
     return free
@@ -62,8 +66,13 @@ def _free_mask(kin, locked) -> np.ndarray:
 
 def loop_jacobian(kin, q) -> np.ndarray:
     """All loop-closure rows stacked, (m, n) (empty without loops)."""
-    rows = [LoopClosure(lp.a, lp.b, lp.kind).jacobian(kin, q) for lp in kin.loops]
-    return np.vstack(rows) if rows else np.zeros((0, kin.n))
+    loops = pack_loops(kin)
+    none = TargetArrays(np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4)), np.zeros(0, dtype=np.int64),
+                        np.zeros(0, dtype=np.int64))
+    ws = make_workspace(len(kin.nodes), kin.n, loops, none)
+    K.fk(kin.arrays, np.ascontiguousarray(q, dtype=float), ws.T)
+    K.loop_rows(kin.arrays, ws.T, loops, True, ws.J1, ws.v1, ws.lerr, ws.Ja, ws.Jb)
+    return ws.J1
 
 
 def constrained_basis(kin, q, locked=None, tol: float = RANK_TOL) -> np.ndarray:
@@ -90,7 +99,12 @@ def task_jacobian(kin, q, node, target=None, locked=None) -> np.ndarray:
     restricted to the constrained motions: J_task @ basis @ basis.T, (m, n)."""
     if target is None:
         target = kin.forward(q)[node]
-    J = TargetTask(node, target).jacobian(kin, q)
+    tg = as_target(target)
+    Rt = tg.pose[:3, :3]
+    Jn = kin.jacobian(q, node)
+    lin, ang = Rt.T @ Jn[:3], Rt.T @ Jn[3:]
+    rot = {3: ang, 2: ang[:2], 1: ang[2:], 0: ang[:0]}[tg.rotation]  # the target rows' dof
+    J = np.vstack([lin[:tg.translation], rot])
     B = constrained_basis(kin, q, locked)
     return J @ B @ B.T
 

@@ -9,7 +9,8 @@ Everything is SI (m, rad). Poses are 4x4 homogeneous matrices named
 rotation vectors (axis times angle, rad) in the base frame.
 
 These functions are the readable reference; the solver's hot path uses the
-compiled kernels in `_kernels.py`, which the tests compare against this file.
+compiled kernels in `kernels/`, which the tests compare against this file. Rotation
+conversions come from `cinegen_app.rotations` (scipy).
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from ..rotations import matrix_to_rotvec, rotvec_to_matrix
 
 __all__ = [
     "rot_x", "rot_z", "trans_x", "trans_z", "kk_transform", "kk_transform_batch",
@@ -91,35 +94,15 @@ def inverse(a_T_b: np.ndarray) -> np.ndarray:
 
 
 def so3_exp(omega) -> np.ndarray:
-    """3x3 rotation for a rotation vector (Rodrigues)."""
-    omega = np.asarray(omega, dtype=float)
-    angle = float(np.linalg.norm(omega))
-    if angle < 1e-12:
-        return np.eye(3)
-    k = omega / angle
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
+    """3x3 rotation for a rotation vector (scipy, `rotations.rotvec_to_matrix`)."""
+    return rotvec_to_matrix(omega)
 
 
 def so3_log(R: np.ndarray) -> np.ndarray:
-    """Rotation vector (axis * angle, angle in [0, pi]) of a 3x3 rotation; robust near 0 and pi."""
-    R = np.asarray(R, dtype=float)
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    s = 0.5 * float(np.linalg.norm(w))  # sin(angle)
-    c = 0.5 * (float(np.trace(R)) - 1.0)  # cos(angle)
-    angle = math.atan2(s, c)
-    if s > 1e-6:
-        return w * (angle / (2.0 * s))
-    if c > 0:  # angle ~ 0: first order
-        return 0.5 * w
-    # angle ~ pi: axis from the symmetric part, sign from the skew part
-    B = 0.5 * (R + np.eye(3))
-    i = int(np.argmax(np.diag(B)))
-    axis = B[:, i] / math.sqrt(max(B[i, i], 1e-300))
-    axis /= np.linalg.norm(axis)
-    if float(axis @ w) < 0:
-        axis = -axis
-    return axis * angle
+    """Rotation vector (axis * angle, angle in [0, pi]) of a 3x3 rotation (scipy,
+    `rotations.matrix_to_rotvec`); the compiled kernels' hand-written scalar version
+    (`kernels.rows._log_rel`) is tested against it near 0 and pi."""
+    return matrix_to_rotvec(R)
 
 
 def pose_error(base_T_current: np.ndarray, base_T_target: np.ndarray) -> np.ndarray:

@@ -106,3 +106,11 @@ def test_mimic_chains_compose():
     assert kin.mimic[5] == (2, -6.0, 2.5)
     q = np.array([0.0, 0.1, 0.0, 0.0])
     assert kin.forward(q)[5][2, 3] == pytest.approx(0.1 + (-6.0 * 0.1 + 2.5))
+
+
+def test_mobility_counts_a_mimic_with_its_master():
+    """Truth: counting by hand: wrist + finger a (finger b follows) = 2 degrees of freedom."""
+    from cinegen_app.kinematics import mobility
+    kin = Kinematics(gripper())
+    assert kin.n == 3
+    assert mobility(kin, kin.clip(np.zeros(3))) == 2
