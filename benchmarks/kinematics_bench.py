@@ -23,7 +23,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from cinegen_app import load_raff  # noqa: E402
-from cinegen_app.kinematics import Kinematics, Solver, warmup  # noqa: E402
+from cinegen_app.kinematics import Kinematics, Solver, prepare  # noqa: E402
 from cinegen_app.kinematics.analysis import mobility  # noqa: E402
 from cinegen_app.kinematics.transforms import so3_log  # noqa: E402
 from cinegen_app.model import Link, Robot  # noqa: E402
@@ -75,6 +75,37 @@ def bench_step(kin: Kinematics, n: int):
     _timed(tick, 50)  # warm
     ts = _timed(tick, n)
     return node, kind, ts
+
+
+def bench_sparse_step(kin: Kinematics, n: int, gap: float = 0.016, tick: float = 0.002):
+    """The same drag with one new target every `gap` s, as in the running app (a gizmo update per
+    display frame): (median step us without, with `Solver.rehearse()` every `tick` s between)."""
+    node = drag_node(kin)
+    q0 = kin.home()
+    kind = target_kind(kin, q0)
+    home_pose = kin.forward(q0)[node]
+    medians = []
+    for rehearse in (False, True):
+        solver = Solver(kin)
+        q = q0
+        ts = np.empty(n)
+        for i in range(n + 5):
+            a = i * 0.05
+            T = home_pose.copy()
+            T[:3, 3] += 0.01 * np.array([math.cos(a) - 1.0, math.sin(a), 0.3 * math.sin(2 * a)])
+            target = make_target(T, kind)
+            waited = 0.0
+            while waited < gap:
+                time.sleep(tick)
+                waited += tick
+                if rehearse:
+                    solver.rehearse()
+            t0 = time.perf_counter()
+            q = solver.step(q, {node: target}).q
+            if i >= 5:
+                ts[i - 5] = time.perf_counter() - t0
+        medians.append(float(np.median(ts)) * 1e6)
+    return medians
 
 
 def reachable_targets(kin: Kinematics, node: int, kind: str, count: int, rng):
@@ -369,7 +400,7 @@ def compare_libraries(kin: Kinematics, goals, quick: bool = False) -> list[str]:
 
 
 def run(quick: bool = False) -> str:
-    warmup()
+    prepare()
     n_step = 300 if quick else 3000
     n_solve = 20 if quick else 50
     out = []
@@ -404,6 +435,19 @@ def run(quick: bool = False) -> str:
         out.append(f"{label:<16} {kin.n:>3} {len(kin.loops):>5} {node:>5} {kind:>8} | {np.median(ts) * 1e6:>11.1f} "
                    f"{np.percentile(ts, 99) * 1e6:>8.1f} | {np.median(st) * 1e3:>12.3f} {np.percentile(st, 90) * 1e3:>7.3f} "
                    f"{int(np.median(it)):>5} {rate * 100:>7.1f}% {rate_r * 100:>9.1f}% | {goal}")
+    # sparse steps, as inside the running app
+    out.append("sparse steps: one new target every 16 ms (a gizmo drag in the app); the caches go cold "
+               "between steps unless Solver.rehearse() runs every 2 ms tick")
+    out.append(f"  {'robot':<10} | {'back to back us':>15} {'sparse us':>10} {'ratio':>6} | "
+               f"{'rehearsed us':>12} {'ratio':>6}")
+    for name, robot, label in robots:
+        if name not in ("panda", "minidelta"):
+            continue
+        kin = Kinematics(robot)
+        hot = float(np.median(bench_step(kin, n_step)[2])) * 1e6
+        cold, warm = bench_sparse_step(kin, 40 if quick else 150)
+        out.append(f"  {label:<10} | {hot:>15.1f} {cold:>10.1f} {cold / hot:>5.1f}x | {warm:>12.1f} "
+                   f"{warm / hot:>5.1f}x")
     # Panda with restarts (the IK test's protocol)
     panda = {n: r for n, r, _ in robots}.get("panda")
     if panda is not None:

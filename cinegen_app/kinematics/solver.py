@@ -163,7 +163,6 @@ class Solver:
         self._pack_lock = threading.Lock()
         self._pack_key: tuple | None = None
         self._pack: tuple[TargetArrays, L.Workspace] | None = None
-        self._bound = None  # step_kernel's entry point for the kept pack (see kernels.bind)
         self._last_step: tuple | None = None  # (q, targets, locked) of the latest step, for rehearse()
 
     # ------------------------------------------------------------------ helpers
@@ -228,7 +227,6 @@ class Solver:
                 return self._fill(pack, key, poses)
             self._pack = pack
             self._pack_key = key
-            self._bound = None
         return self._fill(self._pack, key, poses)
 
     @staticmethod
@@ -279,8 +277,8 @@ class Solver:
 
     def _run(self, kernel, q, free, tg, ws, opts, use_null, targets, rb=None):
         """Run a step or solve kernel; returns copies of (q_out, info, sv, hit)."""
-        kernel(self.kin.arrays if rb is None else rb, self.loops, tg, ws, q, free, self._home_q(),
-               opts, use_null)
+        K.call_bound(kernel, self.kin.arrays if rb is None else rb, self.loops, tg, ws, q, free,
+                     self._home_q(), opts, use_null)
         _raise_bad_input(ws.info, targets)
         return ws.q_out.copy(), ws.info.copy(), ws.sv, ws.hit.copy()
 
@@ -298,11 +296,8 @@ class Solver:
         try:
             q, free = self._prepare_q(q, locked)
             tg, ws = self._pack_step(targets, reuse=True)
-            args = (self.kin.arrays, self.loops, tg, ws, q, free, self._home_q(), opts, use_null)
-            if self._bound is None:
-                self._bound = K.bind(K.step_kernel, *args)
-            else:
-                self._bound(*args)
+            K.call_bound(K.step_kernel, self.kin.arrays, self.loops, tg, ws, q, free, self._home_q(),
+                         opts, use_null)
             info = ws.info
             if info[L.I_BAD_TARGET] != 0.0 or info[L.I_BAD_Q] != 0.0:
                 self._pack_key = None  # the arrays are rebuilt from scratch next time

@@ -4,7 +4,7 @@ Plain loops over flat arrays bundled in `RobotArrays` / `LoopArrays` / `TargetAr
 `Workspace` (layout.py); every kernel also runs as plain Python (`kernel.py_func`).
 """
 
-from .bind import bind
+from .bind import bind, call_bound
 from .fk import fk, node_jacobian, sync_mimic
 from .layout import (CACHE_DIR, HAVE_NUMBA, LoopArrays, RobotArrays, TargetArrays, Workspace,
                      make_workspace)
@@ -12,7 +12,7 @@ from .linalg import loop_block, priority_solve, small_svd
 from .rows import evaluate, loop_rows, sanitize_targets, target_rows
 from .step import solve_kernel, step_kernel
 
-__all__ = ["bind", "RobotArrays", "LoopArrays", "TargetArrays", "Workspace", "make_workspace", "fk",
+__all__ = ["bind", "call_bound", "RobotArrays", "LoopArrays", "TargetArrays", "Workspace", "make_workspace", "fk",
            "node_jacobian", "sync_mimic", "loop_rows", "target_rows", "evaluate", "sanitize_targets",
            "small_svd", "loop_block", "priority_solve", "step_kernel", "solve_kernel", "CACHE_DIR",
            "HAVE_NUMBA"]

@@ -10,8 +10,9 @@ def bind(kernel, *args):
     numba's dispatcher computes the type of every argument at every call; for named tuples of
     arrays this costs several microseconds (most of a solver step). The entry point skips it, so
     the caller must pass arguments of the same types every time (same dtypes, dimensions,
-    C-contiguous, writable arrays; the same named-tuple classes). Falls back to the dispatcher
-    itself when numba is missing or does not expose the entry point.
+    C-contiguous, writable arrays; the same named-tuple classes). Array shapes are not part of
+    the type: one entry point serves every robot and target layout. Falls back to the
+    dispatcher itself when numba is missing or does not expose the entry point.
     """
     kernel(*args)
     try:
@@ -19,3 +20,16 @@ def bind(kernel, *args):
         return kernel.overloads[sig].entry_point
     except (AttributeError, KeyError):  # pragma: no cover - plain Python or another numba layout
         return kernel
+
+
+_BOUND: dict = {}
+
+
+def call_bound(kernel, *args):
+    """`kernel(*args)` through the entry point bound on the first call (see `bind`): for callers
+    that build every argument with the same types (the `Solver`)."""
+    entry = _BOUND.get(kernel)
+    if entry is None:
+        _BOUND[kernel] = bind(kernel, *args)
+    else:
+        entry(*args)
