@@ -163,6 +163,7 @@ class Solver:
         self._pack_lock = threading.Lock()
         self._pack_key: tuple | None = None
         self._pack: tuple[TargetArrays, L.Workspace] | None = None
+        self._solve_ws: tuple | None = None  # (row layout key, Workspace) kept between solves
         self._last_step: tuple | None = None  # (q, targets, locked) of the latest step, for rehearse()
 
     # ------------------------------------------------------------------ helpers
@@ -187,6 +188,16 @@ class Solver:
 
     def _workspace(self, targets: TargetArrays) -> L.Workspace:
         return L.make_workspace(len(self.kin.nodes), self.kin.n, self.loops, targets)
+
+    def _solve_workspace(self, tg: TargetArrays) -> L.Workspace:
+        """A workspace for `solve`: the previous one when the row layout is the same and no other
+        solve holds it (solves may run in several threads), else a new one."""
+        key = (tg.nt.tobytes(), tg.nr.tobytes())
+        kept = self._solve_ws
+        if kept is not None and kept[0] == key:
+            self._solve_ws = None  # taken: a concurrent solve builds its own
+            return kept[1]
+        return self._workspace(tg)
 
     def _pack_step(self, targets, reuse: bool) -> tuple[TargetArrays, L.Workspace]:
         """Target arrays and a workspace for `step`, validated by the kernel (`sanitize_targets`).
@@ -333,7 +344,7 @@ class Solver:
         """
         q, free = self._prepare_q(q0, locked)
         tg = pack_targets(self.kin, targets)
-        ws = self._workspace(tg)
+        ws = self._solve_workspace(tg)
         opts = self._options(True).copy()
         for index, value in ((L.O_TOL_M, tolerance_m), (L.O_TOL_RAD, tolerance_rad),
                              (L.O_MAX_ITERATIONS, max_iterations), (L.O_MAX_STEP_RAD, max_step_rad),
@@ -368,6 +379,7 @@ class Solver:
                 if int(best[1][L.I_STATUS]) == L.S_CONVERGED:
                     break
         best[1][L.I_ITER] = total_iter
+        self._solve_ws = ((tg.nt.tobytes(), tg.nr.tobytes()), ws)  # given back for the next solve
         return self._result(*best, restarts=tries)
 
     def _wrapped_seed(self, q, run) -> np.ndarray:

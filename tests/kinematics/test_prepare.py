@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
 from cinegen_app.kinematics import prepare
@@ -29,35 +27,43 @@ def clean_env(monkeypatch, tmp_path):
     return monkeypatch
 
 
-def read_only_package(monkeypatch, tmp_path):
-    pkg = tmp_path / "site-packages" / "kernels"
-    real = _cache._writable
-    monkeypatch.setattr(_cache, "PACKAGE_DIR", pkg)
-    monkeypatch.setattr(_cache, "_writable", lambda p: False if Path(p).is_relative_to(pkg) else real(p))
-
-
-def test_cache_dir_next_to_a_writable_package(clean_env, tmp_path):
-    """Truth: the documented rule: a writable package keeps numba's default (None)."""
-    clean_env.setattr(_cache, "PACKAGE_DIR", tmp_path / "pkg")
-    assert _cache.choose_cache_dir() is None
-
-
-def test_cache_dir_of_a_read_only_install(clean_env, tmp_path):
-    """Truth: the documented rule: a read-only package caches under ~/.cache/cinegen/numba, or
-    $XDG_CACHE_HOME/cinegen/numba, or $CINEGEN_CACHE_DIR; NUMBA_CACHE_DIR is left to numba."""
-    read_only_package(clean_env, tmp_path)
-    assert _cache.choose_cache_dir() == tmp_path / "home" / ".cache" / "cinegen" / "numba"
+def test_cache_dir_rule(clean_env, tmp_path):
+    """Truth: the documented rule: ~/.cache/cinegen/numba, $XDG_CACHE_HOME/cinegen/numba,
+    $NUMBA_CACHE_DIR/cinegen, $CINEGEN_CACHE_DIR (each winning over the previous), then one
+    folder per version of the kernel sources, created."""
+    digest = _cache.sources_hash()
+    assert _cache.choose_cache_dir() == tmp_path / "home" / ".cache" / "cinegen" / "numba" / digest
     clean_env.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    assert _cache.choose_cache_dir() == tmp_path / "xdg" / "cinegen" / "numba"
-    clean_env.setenv("CINEGEN_CACHE_DIR", str(tmp_path / "mine"))
-    assert _cache.choose_cache_dir() == tmp_path / "mine"
-    assert (tmp_path / "mine").is_dir()
+    assert _cache.choose_cache_dir() == tmp_path / "xdg" / "cinegen" / "numba" / digest
     clean_env.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))
-    assert _cache.choose_cache_dir() is None
+    assert _cache.choose_cache_dir() == tmp_path / "numba" / "cinegen" / digest
+    clean_env.setenv("CINEGEN_CACHE_DIR", str(tmp_path / "mine"))
+    assert _cache.choose_cache_dir() == tmp_path / "mine" / digest
+    assert (tmp_path / "mine" / digest).is_dir()
+
+
+def test_sources_hash_follows_every_kernel_file(clean_env, tmp_path):
+    """Truth: a copy of the kernel sources with one callee file changed hashes differently (numba
+    alone would keep the callers' stale cache)."""
+    import shutil
+    copy = tmp_path / "kernels"
+    shutil.copytree(_cache.PACKAGE_DIR, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    clean_env.setattr(_cache, "PACKAGE_DIR", copy)
+    before = _cache.sources_hash()
+    assert before == _cache.sources_hash()
+    with open(copy / "rows.py", "a") as f:
+        f.write("\n# changed\n")
+    assert _cache.sources_hash() != before
 
 
 def test_unwritable_cache_dirs_fall_back_without_raising(clean_env, tmp_path):
-    """Truth: the never-crash rule: every candidate refused gives None (compile without a cache)."""
+    """Truth: the never-crash rule: an unwritable base falls back to the temp dir; every candidate
+    refused gives None (compile without a cache)."""
     clean_env.setenv("CINEGEN_CACHE_DIR", str(tmp_path / "mine"))
+    real = _cache._writable
+    clean_env.setattr(_cache, "_writable", lambda p: False if str(p).startswith(str(tmp_path / "mine")) else real(p))
+    chosen = _cache.choose_cache_dir()
+    assert chosen is not None and not str(chosen).startswith(str(tmp_path / "mine"))
+    assert chosen.name == _cache.sources_hash()
     clean_env.setattr(_cache, "_writable", lambda p: False)
     assert _cache.choose_cache_dir() is None

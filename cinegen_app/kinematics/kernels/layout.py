@@ -19,11 +19,12 @@ except ImportError:  # pragma: no cover
 
 
 def kernel(f):
-    """Compile `f` with numba (cached on disk); `f.py_func` stays the plain-Python function."""
+    """Compile `f` with numba (cached on disk in CACHE_DIR when there is one); `f.py_func` stays
+    the plain-Python function."""
     if _numba_njit is None:  # pragma: no cover
         f.py_func = f
         return f
-    return _numba_njit(cache=True)(f)
+    return _numba_njit(cache=CACHE_DIR is not None)(f)
 
 
 class RobotArrays(NamedTuple):

@@ -234,21 +234,34 @@ def step_status(accepted, any_hit, frac, evv, opts):
 
 
 @kernel
+def validate(tg, ws, q_in, opts):
+    """Check q_in (info[I_BAD_Q] = 1 on NaN / inf) and sanitize the targets in place
+    (info[I_BAD_TARGET] = the `sanitize_targets` code); True when both are fine."""
+    info = ws.info
+    info[I_BAD_Q] = 0.0
+    for j in range(q_in.shape[0]):
+        if not math.isfinite(q_in[j]):
+            info[I_BAD_Q] = 1.0
+            return False
+    bad = sanitize_targets(tg.pose, opts[O_TARGET_CLIP_M])
+    info[I_BAD_TARGET] = bad
+    return bad == 0
+
+
+@kernel
 def step_kernel(rb, lp, tg, ws, q_in, free, home, opts, use_null):
     """One bounded, never-worse step from q_in (see `Solver.step`) into ws.q_out, ws.info, ws.sv,
     ws.hit. q_in and the targets are validated first (info[I_BAD_Q] / info[I_BAD_TARGET] != 0:
     nothing else is done)."""
+    if validate(tg, ws, q_in, opts):
+        step_checked(rb, lp, tg, ws, q_in, free, home, opts, use_null)
+
+
+@kernel
+def step_checked(rb, lp, tg, ws, q_in, free, home, opts, use_null):
+    """`step_kernel` on validated input."""
     info = ws.info
     n = q_in.shape[0]
-    info[I_BAD_Q] = 0.0
-    for j in range(n):
-        if not math.isfinite(q_in[j]):
-            info[I_BAD_Q] = 1.0
-            return
-    bad = sanitize_targets(tg.pose, opts[O_TARGET_CLIP_M])
-    info[I_BAD_TARGET] = bad
-    if bad != 0:
-        return
     q = ws.q
     for j in range(n):
         q[j] = q_in[j]
@@ -299,6 +312,8 @@ def solve_kernel(rb, lp, tg, ws, q0, free, home, opts, use_null):
     stall window, while not moving at (near) full speed."""
     n = q0.shape[0]
     info = ws.info
+    if not validate(tg, ws, q0, opts):
+        return
     q = q0.copy()
     clip(q, rb.lo, rb.hi)
     max_it = int(opts[O_MAX_ITERATIONS])
@@ -312,9 +327,7 @@ def solve_kernel(rb, lp, tg, ws, q0, free, home, opts, use_null):
     status = S_MAX_ITER
     it = 0
     while it < max_it:
-        step_kernel(rb, lp, tg, ws, q, free, home, opts, use_null)
-        if info[I_BAD_TARGET] != 0 or info[I_BAD_Q] != 0:
-            return
+        step_checked(rb, lp, tg, ws, q, free, home, opts, use_null)
         it += 1
         for j in range(n):
             q[j] = ws.q_out[j]
