@@ -46,7 +46,7 @@ def load(name):
 
 @pytest.mark.parametrize("name", sorted(LIBRARY))
 def test_file_loads_cites_source_and_is_consistent(name):
-    """Truth: the issue's library rules: a loadable file whose leading comment names its
+    """Truth: the library's rules: a loadable file whose leading comment names its
     source; home (theta or r) within limits; a gizmo sensor; sensor constraints only on
     existing nodes and only naming declared sensors; every graphics file exists."""
     text = (ROBOTS / name).read_text()
