@@ -1,6 +1,7 @@
 """Kinematics: Kleinfinger transforms, tree FK and Jacobians, constraints, SVD solver. No viser here.
 
     from cinegen_app.kinematics import Kinematics, KinematicsError, Solver, SolverOptions, Target
+    prepare(progress)   # compile / load the numba kernels (kernels/) before the first drag
 """
 
 from .analysis import TaskAnalysis, analyse, analyse_task, mobility

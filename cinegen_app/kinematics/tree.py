@@ -2,7 +2,7 @@
 
     kin = Kinematics(robot)
     kin.joints            # ids of the movable links, the order of q
-    kin.limits            # (n, 2), +-inf where unlimited
+    kin.limits            # (n, 2), +-inf where unlimited (a master's include its mimics')
     kin.home()            # q from the file's theta / r, loops closed (KinematicsError if they can't)
     kin.forward(q)        # {node id: 4x4 base_T_node}, 0 is the base
     kin.jacobian(q, node) # (6, n) [linear velocity of the node origin; angular velocity], base frame
