@@ -1,0 +1,191 @@
+"""Allowed-collision matrix: which node pairs the self-collision check skips, and why (numpy).
+
+Follows what MoveIt's setup assistant computes (moveit_setup_srdf_plugins,
+compute_default_collisions.cpp; https://moveit.picknik.ai/main/doc/examples/setup_assistant/
+setup_assistant_tutorial.html, "Self-Collisions"): of all pairs of nodes carrying shapes,
+exclude, in this order,
+
+- "same body": nodes rigidly attached (a chain of fixed joints / frames between them);
+- "fixed": neither node is moved by any joint (their distance never changes);
+- "adjacent": the two bodies are joined by one joint (a node and its antecedent);
+- "loop joint": the two bodies meet at a cut loop joint (`LoopConstraint`);
+- "allowed in file": listed in `Robot.allowed_collisions`;
+- "in contact at home": touching or penetrating at the home configuration;
+- "always in contact": touching in every random sample (fraction configurable);
+- "never in contact": touching in no random sample (N configurations drawn uniformly within the
+  joint limits; with closed loops each sample is first closed by the solver, unclosable ones
+  are dropped).
+
+Everything else is checked. "Touching" is a surface distance <= `contact_tolerance`, by default
+the default safety margin (a pair closer than the margin at home would start the solver in
+violation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import reference as R
+from .rows import DEFAULT_SAFETY
+
+__all__ = ["CollisionMatrix", "allowed_collision_matrix", "format_matrix", "rigid_bodies",
+           "REASONS"]
+
+REASONS = ("same body", "fixed", "adjacent", "loop joint", "allowed in file", "in contact at home",
+           "always in contact", "never in contact")
+
+
+@dataclass
+class CollisionMatrix:
+    """checked: node pairs (a < b) the self-collision rows use; excluded: (a, b, reason)."""
+
+    checked: list[tuple[int, int]] = field(default_factory=list)
+    excluded: list[tuple[int, int, str]] = field(default_factory=list)
+    samples: int = 0  # random configurations actually used
+
+    def reason(self, a: int, b: int) -> str | None:
+        """Why the pair is excluded, None when it is checked."""
+        a, b = min(a, b), max(a, b)
+        for x, y, why in self.excluded:
+            if (x, y) == (a, b):
+                return why
+        return None
+
+
+def rigid_bodies(robot) -> dict[int, int]:
+    """{node id: body id}: nodes joined by fixed joints share a body (the id of its root node)."""
+    body: dict[int, int] = {0: 0}
+    nodes = {**robot.links, **robot.frames}
+    pending = sorted(nodes)
+    while pending:
+        rest = []
+        for nid in pending:
+            node = nodes[nid]
+            if node.pred in body:
+                body[nid] = body[node.pred] if getattr(node, "joint", "fixed") == "fixed" else nid
+            else:
+                rest.append(nid)
+        if len(rest) == len(pending):  # disconnected: its own body
+            for nid in rest:
+                body[nid] = nid
+            break
+        pending = rest
+    return body
+
+
+def _world(poses, sp):
+    """(B, 2, 3) shape ends for poses (B, 4, 4)."""
+    return np.einsum("bij,ej->bei", poses[:, :3, :3], sp) + poses[:, None, :3, 3]
+
+
+def _min_distance(Pa, shapes_a, Pb, shapes_b):
+    """(B,) smallest surface distance between the shapes of two nodes at B poses."""
+    best = None
+    for sa in shapes_a:
+        ea = _world(Pa, np.array([sa.p1, sa.p2 if sa.kind == "capsule" else sa.p1]))
+        for sb in shapes_b:
+            eb = _world(Pb, np.array([sb.p1, sb.p2 if sb.kind == "capsule" else sb.p1]))
+            d = R.segment_segment(ea[:, 0], ea[:, 1], np.full(len(Pa), sa.radius),
+                                  eb[:, 0], eb[:, 1], np.full(len(Pb), sb.radius))[0]
+            best = d if best is None else np.minimum(best, d)
+    return best
+
+
+def _samples(kin, count: int, rng) -> np.ndarray:
+    lo, hi = kin.limits[:, 0].copy(), kin.limits[:, 1].copy()
+    home = kin.home()
+    unl = ~np.isfinite(lo) | ~np.isfinite(hi)
+    lo[unl] = np.where(kin.revolute[unl], home[unl] - np.pi, home[unl] - 0.1)
+    hi[unl] = np.where(kin.revolute[unl], home[unl] + np.pi, home[unl] + 0.1)
+    Q = rng.uniform(lo, hi, size=(count, kin.n))
+    if not kin.loops:
+        return Q
+    from ..kinematics import Solver
+
+    solver = Solver(kin)
+    closed = []
+    for q in Q:
+        res = solver.solve(q, {}, max_iterations=50)
+        if res.status == "converged":
+            closed.append(res.q)
+    return np.array(closed).reshape(-1, kin.n)
+
+
+def allowed_collision_matrix(kin, shapes: dict, samples: int = 1000, seed: int = 0,
+                             contact_tolerance: float = DEFAULT_SAFETY,
+                             always_fraction: float = 1.0) -> CollisionMatrix:
+    """The checked and excluded node pairs of `kin.robot` with `shapes` ({node: shapes})."""
+    robot = kin.robot
+    body = rigid_bodies(robot)
+    moving = {nid for nid in kin.nodes if kin.path(nid)}
+    allowed = {(min(a, b), max(a, b)) for a, b in robot.allowed_collisions}
+    loops = {(min(body[lp.a], body[lp.b]), max(body[lp.a], body[lp.b])) for lp in robot.loops}
+    ids = sorted(nid for nid, s in shapes.items() if s and nid in kin.index)
+    out = CollisionMatrix()
+    candidates = []
+    for i, a in enumerate(ids):
+        for b in ids[i + 1:]:
+            ba, bb = body[a], body[b]
+            pb = robot.pred_of(bb)
+            pa = robot.pred_of(ba)
+            if ba == bb:
+                why = "same body"
+            elif a not in moving and b not in moving:
+                why = "fixed"
+            elif (pb is not None and body[pb] == ba) or (pa is not None and body[pa] == bb):
+                why = "adjacent"
+            elif (min(ba, bb), max(ba, bb)) in loops:
+                why = "loop joint"
+            elif (a, b) in allowed:
+                why = "allowed in file"
+            else:
+                candidates.append((a, b))
+                continue
+            out.excluded.append((a, b, why))
+    if candidates:
+        index = kin.index
+        home = kin.forward_batch(kin.home()[None])
+        left = []
+        for a, b in candidates:
+            d = _min_distance(home[:, index[a]], shapes[a], home[:, index[b]], shapes[b])
+            if d[0] <= contact_tolerance:
+                out.excluded.append((a, b, "in contact at home"))
+            else:
+                left.append((a, b))
+        Q = _samples(kin, samples, np.random.default_rng(seed)) if samples > 0 else np.zeros((0, kin.n))
+        out.samples = len(Q)
+        if len(Q):
+            F = kin.forward_batch(Q)
+            for a, b in left:
+                touching = _min_distance(F[:, index[a]], shapes[a], F[:, index[b]], shapes[b]) <= contact_tolerance
+                frac = float(touching.mean())
+                if frac >= always_fraction:
+                    out.excluded.append((a, b, "always in contact"))
+                elif frac == 0.0:
+                    out.excluded.append((a, b, "never in contact"))
+                else:
+                    out.checked.append((a, b))
+        else:
+            out.checked.extend(left)
+    out.excluded.sort(key=lambda e: (REASONS.index(e[2]), e[0], e[1]))
+    return out
+
+
+def format_matrix(matrix: CollisionMatrix, robot=None) -> list[str]:
+    """Lines for `cinegen check`: the checked pairs, then every excluded pair with its reason."""
+    def name(nid):
+        if robot is None or nid == 0:
+            return "base" if nid == 0 else str(nid)
+        node = robot.node(nid)
+        label = getattr(node, "node_name", None) or getattr(node, "name", None)
+        return f"{nid} ({label})" if label else str(nid)
+
+    lines = [f"self-collision: {len(matrix.checked)} pair(s) checked, {len(matrix.excluded)} excluded"
+             + (f" ({matrix.samples} random samples)" if matrix.samples else "")]
+    if matrix.checked:
+        lines.append("  checked: " + ", ".join(f"{a}-{b}" for a, b in matrix.checked))
+    for a, b, why in matrix.excluded:
+        lines.append(f"  excluded {name(a)} - {name(b)}: {why}")
+    return lines
