@@ -181,15 +181,20 @@ def project_step(A, b, m, dq, Bn, nb, free, lo, hi, out):
                 s = f
     for j in range(n):
         x = out[j]
-        if x > hi[j] and hi[j] >= 0.0:
+        if x > hi[j] + PROJ_TOL and hi[j] >= 0.0:
             s = min(s, hi[j] / x)
-        elif x < lo[j] and lo[j] <= 0.0:
+        elif x < lo[j] - PROJ_TOL and lo[j] <= 0.0:
             s = min(s, lo[j] / x)
+        elif x > hi[j]:  # round-off of an active bound
+            out[j] = hi[j]
+        elif x < lo[j]:
+            out[j] = lo[j]
     if s < 1.0:
         s = max(s, 0.0)
         for j in range(n):
             out[j] *= s
-        converged = False
+        if s < 1.0 - 1e-9:  # more than the active set's round-off
+            converged = False
     for i in range(m):  # rows with b > 0 no motion could satisfy (pair already inside its margin)
         v = 0.0
         for j in range(n):
