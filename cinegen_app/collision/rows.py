@@ -11,7 +11,11 @@ J_p(X, p) is the translational Jacobian of the point p moving with node X: J_v +
 r = p - origin(X) (equivalently z_j x (p - o_j) per revolute joint j on X's path, z_j per
 prismatic joint). xi (m per step) is the largest approach allowed per step at d = d_i; with
 xi <= d_i - d_s the distance can approach d_s only exponentially, never cross it to first
-order; below d_s the bound turns positive and pushes the pair apart. The damper follows
+order, whatever d is; below d_s the bound turns positive and pushes the pair apart. A pair
+farther than d_i can still reach the margin in one step when a step moves a point by more than
+d_i - d_s (a 0.1 rad step swings a point 0.8 m away by 8 cm): rows are therefore made for every
+pair closer than a cutoff d_cutoff >= d_i (the same damper formula, which only constrains the
+pairs a step could bring close), up to every pair (d_cutoff = inf). The damper follows
 Faverjon & Tournassoud, "A local based approach for path planning of manipulators with a high
 number of degrees of freedom", ICRA 1987, and its use as an inequality task in a task-priority
 solver in Kanoun, Lamiraux & Wieber, "Kinematic control of redundant manipulators: generalizing
@@ -39,7 +43,7 @@ DEFAULT_SAFETY = 0.01
 DEFAULT_XI = 0.02
 
 __all__ = ["DEFAULT_INFLUENCE", "DEFAULT_SAFETY", "DEFAULT_XI", "world_segments", "pair_distance", "add_point_row", "collision_rows",
-           "collision_rows_reference", "evaluate", "RowsResult", "check_parameters"]
+           "collision_rows_reference", "distances_reference", "evaluate", "RowsResult", "check_parameters"]
 
 
 @njit(cache=True)
@@ -100,8 +104,9 @@ def add_point_row(T, parent, jtype, qidx, k, px, py, pz, nx, ny, nz, sign, row):
 
 @njit(cache=True)
 def collision_rows(T, parent, jtype, qidx, snode, sp, srad, okind, opose, osize, pa, pb, ptype,
-                   d_influence, d_safety, xi, A, b, dist, wit, active):
-    """Rows of every pair closer than d_influence, packed at the top of A[P,n], b[P].
+                   d_influence, d_safety, xi, d_cutoff, A, b, dist, wit, active):
+    """Rows of every pair closer than d_cutoff (>= d_influence; the damper's slope is set by
+    d_influence), packed at the top of A[P,n], b[P].
 
     dist[P] and wit[P,9] get every pair's distance and witnesses (also the far ones),
     active[:m] the pair index of each row. Returns m, the number of rows."""
@@ -115,7 +120,7 @@ def collision_rows(T, parent, jtype, qidx, snode, sp, srad, okind, opose, osize,
         w = wit[k]
         d = pair_distance(W, srad, okind, opose, osize, pa, pb, ptype, k, w)
         dist[k] = d
-        if d < d_influence:
+        if d < d_cutoff:
             for j in range(n):
                 A[m, j] = 0.0
             add_point_row(T, parent, jtype, qidx, snode[pa[k]], w[0], w[1], w[2], w[6], w[7], w[8],
@@ -152,9 +157,11 @@ class RowsResult(NamedTuple):
 
 
 def evaluate(kin, arrays: CollisionArrays, q, d_influence: float, d_safety: float,
-             xi: float) -> RowsResult:
-    """The compiled rows at q (FK through `kin.forward_array`)."""
+             xi: float, d_cutoff: float | None = None) -> RowsResult:
+    """The compiled rows at q (FK through `kin.forward_array`); rows for the pairs closer than
+    d_cutoff (default d_influence; inf: every pair)."""
     check_parameters(d_influence, d_safety, xi)
+    d_cutoff = d_influence if d_cutoff is None else max(float(d_cutoff), d_influence)
     T = np.ascontiguousarray(kin.forward_array(q)[:, :3, :])
     P = arrays.n_pairs
     A = np.zeros((P, kin.n))
@@ -164,7 +171,7 @@ def evaluate(kin, arrays: CollisionArrays, q, d_influence: float, d_safety: floa
     active = np.zeros(P, dtype=np.int64)
     m = collision_rows(T, kin._parent, kin._jtype, kin._qidx, arrays.snode, arrays.sp, arrays.srad,
                        arrays.okind, arrays.opose, arrays.osize, arrays.pa, arrays.pb, arrays.ptype,
-                       d_influence, d_safety, xi, A, b, dist, wit, active)
+                       d_influence, d_safety, xi, d_cutoff, A, b, dist, wit, active)
     return RowsResult(A[:m], b[:m], active[:m], dist, wit)
 
 
@@ -175,10 +182,8 @@ def _point_jacobian(kin, q, node, p, poses):
     return J[:3] + np.cross(J[3:].T, r).T
 
 
-def collision_rows_reference(kin, q, arrays: CollisionArrays, d_influence: float, d_safety: float,
-                             xi: float) -> RowsResult:
-    """numpy reference of `collision_rows`: kin.forward / kin.jacobian and `reference.py`."""
-    check_parameters(d_influence, d_safety, xi)
+def distances_reference(kin, q, arrays: CollisionArrays):
+    """(dist (P,), witnesses (P, 9)) of every pair at q, numpy (`reference.py`, `kin.forward`)."""
     poses = kin.forward(q)
     nodes = kin.nodes
     W = np.array([[poses[nodes[k]][:3, :3] @ e + poses[nodes[k]][:3, 3] for e in arrays.sp[s]]
@@ -186,7 +191,6 @@ def collision_rows_reference(kin, q, arrays: CollisionArrays, d_influence: float
     P = arrays.n_pairs
     dist = np.zeros(P)
     wit = np.zeros((P, 9))
-    rows, bs, act = [], [], []
     for k in range(P):
         i = arrays.pa[k]
         o = arrays.pb[k]
@@ -201,12 +205,26 @@ def collision_rows_reference(kin, q, arrays: CollisionArrays, d_influence: float
         d, wa, wb, n = (np.asarray(x, dtype=float) for x in res)
         dist[k] = d
         wit[k] = np.r_[wa, wb, n]
-        if d < d_influence:
-            row = n @ _point_jacobian(kin, q, nodes[arrays.snode[i]], wa, poses)
+    return dist, wit
+
+
+def collision_rows_reference(kin, q, arrays: CollisionArrays, d_influence: float, d_safety: float,
+                             xi: float, d_cutoff: float | None = None) -> RowsResult:
+    """numpy reference of `collision_rows`: kin.forward / kin.jacobian and `reference.py`."""
+    check_parameters(d_influence, d_safety, xi)
+    d_cutoff = d_influence if d_cutoff is None else max(float(d_cutoff), d_influence)
+    poses = kin.forward(q)
+    nodes = kin.nodes
+    dist, wit = distances_reference(kin, q, arrays)
+    rows, bs, act = [], [], []
+    for k in range(arrays.n_pairs):
+        if dist[k] < d_cutoff:
+            wa, wb, n = wit[k, :3], wit[k, 3:6], wit[k, 6:]
+            row = n @ _point_jacobian(kin, q, nodes[arrays.snode[arrays.pa[k]]], wa, poses)
             if arrays.ptype[k] == 0:
-                row = row - n @ _point_jacobian(kin, q, nodes[arrays.snode[o]], wb, poses)
+                row = row - n @ _point_jacobian(kin, q, nodes[arrays.snode[arrays.pb[k]]], wb, poses)
             rows.append(row)
-            bs.append(-xi * (d - d_safety) / (d_influence - d_safety))
+            bs.append(-xi * (dist[k] - d_safety) / (d_influence - d_safety))
             act.append(k)
     A = np.array(rows).reshape(-1, kin.n)
     return RowsResult(A, np.array(bs), np.array(act, dtype=np.int64), dist, wit)
