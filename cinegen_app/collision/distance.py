@@ -2,7 +2,7 @@
 
 Every robot shape is a swept sphere: a segment p-q with a radius (a sphere is a segment whose
 ends coincide), so capsule-capsule, capsule-sphere and sphere-sphere all reduce to
-`segment_segment`. Obstacle boxes use `point_box` (a sphere) and `segment_box` (a capsule).
+`segment_segment`. Obstacle boxes use `point_box` (a sphere) and `segment_box` (a capsule), both exact.
 
 Sign convention (every function): the returned distance is between the two surfaces, negative
 when they penetrate; `out[0:3]` is the witness point on the first body's surface (a), `out[3:6]`
@@ -22,9 +22,6 @@ from numba import njit
 
 #: Squared lengths below this are degenerate (a segment that is a point), m^2.
 EPS2 = 1e-24
-#: Golden-section iterations of `segment_box`: the bracket shrinks to 0.618^k of the segment.
-GOLDEN_ITERATIONS = 64
-_INVPHI = 0.6180339887498949
 
 
 @njit(cache=True)
@@ -196,48 +193,110 @@ def point_box(c, pose, half, r, out):
 
 
 @njit(cache=True)
-def _box_sd_at(p, q, t, pose, half, tmp, out):
-    for a in range(3):
-        tmp[a] = p[a] + t * (q[a] - p[a])
-    return point_box(tmp, pose, half, 0.0, out)
-
-
-@njit(cache=True)
 def segment_box(p, q, r, pose, half, out):
-    """Signed surface distance of capsule (p-q, r) and a box (`point_box`'s `pose`, `half`).
+    """Signed surface distance of capsule (p-q, r) and a box (`point_box`'s `pose`, `half`), exact.
 
-    The signed distance of a point to a convex body is a convex function of the point, hence
-    of t along the segment; its minimum over t in [0, 1] is found by golden-section search
-    (GOLDEN_ITERATIONS steps: the bracket is 0.618^64 ~ 4e-14 of the segment, and the signed
-    distance is 1-Lipschitz, so the error is below 4e-14 x the segment length), the ends
-    compared too. Hand-written: no library gives this with witness points in a compiled kernel."""
-    tmp = np.empty(3)
-    lo = 0.0
-    hi = 1.0
-    x1 = hi - _INVPHI * (hi - lo)
-    x2 = lo + _INVPHI * (hi - lo)
-    f1 = _box_sd_at(p, q, x1, pose, half, tmp, out)
-    f2 = _box_sd_at(p, q, x2, pose, half, tmp, out)
-    for _ in range(GOLDEN_ITERATIONS):
-        if f1 <= f2:
-            hi = x2
-            x2 = x1
-            f2 = f1
-            x1 = hi - _INVPHI * (hi - lo)
-            f1 = _box_sd_at(p, q, x1, pose, half, tmp, out)
-        else:
-            lo = x1
-            x1 = x2
-            f1 = f2
-            x2 = lo + _INVPHI * (hi - lo)
-            f2 = _box_sd_at(p, q, x2, pose, half, tmp, out)
-    t = 0.5 * (lo + hi)
-    best = _box_sd_at(p, q, t, pose, half, tmp, out)
-    for te in (0.0, 1.0):
-        fe = _box_sd_at(p, q, te, pose, half, tmp, out)
-        if fe < best:
-            best = fe
-            t = te
+    In box coordinates the segment is P + t D, t in [0, 1]. Outside the box the squared
+    distance is sum_a max(0, |P_a + t D_a| - h_a)^2: a convex piecewise quadratic in t whose
+    pieces change where P_a + t D_a = +-h_a (at most 6 breakpoints); each piece is minimised in
+    closed form. If that minimum is zero the segment enters the box and the signed distance is
+    max_a(|P_a + t D_a| - h_a), a convex piecewise-linear function: its minimum is at an end or
+    where two of its six lines cross (15 candidates). Hand-written: no library gives the
+    signed distance with witness points inside a compiled kernel."""
+    vx = p[0] - pose[0, 3]
+    vy = p[1] - pose[1, 3]
+    vz = p[2] - pose[2, 3]
+    wx = q[0] - p[0]
+    wy = q[1] - p[1]
+    wz = q[2] - p[2]
+    P0 = out[0:3]  # out is scratch until the final point_box writes the result
+    D = out[3:6]
     for a in range(3):
-        tmp[a] = p[a] + t * (q[a] - p[a])
-    return point_box(tmp, pose, half, r, out)
+        P0[a] = pose[0, a] * vx + pose[1, a] * vy + pose[2, a] * vz
+        D[a] = pose[0, a] * wx + pose[1, a] * wy + pose[2, a] * wz
+    ts = np.empty(8)
+    nt = 2
+    ts[0] = 0.0
+    ts[1] = 1.0
+    for a in range(3):
+        if D[a] != 0.0:
+            for sgn in (-1.0, 1.0):
+                t = (sgn * half[a] - P0[a]) / D[a]
+                if 0.0 < t < 1.0:
+                    ts[nt] = t
+                    nt += 1
+    for i in range(1, nt):  # insertion sort of at most 8 values
+        x = ts[i]
+        j = i - 1
+        while j >= 0 and ts[j] > x:
+            ts[j + 1] = ts[j]
+            j -= 1
+        ts[j + 1] = x
+    tsort = ts
+    best_t = 0.0
+    best_g = np.inf
+    for k in range(nt - 1):
+        t0 = tsort[k]
+        t1 = tsort[k + 1]
+        tm = 0.5 * (t0 + t1)
+        a2 = 0.0
+        a1 = 0.0
+        for a in range(3):
+            x = P0[a] + tm * D[a]
+            if x > half[a]:
+                al = P0[a] - half[a]
+                be = D[a]
+            elif x < -half[a]:
+                al = -half[a] - P0[a]
+                be = -D[a]
+            else:
+                continue
+            a2 += be * be
+            a1 += 2.0 * al * be
+        tc = t0
+        if a2 > 0.0:
+            tc = min(max(-a1 / (2.0 * a2), t0), t1)
+        for t in (t0, tc, t1):
+            g = 0.0
+            for a in range(3):
+                e = abs(P0[a] + t * D[a]) - half[a]
+                if e > 0.0:
+                    g += e * e
+            if g < best_g:
+                best_g = g
+                best_t = t
+    if best_g <= 1e-24:  # the segment reaches the box: deepest point of a max of six lines
+        best_s = np.inf
+        for i in range(6):
+            ai = i % 3
+            si = 1.0 if i < 3 else -1.0
+            ci = si * P0[ai] - half[ai]
+            di = si * D[ai]
+            for j in range(i, 6):
+                aj = j % 3
+                sj = 1.0 if j < 3 else -1.0
+                cj = sj * P0[aj] - half[aj]
+                dj = sj * D[aj]
+                if j == i:
+                    cand0 = 0.0
+                    cand1 = 1.0
+                elif di != dj:
+                    cand0 = (cj - ci) / (di - dj)
+                    cand1 = cand0
+                    if not (0.0 < cand0 < 1.0):
+                        continue
+                else:
+                    continue
+                for t in (cand0, cand1):
+                    sv = -np.inf
+                    for a in range(3):
+                        e = abs(P0[a] + t * D[a]) - half[a]
+                        if e > sv:
+                            sv = e
+                    if sv < best_s:
+                        best_s = sv
+                        best_t = t
+    c = ts[0:3]
+    for a in range(3):
+        c[a] = p[a] + best_t * (q[a] - p[a])
+    return point_box(c, pose, half, r, out)

@@ -52,16 +52,25 @@ def _null_project(v, Bn, nb, free, out):
 
 
 @njit(cache=True)
-def _solve_active(G, c, W, w, lam):
-    """lam[:w] solving G[W,W] lam = c[W] (Cholesky, tiny ridge for dependent rows)."""
+def _solve_active(M, c, W, w, lam):
+    """lam[:w] solving G lam = c[W], G = M[W] M[W]^T (Cholesky, tiny ridge for dependent rows)."""
+    n = M.shape[1]
+    G = np.empty((w, w))
+    for i in range(w):
+        for j in range(i + 1):
+            acc = 0.0
+            for k in range(n):
+                acc += M[W[i], k] * M[W[j], k]
+            G[i, j] = acc
+            G[j, i] = acc
     L = np.zeros((w, w))
     tr = 0.0
     for i in range(w):
-        tr += G[W[i], W[i]]
+        tr += G[i, i]
     ridge = 1e-12 * (tr / max(w, 1)) + 1e-300
     for i in range(w):
         for j in range(i + 1):
-            acc = G[W[i], W[j]]
+            acc = G[i, j]
             if i == j:
                 acc += ridge
             for k in range(j):
@@ -115,14 +124,12 @@ def project_step(A, b, m, dq, Bn, nb, free, lo, hi, out):
                 for k in range(n):
                     M[m + n + j, k] = tmp[k]
                 c[m + n + j] = lo[j] - dq[j]
-    G = np.zeros((mc, mc))
+    nrm = np.zeros(mc)
     for k in range(mc):
-        for l in range(k + 1):
-            acc = 0.0
-            for j in range(n):
-                acc += M[k, j] * M[l, j]
-            G[k, l] = acc
-            G[l, k] = acc
+        acc = 0.0
+        for j in range(n):
+            acc += M[k, j] * M[k, j]
+        nrm[k] = acc
     W = np.empty(mc, dtype=np.int64)
     inW = np.zeros(mc, dtype=np.bool_)
     lam = np.zeros(mc)
@@ -134,7 +141,7 @@ def project_step(A, b, m, dq, Bn, nb, free, lo, hi, out):
         worst = -1
         wv = PROJ_TOL
         for k in range(mc):
-            if c[k] == -np.inf or inW[k] or G[k, k] < 1e-24:
+            if c[k] == -np.inf or inW[k] or nrm[k] < 1e-24:
                 continue  # inactive bound, active already, or a row no joint can change
             v = c[k]
             for j in range(n):
@@ -149,7 +156,7 @@ def project_step(A, b, m, dq, Bn, nb, free, lo, hi, out):
         inW[worst] = True
         w += 1
         while w > 0:
-            _solve_active(G, c, W, w, lam)
+            _solve_active(M, c, W, w, lam)
             neg = -1
             nv = 0.0
             for i in range(w):

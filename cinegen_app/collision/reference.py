@@ -101,7 +101,9 @@ def point_box(c, pose, half, r=0.0):
 
 def segment_box(p, q, r, pose, half):
     """Capsules p-q (..., 3), radius r, against one box: golden-section search over t of the
-    point's signed distance (convex in t), as `distance.segment_box`."""
+    point's signed distance (a convex function of t), GOLDEN_ITERATIONS steps: the bracket
+    shrinks to 0.618^64 ~ 4e-14 of the segment and the signed distance is 1-Lipschitz, so the
+    error is below 4e-14 x the segment length. A different method from the compiled exact one."""
     p = np.asarray(p, dtype=float)
     q = np.asarray(q, dtype=float)
     shape = p.shape[:-1]

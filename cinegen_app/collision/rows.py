@@ -28,6 +28,7 @@ Python convenience returning everything for display.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -72,12 +73,43 @@ def pair_distance(W, srad, okind, opose, osize, pa, pb, ptype, k, out):
     if okind[o] == 2:
         h = osize[o, 0]
         r = osize[o, 1]
-    e1 = np.empty(3)
-    e2 = np.empty(3)
+    e = out[0:6]  # scratch: segment_segment reads its ends before writing out
     for a in range(3):
-        e1[a] = opose[o, a, 3] - h * opose[o, a, 2]
-        e2[a] = opose[o, a, 3] + h * opose[o, a, 2]
-    return segment_segment(W[i, 0], W[i, 1], srad[i], e1, e2, r, out)
+        e[a] = opose[o, a, 3] - h * opose[o, a, 2]
+        e[3 + a] = opose[o, a, 3] + h * opose[o, a, 2]
+    return segment_segment(W[i, 0], W[i, 1], srad[i], e[0:3], e[3:6], r, out)
+
+
+@njit(cache=True)
+def _bound_gap(W, srad, opose, osize, okind, i, j, kind):
+    """A lower bound of a pair's distance: the gap between bounding spheres (segment middle,
+    half length + radius; a box's half diagonal)."""
+    cx = 0.5 * (W[i, 0, 0] + W[i, 1, 0])
+    cy = 0.5 * (W[i, 0, 1] + W[i, 1, 1])
+    cz = 0.5 * (W[i, 0, 2] + W[i, 1, 2])
+    hx = 0.5 * (W[i, 1, 0] - W[i, 0, 0])
+    hy = 0.5 * (W[i, 1, 1] - W[i, 0, 1])
+    hz = 0.5 * (W[i, 1, 2] - W[i, 0, 2])
+    ra = math.sqrt(hx * hx + hy * hy + hz * hz) + srad[i]
+    if kind == 0:
+        dx = cx - 0.5 * (W[j, 0, 0] + W[j, 1, 0])
+        dy = cy - 0.5 * (W[j, 0, 1] + W[j, 1, 1])
+        dz = cz - 0.5 * (W[j, 0, 2] + W[j, 1, 2])
+        gx = 0.5 * (W[j, 1, 0] - W[j, 0, 0])
+        gy = 0.5 * (W[j, 1, 1] - W[j, 0, 1])
+        gz = 0.5 * (W[j, 1, 2] - W[j, 0, 2])
+        rb = math.sqrt(gx * gx + gy * gy + gz * gz) + srad[j]
+    else:
+        dx = cx - opose[j, 0, 3]
+        dy = cy - opose[j, 1, 3]
+        dz = cz - opose[j, 2, 3]
+        if okind[j] == 0:
+            rb = math.sqrt(osize[j, 0] ** 2 + osize[j, 1] ** 2 + osize[j, 2] ** 2)
+        elif okind[j] == 1:
+            rb = osize[j, 0]
+        else:
+            rb = osize[j, 0] + osize[j, 1]
+    return math.sqrt(dx * dx + dy * dy + dz * dz) - ra - rb
 
 
 @njit(cache=True)
@@ -108,8 +140,9 @@ def collision_rows(T, parent, jtype, qidx, snode, sp, srad, okind, opose, osize,
     """Rows of every pair closer than d_cutoff (>= d_influence; the damper's slope is set by
     d_influence), packed at the top of A[P,n], b[P].
 
-    dist[P] and wit[P,9] get every pair's distance and witnesses (also the far ones),
-    active[:m] the pair index of each row. Returns m, the number of rows."""
+    dist[P] gets every pair's distance: exact below d_cutoff; for a pair whose bounding spheres
+    are farther apart than d_cutoff, that gap (a lower bound >= d_cutoff, witnesses zeroed).
+    wit[P,9] the witnesses, active[:m] the pair index of each row. Returns m, the row count."""
     S = snode.shape[0]
     W = np.empty((S, 2, 3))
     world_segments(T, snode, sp, W)
@@ -118,6 +151,12 @@ def collision_rows(T, parent, jtype, qidx, snode, sp, srad, okind, opose, osize,
     span = d_influence - d_safety
     for k in range(pa.shape[0]):
         w = wit[k]
+        lower = _bound_gap(W, srad, opose, osize, okind, pa[k], pb[k], ptype[k])
+        if lower >= d_cutoff:  # bounding spheres farther apart than the cutoff: no exact distance
+            dist[k] = lower
+            for a in range(9):
+                w[a] = 0.0
+            continue
         d = pair_distance(W, srad, okind, opose, osize, pa, pb, ptype, k, w)
         dist[k] = d
         if d < d_cutoff:

@@ -42,7 +42,11 @@ def test_compiled_rows_match_the_numpy_reference(panda):
         q = _random_q(kin, rng)
         a = evaluate(kin, arrays, q, 0.3, 0.02, 0.1)
         b = collision_rows_reference(kin, q, arrays, 0.3, 0.02, 0.1)
-        assert np.allclose(a.dist, b.dist, atol=1e-12)
+        exact = a.dist < 0.3  # farther pairs carry a bounding-sphere lower bound
+        assert np.allclose(a.dist[exact], b.dist[exact], atol=1e-12)
+        assert np.all(b.dist[~exact] >= 0.3) and np.all(a.dist[~exact] <= b.dist[~exact] + 1e-12)
+        c = evaluate(kin, arrays, q, 0.3, 0.02, 0.1, d_cutoff=np.inf)  # no culling: all exact
+        assert np.allclose(c.dist, b.dist, atol=1e-12)
         assert np.array_equal(a.active, b.active)
         assert np.allclose(a.A, b.A, atol=1e-12)
         assert np.allclose(a.b, b.b, atol=1e-12)
