@@ -30,7 +30,7 @@ import numpy as np
 from . import reference as R
 from .rows import DEFAULT_SAFETY
 
-__all__ = ["CollisionMatrix", "allowed_collision_matrix", "format_matrix", "rigid_bodies",
+__all__ = ["CollisionMatrix", "allowed_collision_matrix", "format_matrix", "summary_lines", "rigid_bodies",
            "REASONS"]
 
 REASONS = ("same body", "fixed", "adjacent", "loop joint", "allowed in file", "in contact at home",
@@ -189,3 +189,17 @@ def format_matrix(matrix: CollisionMatrix, robot=None) -> list[str]:
     for a, b, why in matrix.excluded:
         lines.append(f"  excluded {name(a)} - {name(b)}: {why}")
     return lines
+
+
+def summary_lines(robot, samples: int = 1000) -> list[str]:
+    """`format_matrix` of a robot's automatic shapes and matrix, or one line saying why not."""
+    from ..kinematics import Kinematics, KinematicsError
+    from .shapes import ShapeError, node_shapes
+
+    try:
+        shapes = node_shapes(robot)
+        if not shapes:
+            return ["self-collision: no collision shapes"]
+        return format_matrix(allowed_collision_matrix(Kinematics(robot), shapes, samples), robot)
+    except (KinematicsError, ShapeError) as e:
+        return [f"self-collision: ? ({e})"]

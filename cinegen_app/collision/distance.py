@@ -93,7 +93,8 @@ def _any_normal(d1x, d1y, d1z, d2x, d2y, d2z, out):
     nz = d1x * d2y - d1y * d2x
     L = math.sqrt(nx * nx + ny * ny + nz * nz)
     if L < 1e-12:  # parallel or degenerate: perpendicular to d1, else z
-        ax, ay, az = (1.0, 0.0, 0.0) if abs(d1x) < 0.9 * math.sqrt(d1x * d1x + d1y * d1y + d1z * d1z + 1e-300) else (0.0, 1.0, 0.0)
+        L1 = math.sqrt(d1x * d1x + d1y * d1y + d1z * d1z + 1e-300)
+        ax, ay, az = (1.0, 0.0, 0.0) if abs(d1x) < 0.9 * L1 else (0.0, 1.0, 0.0)
         nx = d1y * az - d1z * ay
         ny = d1z * ax - d1x * az
         nz = d1x * ay - d1y * ax

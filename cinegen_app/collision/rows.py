@@ -43,7 +43,8 @@ DEFAULT_INFLUENCE = 0.05
 DEFAULT_SAFETY = 0.01
 DEFAULT_XI = 0.02
 
-__all__ = ["DEFAULT_INFLUENCE", "DEFAULT_SAFETY", "DEFAULT_XI", "world_segments", "pair_distance", "add_point_row", "collision_rows",
+__all__ = ["DEFAULT_INFLUENCE", "DEFAULT_SAFETY", "DEFAULT_XI", "world_segments", "pair_distance",
+           "add_point_row", "collision_rows",
            "collision_rows_reference", "distances_reference", "evaluate", "RowsResult", "check_parameters"]
 
 

@@ -78,3 +78,11 @@ def test_file_override_and_report(panda):
     assert lines[0].startswith(f"self-collision: {len(acm2.checked)} pair(s) checked")
     assert any(f"{pair[0]}" in line and "allowed in file" in line for line in lines)
     assert sum("excluded" in line for line in lines[1:]) == len(acm2.excluded)
+
+
+def test_summary_lines_for_check(panda):
+    from cinegen_app.collision.acm import summary_lines
+    robot, _, _, _, _ = panda
+    lines = summary_lines(robot, samples=200)
+    assert lines[0].startswith("self-collision: ") and "excluded" in lines[0]
+    assert any("adjacent" in line for line in lines)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -28,14 +29,16 @@ def _hand_box(kin, arrays, q):
     return float(dist[hand].min()), dist
 
 
-def test_hand_stops_at_the_margin_then_slides(panda):
+@pytest.mark.parametrize("cutoff", [np.inf, 0.1])  # every pair / pairs within 100 mm
+def test_hand_stops_at_the_margin_then_slides(panda, cutoff):
     kin, solver, arrays = _setup(panda)
     q = kin.home()
     start = kin.forward(q)[9][:3, 3]
     down = np.array([0.45, 0.0, 0.15])  # inside the box
     for i in range(150):
         target = start + min(1.0, (i + 1) / 60) * (down - start)
-        q, *_ = avoid_step(solver, arrays, q, {9: target}, d_influence=INFLUENCE, d_safety=MARGIN, xi=XI)
+        q, *_ = avoid_step(solver, arrays, q, {9: target}, d_influence=INFLUENCE, d_safety=MARGIN, xi=XI,
+                           d_cutoff=cutoff)
         d, dist = _hand_box(kin, arrays, q)
         assert dist.min() > 0.0  # nothing ever penetrates (independent numpy distances)
     assert abs(d - MARGIN) < 1e-3  # stopped at the margin, within 1 mm
@@ -43,7 +46,8 @@ def test_hand_stops_at_the_margin_then_slides(panda):
     # now drag sideways while still pressing down: the hand slides along the top face
     for i in range(100):
         target = down + np.array([0.0, 0.15 * min(1.0, (i + 1) / 50), 0.0])
-        q, *_ = avoid_step(solver, arrays, q, {9: target}, d_influence=INFLUENCE, d_safety=MARGIN, xi=XI)
+        q, *_ = avoid_step(solver, arrays, q, {9: target}, d_influence=INFLUENCE, d_safety=MARGIN, xi=XI,
+                           d_cutoff=cutoff)
         d, dist = _hand_box(kin, arrays, q)
         assert dist.min() > 0.0
     x_after = kin.forward(q)[9][:3, 3]
