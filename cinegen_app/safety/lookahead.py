@@ -15,6 +15,11 @@ the drag velocity xdot (task space), the joints move as qdot = J^+ xdot (damped 
 The simulation's crossing is returned when found; otherwise the first-order time when it lies
 beyond the horizon (unconfirmed), else none (infinite): the motion turns away before it.
 distance = |xdot| x time (how far the drag goes before the singular configuration).
+
+The approach direction (the task-space direction lowering sigma_min fastest, minus the
+gradient d sigma_min / dq_k = u^T (dJ/dq_k) v mapped through the damped pseudo-inverse) is
+returned too: it is the one velocity scaling slows (`scaling.py`); u_min, the direction that
+becomes unreachable, is the one drawn as the arrow.
 """
 
 from __future__ import annotations
@@ -33,7 +38,10 @@ class Prediction:
     """time (s) and distance (task units) to sigma_min < threshold along the motion (inf when
     not approaching); direction: task-space u_min (unit) for the arrow; joint_direction: v_min;
     sigma_min now; rate: d sigma_min / dt now (< 0 approaching); confirmed: the forward
-    simulation crossed the threshold; first_order_time: the rate's estimate."""
+    simulation crossed the threshold; first_order_time: the rate's estimate; approach_direction:
+    the unit task-space direction along which a motion lowers sigma_min fastest (minus the
+    gradient of sigma_min through qdot = J^+ xdot): the one to slow down (`scaling`). It differs
+    from u_min: near a wrist singularity the motion that reaches it is not along u_min."""
 
     time: float
     distance: float
@@ -43,6 +51,7 @@ class Prediction:
     rate: float
     confirmed: bool
     first_order_time: float
+    approach_direction: np.ndarray  # unit task-space direction that lowers sigma_min fastest
 
     @property
     def approaching(self) -> bool:
@@ -90,12 +99,13 @@ def predict_singularity(jacobian: Callable[[np.ndarray], np.ndarray], q, xdot, t
         u, v = -u, -v
     speed = float(np.linalg.norm(xdot))
     qd = damped_pinv_apply(J, xdot, damping)
+    approach = _approach_direction(jacobian, q, J, u, v, damping, h)
     if speed == 0.0 or not np.any(qd):
-        return Prediction(math.inf, math.inf, u, v, sig, 0.0, False, math.inf)
+        return Prediction(math.inf, math.inf, u, v, sig, 0.0, False, math.inf, approach)
     dJ = (np.asarray(jacobian(q + h * qd)) - np.asarray(jacobian(q - h * qd))) / (2 * h)
     rate = float(u @ dJ @ v)
     if sig <= threshold:
-        return Prediction(0.0, 0.0, u, v, sig, rate, True, 0.0)
+        return Prediction(0.0, 0.0, u, v, sig, rate, True, 0.0, approach)
     t1 = (sig - threshold) / -rate if rate < 0.0 else math.inf
 
     dt = horizon / max(int(steps), 1)
@@ -122,7 +132,22 @@ def predict_singularity(jacobian: Callable[[np.ndarray], np.ndarray], q, xdot, t
         time, confirmed = t1, False
     else:
         time, confirmed = math.inf, False
-    return Prediction(time, speed * time, u, v, sig, rate, confirmed, t1)
+    return Prediction(time, speed * time, u, v, sig, rate, confirmed, t1, approach)
+
+
+def _approach_direction(jacobian, q, J, u, v, damping, h):
+    """-(J^+)^T grad_q sigma_min, normalised: d sigma / dq_k = u^T (dJ / dq_k) v by central
+    differences, mapped to task space through the damped pseudo-inverse."""
+    n = q.size
+    grad = np.empty(n)
+    for k in range(n):
+        e = np.zeros(n)
+        e[k] = h
+        grad[k] = float(u @ ((np.asarray(jacobian(q + e)) - np.asarray(jacobian(q - e))) / (2 * h)) @ v)
+    U, s, Vt = _svd(J)
+    g = U @ ((s / (s * s + damping * damping)) * (Vt @ grad))
+    norm = float(np.linalg.norm(g))
+    return -g / norm if norm > 0.0 else np.zeros_like(u)
 
 
 def _bounded(qd, dt, max_step):

@@ -68,3 +68,10 @@ def test_pass_through_damping_grows_continuously():
     lam = [pass_through_damping(s, 0.05, 0.04) for s in np.linspace(0.0, 0.1, 101)]
     assert lam[0] == pytest.approx(0.04) and lam[-1] == 0.0
     assert np.all(np.diff(lam) <= 1e-15)
+
+
+def test_stop_mode_rejects_steps_below_the_hard_threshold():
+    from cinegen_app.safety.scaling import accept_step
+    assert not accept_step(0.012, 0.009, 0.01, "stop at the threshold")
+    assert accept_step(0.009, 0.0095, 0.01, "stop at the threshold")  # moving away
+    assert accept_step(0.012, 0.009, 0.01, "slow down")

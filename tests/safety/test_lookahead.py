@@ -70,6 +70,8 @@ def test_time_to_stretched_singularity_matches_closed_form(q2_0, v, threshold):
     # near the stretched arm the singular direction is the radial one, pointing along the drag
     assert abs(pred.direction @ (p / np.linalg.norm(p))) > 0.7
     assert pred.direction @ xdot > 0
+    # the direction lowering sigma_min fastest is outwards too (the one velocity scaling slows)
+    assert pred.approach_direction @ (p / np.linalg.norm(p)) > 0.7
 
 
 def test_moving_inwards_is_not_approaching():
