@@ -10,4 +10,24 @@ from .rows import RowsResult, collision_rows, evaluate
 from .shapes import fit_points, node_shapes
 
 __all__ = ["node_shapes", "fit_points", "CollisionMatrix", "allowed_collision_matrix", "format_matrix",
-           "CollisionArrays", "pack", "collision_rows", "evaluate", "RowsResult", "project_step"]
+           "CollisionArrays", "pack", "collision_rows", "evaluate", "RowsResult", "project_step", "warmup"]
+
+
+def warmup() -> None:
+    """Compile (or load from cache) the collision kernels once, on a two-link arm and a box."""
+    import numpy as np
+
+    from ..kinematics import Kinematics
+    from ..model import CollisionShape, Link, Obstacle, Robot
+
+    robot = Robot(name="warmup", links={1: Link(id=1, pred=0, d=0.1), 2: Link(id=2, pred=1, d=0.1)})
+    kin = Kinematics(robot)
+    cap = CollisionShape("capsule", (0.0, 0.0, 0.0), (0.1, 0.0, 0.0), 0.01)
+    obstacles = [Obstacle(1, "box", (0.1, 0.1, 0.1), (0.3, 0.0, 0.0)), Obstacle(2, "sphere", (0.05,)),
+                 Obstacle(3, "capsule", (0.1, 0.02), (0.0, 0.3, 0.0))]
+    arrays = pack(kin, {1: [cap], 2: [cap]}, obstacles, [(1, 2)])
+    q = kin.q_file
+    res = evaluate(kin, arrays, q, 0.05, 0.01, 0.02, np.inf)
+    out = np.zeros(kin.n)
+    project_step(np.ascontiguousarray(res.A), np.ascontiguousarray(res.b), len(res.b), np.zeros(kin.n),
+                 np.zeros((0, kin.n)), 0, np.ones(kin.n), np.full(kin.n, -1.0), np.full(kin.n, 1.0), out)

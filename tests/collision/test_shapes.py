@@ -119,3 +119,10 @@ def test_obstacle_sizes_are_checked():
     assert np.allclose(obstacle_size(Obstacle(2, "capsule", (0.4, 0.05))), [0.2, 0.05, 0.0])
     with pytest.raises(ShapeError, match="obstacle 3 \\(line 7\\)"):
         obstacle_size(Obstacle(3, "sphere", (-1.0,), line=7))
+
+
+def test_warmup_compiles_every_kernel():
+    from cinegen_app.collision import projection, rows, warmup
+    warmup()
+    for f in (rows.collision_rows, projection.project_step):  # the callees compile inside them
+        assert f.signatures  # compiled for the float64 arrays the solver passes
