@@ -1,4 +1,4 @@
-"""`cinegen` command line: serve | check | sensor | fake-device (and more).
+"""`cinegen` command line: serve | check | sensor | fake-device | robot-sim.
 
 Each subcommand lives in the module that owns its job; this file only parses
 arguments and dispatches, importing lazily so `cinegen check` never loads viser.
@@ -32,6 +32,19 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("device", choices=["spaceball", "magellan"])
     f.add_argument("--link", default=None, help="also make this path a symlink to the pty")
     f.add_argument("--duration", type=float, default=None, help="seconds to run (default: until Ctrl-C)")
+
+    r = sub.add_parser("robot-sim", help="simulated robot on the Zenoh robot-link keys")
+    r.add_argument("file", help="RAFF file")
+    r.add_argument("--robot", default=None, help="robot name in the file (default: the first)")
+    r.add_argument("--latency", type=float, default=0.1, help="one-way latency added both ways, s (default 0.1)")
+    r.add_argument("--initial", default=None, help="start pose: comma-separated joint values in deg / mm "
+                   "(default: the RAFF home)")
+    r.add_argument("--zenoh-connect", nargs="+", default=[], metavar="ENDPOINT", help="e.g. tcp/127.0.0.1:7447")
+    r.add_argument("--zenoh-listen", nargs="+", default=[], metavar="ENDPOINT", help="e.g. tcp/127.0.0.1:7447")
+    r.add_argument("--zenoh-format", choices=["json", "ros2"], default="json")
+    r.add_argument("--zenoh-scouting", action="store_true", help="enable multicast scouting")
+    r.add_argument("--rate", type=float, default=100.0, help="state rate in Hz (default 100)")
+    r.add_argument("--duration", type=float, default=None, help="seconds to run (default: until Ctrl-C)")
     return p
 
 
@@ -45,6 +58,8 @@ def main(argv: list[str] | None = None) -> int:
         from .sensors.monitor import main as run
     elif args.command == "fake-device":
         from .sensors.fake_device import main as run
+    elif args.command == "robot-sim":
+        from .robot.sim_process import main as run
     else:  # pragma: no cover - argparse refuses unknown commands
         return 2
     return int(run(args) or 0)

@@ -1,0 +1,5 @@
+"""Robot drivers: the `Driver` interface and its implementations (sim, zenoh)."""
+
+from .base import Driver
+
+__all__ = ["Driver"]

@@ -1,0 +1,54 @@
+"""Build a driver and a robot link from `cinegen serve` style options."""
+
+from __future__ import annotations
+
+from .drivers.base import Driver
+from .limits import JointLimits
+from .link import RobotLink
+
+__all__ = ["make_driver", "make_link", "DRIVERS", "add_driver_arguments"]
+
+DRIVERS = ("sim", "zenoh")
+
+
+def add_driver_arguments(parser) -> None:
+    """The robot-link flags of `cinegen serve`: --driver, --latency, --zenoh-*, --command-rate."""
+    parser.add_argument("--driver", choices=DRIVERS, default=None,
+                        help="stream the commanded robot to a robot (default: none)")
+    parser.add_argument("--latency", type=float, default=0.1, help="sim driver one-way latency, s (default 0.1)")
+    parser.add_argument("--zenoh-connect", nargs="+", default=[], metavar="ENDPOINT",
+                        help="zenoh endpoints to connect to, e.g. tcp/127.0.0.1:7447")
+    parser.add_argument("--zenoh-listen", nargs="+", default=[], metavar="ENDPOINT",
+                        help="zenoh endpoints to listen on")
+    parser.add_argument("--zenoh-format", choices=("json", "ros2"), default="json",
+                        help="payload: JSON (default) or CDR sensor_msgs/msg/JointState")
+    parser.add_argument("--zenoh-scouting", action="store_true", help="enable zenoh multicast scouting")
+    parser.add_argument("--command-rate", type=float, default=100.0, help="command stream rate, Hz (default 100)")
+
+
+def make_driver(args, robot_name: str, limits: JointLimits, initial=None) -> Driver | None:
+    """The driver `args.driver` names (None when no driver). `args` needs the attributes of
+    `add_driver_arguments`; missing ones take their defaults. `initial`: SI q of the sim robot."""
+    kind = getattr(args, "driver", None)
+    rate = float(getattr(args, "command_rate", 100.0))
+    if kind is None:
+        return None
+    if kind == "sim":
+        from .drivers.sim import SimDriver
+        return SimDriver(limits, latency=float(getattr(args, "latency", 0.1)), rate=rate, initial=initial)
+    if kind == "zenoh":
+        from .drivers.zenoh_driver import ZenohDriver
+        return ZenohDriver(robot_name, limits.names, limits.lower, limits.upper,
+                           connect=getattr(args, "zenoh_connect", []) or [],
+                           listen=getattr(args, "zenoh_listen", []) or [],
+                           format=getattr(args, "zenoh_format", "json"),
+                           scouting=bool(getattr(args, "zenoh_scouting", False)))
+    raise ValueError(f"unknown driver {kind!r} (choose from {DRIVERS})")
+
+
+def make_link(args, robot_name: str, limits: JointLimits, initial=None, **link_kwargs) -> RobotLink | None:
+    """`make_driver` wrapped in a RobotLink at `args.command_rate` (not started), or None."""
+    driver = make_driver(args, robot_name, limits, initial)
+    if driver is None:
+        return None
+    return RobotLink(driver, limits, command_rate=float(getattr(args, "command_rate", 100.0)), **link_kwargs)

@@ -1,0 +1,55 @@
+"""Per-joint limit arrays of a robot (names, position, velocity, acceleration) with the documented defaults."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["JointLimits", "joint_limits", "DEFAULT_VELOCITY", "DEFAULT_ACCELERATION"]
+
+#: Conservative defaults where a file gives no `velocity` / `acceleration` (SI):
+#: revolute 30 deg/s and 90 deg/s^2, prismatic 0.1 m/s and 0.3 m/s^2.
+DEFAULT_VELOCITY = {"revolute": math.radians(30.0), "prismatic": 0.1}
+DEFAULT_ACCELERATION = {"revolute": math.radians(90.0), "prismatic": 0.3}
+
+
+@dataclass
+class JointLimits:
+    """Everything the robot link needs about the joints, in q order (SI: rad, m)."""
+
+    names: list[str]
+    lower: np.ndarray
+    upper: np.ndarray
+    vmax: np.ndarray
+    amax: np.ndarray
+    revolute: np.ndarray  # bool per joint
+
+    @property
+    def n(self) -> int:
+        return len(self.names)
+
+    def to_gui(self, q) -> np.ndarray:
+        """SI values to GUI units (deg, mm)."""
+        q = np.asarray(q, dtype=float)
+        return np.where(self.revolute, np.degrees(q), q * 1000.0)
+
+    def from_gui(self, values) -> np.ndarray:
+        """GUI units (deg, mm) to SI."""
+        v = np.asarray(values, dtype=float)
+        return np.where(self.revolute, np.radians(v), v / 1000.0)
+
+
+def joint_limits(robot, kin) -> JointLimits:
+    """Limits of `kin.joints` (a `Kinematics` of `robot`): `Link.joint_name`, `kin.limits`,
+    `Link.velocity` / `Link.acceleration` or the defaults above."""
+    names, vmax, amax = [], [], []
+    for j in kin.joints:
+        link = robot.links[j]
+        names.append(link.joint_name)
+        vmax.append(link.velocity if link.velocity else DEFAULT_VELOCITY[link.joint])
+        amax.append(link.acceleration if link.acceleration else DEFAULT_ACCELERATION[link.joint])
+    lim = np.asarray(kin.limits, dtype=float).reshape(-1, 2)
+    return JointLimits(names, lim[:, 0].copy(), lim[:, 1].copy(), np.asarray(vmax, dtype=float),
+                       np.asarray(amax, dtype=float), np.asarray(kin.revolute, dtype=bool).copy())
