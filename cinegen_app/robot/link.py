@@ -21,6 +21,9 @@ log = logging.getLogger("cinegen.robot")
 
 LINK_WAITING, LINK_OK, LINK_LOST = "waiting", "ok", "lost"
 
+#: a measured joint slower than this fraction of its vmax counts as standing still
+SETTLED = 0.01
+
 
 @dataclass
 class RobotEvent:
@@ -55,8 +58,9 @@ class RobotStatus:
 class RobotLink:
     """Streams shaped commands at `command_rate` while enabled; holds the measured robot otherwise.
 
-    - disabled (the start): the command decelerates to standstill, then follows the measured q
-      (zero velocity at rest): the robot holds where it is; `set_target` is kept for later.
+    - disabled (the start): the command decelerates to standstill and holds; whenever it is at
+      rest and the measured robot stands still (|v| < SETTLED * vmax), it is reset to the measured
+      q: the stream commands where the robot is, zero velocity. `set_target` is kept for later.
     - enabled: the command follows the latest `set_target(q)` through the shaper.
     - `stop()`: disable + latch; the command decelerates within the acceleration limits.
     - watchdog: no measured state for `timeout` s -> link lost, nothing is sent, motion disabled
@@ -229,8 +233,6 @@ class RobotLink:
             first = self._link == LINK_WAITING
             self._link = LINK_OK
             self.shaper.resync(m.position)
-            if not self._enabled:
-                self.shaper.stop()  # already at rest: releases on this tick and holds the measured q
             self._pending.append(("connected" if first else "link back",
                                   "command restarts from the measured state"))
             if first:
@@ -245,9 +247,9 @@ class RobotLink:
         if self._enabled:
             target = self._target
         else:
-            if self.shaper.stopping and self.shaper.at_rest:
-                self.shaper.release()
-            target = None if self.shaper.stopping else m.position
+            target = None  # brake to standstill and hold
+            if self.shaper.at_rest and np.all(np.abs(m.velocity) <= SETTLED * self.limits.vmax):
+                self.shaper.resync(m.position)  # the robot stands still: command exactly where it is
         pos, vel = self.shaper.step(target, dt)
         self.driver.send(now, self.names, pos, vel)
         self._commands_sent += 1

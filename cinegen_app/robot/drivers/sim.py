@@ -84,7 +84,8 @@ class SimDriver(Driver):
         super().__init__()
         if not rate > 0:
             raise ValueError(f"rate must be > 0 Hz, not {rate}")
-        self.robot = SimulatedRobot(limits, initial)
+        self.robot_limits = limits
+        self.robot: SimulatedRobot | None = SimulatedRobot(limits, initial)
         self.latency = float(latency)
         self.rate = float(rate)
         self._to_robot = DelayLine(latency)
@@ -106,13 +107,25 @@ class SimDriver(Driver):
         self._to_robot.put(self._clock(), JointState(stamp, list(names), np.array(position, dtype=float),
                                                      np.array(velocity, dtype=float)))
 
+    def kill(self) -> None:
+        """The simulated robot dies: no more states (those already in transit still arrive)."""
+        self.robot = None
+
+    def restart(self, initial) -> None:
+        """A new simulated robot at `initial` (SI q), as after a controller restart."""
+        self.robot = SimulatedRobot(self.robot_limits, initial)
+        self._last = None
+
     def advance(self, now: float) -> None:
         """One robot tick at time `now`: deliver due commands, move, emit, deliver due states."""
-        for cmd in self._to_robot.take(now):
-            self.robot.command(cmd)
-        dt = 0.0 if self._last is None else now - self._last
-        self._last = now
-        self._from_robot.put(now, self.robot.step(now, dt))
+        robot = self.robot
+        cmds = self._to_robot.take(now)
+        if robot is not None:
+            for cmd in cmds:
+                robot.command(cmd)
+            dt = 0.0 if self._last is None else now - self._last
+            self._last = now
+            self._from_robot.put(now, robot.step(now, dt))
         for st in self._from_robot.take(now):
             st.received = now
             self._set_measured(st)

@@ -1,0 +1,159 @@
+"""RobotLink state machine on the simulated driver with a fake clock: enable, stop, watchdog, resync, latency."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from robot_helpers import check_stream, panda
+
+from cinegen_app.robot.drivers.sim import SimDriver
+from cinegen_app.robot.link import LINK_LOST, LINK_OK, RobotLink
+
+DT = 0.01
+LAT = 0.1
+
+
+class Rig:
+    """A link and a sim driver sharing a fake clock; `run(seconds)` advances both at 100 Hz."""
+
+    def __init__(self, initial=None, latency=LAT, **kw):
+        _, kin, self.limits = panda()
+        self.q0 = kin.home() if initial is None else initial
+        self.t = 1000.0
+        self.driver = SimDriver(self.limits, latency=latency, initial=self.q0, clock=lambda: self.t, thread=False)
+        self.sent = []
+        orig = self.driver.send
+
+        def record(stamp, names, position, velocity):
+            self.sent.append((stamp, np.array(position), np.array(velocity)))
+            orig(stamp, names, position, velocity)
+
+        self.driver.send = record
+        self.events = []
+        self.connected = []
+        self.link = RobotLink(self.driver, self.limits, command_rate=100, clock=lambda: self.t,
+                              on_event=lambda k, d: self.events.append(k), on_connect=self.connected.append, **kw)
+        self.driver.start()
+
+    def run(self, seconds):
+        for _ in range(int(round(seconds / DT))):
+            self.t += DT
+            self.driver.advance(self.t)
+            self.link.tick(self.t)
+
+    def measured(self):
+        return self.driver.measured().position
+
+
+def test_sim_latency_measured_equals_configured():
+    for lat in (0.05, 0.1, 0.3):
+        rig = Rig(latency=lat)
+        rig.run(0.5)
+        m = rig.driver.measured()
+        assert lat - 1e-6 <= m.received - m.stamp <= lat + DT  # state path (the sim ticks at 100 Hz)
+        # command path + state path: a step command shows in the measured state 2 x latency later
+        rig.link.enable()
+        target = rig.q0 + 0.2
+        rig.link.set_target(target)
+        t_cmd = rig.t + DT  # the next tick sends the first moving command
+        while np.allclose(rig.measured(), rig.q0, atol=1e-12, rtol=0):
+            rig.run(DT)
+        round_trip = rig.t - t_cmd
+        assert 2 * lat - 1e-6 <= round_trip <= 2 * lat + 3 * DT
+
+
+def test_connect_starts_from_measured_and_disabled_holds():
+    q0 = np.radians([10, -30, 5, -120, 0, 80, 20])
+    rig = Rig(initial=q0)
+    assert rig.link.initial_q() is None and not rig.link.enable()  # refused before the robot is heard
+    rig.run(0.3)
+    assert rig.link.link == LINK_OK and "connected" in rig.events
+    np.testing.assert_allclose(rig.connected[0], q0)
+    np.testing.assert_allclose(rig.link.initial_q(), q0)
+    rig.link.set_target(q0 + 0.3)  # the user poses the commanded robot: preview only
+    rig.run(1.0)
+    np.testing.assert_allclose(rig.measured(), q0, atol=1e-12)
+    for _, p, v in rig.sent:
+        np.testing.assert_allclose(p, q0, atol=1e-12)
+        assert not v.any()
+
+
+def test_enable_reaches_target_within_limits_and_stop_latches():
+    rig = Rig()
+    rig.run(0.3)
+    target = rig.q0 + np.radians([20, -10, 15, 10, -20, 10, 30])
+    rig.link.set_target(target)
+    assert rig.link.enable()
+    rig.run(3.0)
+    np.testing.assert_allclose(rig.measured(), target, atol=1e-3)  # 1 mm at 1 m
+    assert check_stream(rig.sent, rig.limits) > 300
+    # Stop mid-motion: standstill within the acceleration limits, latched, enable off
+    rig.link.set_target(rig.q0)
+    rig.run(0.3)
+    n = len(rig.sent)
+    rig.link.stop()
+    assert not rig.link.enabled and rig.link.stopped and "stopped" in rig.events
+    rig.run(2.0)
+    tail = rig.sent[n - 1:]
+    check_stream(tail, rig.limits)
+    speeds = [np.abs(v).max() for _, _, v in tail]
+    assert all(b <= a + 1e-12 for a, b in zip(speeds, speeds[1:]))  # never speeds up
+    assert speeds[-1] == 0.0
+    assert not np.allclose(rig.measured(), rig.q0, atol=1e-3)  # it did not go on to the target
+    rig.link.enable()
+    assert not rig.link.stopped
+    rig.run(3.0)
+    np.testing.assert_allclose(rig.measured(), rig.q0, atol=1e-3)
+
+
+def test_disable_mid_motion_brakes_then_holds():
+    rig = Rig()
+    rig.run(0.3)
+    rig.link.set_target(rig.q0 + 0.5)
+    rig.link.enable()
+    rig.run(0.5)
+    n = len(rig.sent)
+    rig.link.disable()
+    rig.run(2.0)
+    check_stream(rig.sent[n - 1:], rig.limits)  # no jump back to the (lagging) measured q
+    _, p, v = rig.sent[-1]
+    assert not v.any()
+    np.testing.assert_allclose(p, rig.measured(), atol=1e-9)
+
+
+def test_link_lost_then_back_at_another_pose_resyncs_without_jump():
+    rig = Rig()
+    rig.run(0.3)
+    rig.link.set_target(rig.q0 + 0.2)
+    rig.link.enable()
+    rig.run(0.5)
+    rig.driver.kill()  # the robot goes silent
+    rig.run(0.45)
+    assert rig.link.link == LINK_OK
+    rig.run(0.3)
+    assert rig.link.link == LINK_LOST and "link lost" in rig.events and not rig.link.enabled
+    n = len(rig.sent)
+    rig.run(1.0)
+    assert len(rig.sent) == n  # nothing streamed while lost
+    q_other = rig.q0 - 0.3
+    rig.driver.restart(q_other)  # restarted elsewhere
+    rig.run(0.5)
+    assert rig.link.link == LINK_OK and "link back" in rig.events
+    first = rig.sent[n][1]
+    assert np.all(np.abs(first - q_other) <= rig.limits.amax * DT * DT + 1e-12)
+    check_stream(rig.sent[n:], rig.limits)
+
+
+def test_tracking_and_limit_events():
+    rig = Rig()
+    rig.run(0.3)
+    target = rig.q0.copy()
+    target[0] = 10.0  # beyond joint 1's limit: clipped and reported
+    rig.link.set_target(target)
+    rig.link.enable()
+    rig.run(1.0)
+    assert "limit" in rig.events and rig.link.status().limit_joints == ["joint1"]
+    assert "tracking error" in rig.events  # latency x speed is more than 2 deg
+    st = rig.link.status()
+    assert st.worst_tracking_error > np.radians(2) and st.driver == "sim" and st.enabled
+    assert st.command_rate == pytest.approx(100.0, rel=0.01)
