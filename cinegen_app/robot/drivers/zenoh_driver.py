@@ -66,8 +66,9 @@ def zenoh_config(connect=(), listen=(), scouting: bool = False):
         conf.insert_json5("scouting/multicast/enabled", "true" if scouting else "false")
         if connect:
             conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
-            conf.insert_json5("connect/retry/period_init_ms", "250")
-            conf.insert_json5("connect/retry/period_max_ms", "1000")
+            # retry a lost or not-yet-listening peer quickly (defaults 1 s growing to 4 s)
+            conf.insert_json5("connect/retry", '{"period_init_ms": 250, "period_max_ms": 1000, '
+                                               '"period_increase_factor": 2}')
         if listen:
             conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     except Exception as exc:
