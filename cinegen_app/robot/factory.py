@@ -37,12 +37,15 @@ def make_driver(args, robot_name: str, limits: JointLimits, initial=None) -> Dri
         from .drivers.sim import SimDriver
         return SimDriver(limits, latency=float(getattr(args, "latency", 0.1)), rate=rate, initial=initial)
     if kind == "zenoh":
+        import numpy as np
+
         from .drivers.zenoh_driver import ZenohDriver
         return ZenohDriver(robot_name, limits.names, limits.lower, limits.upper,
                            connect=getattr(args, "zenoh_connect", []) or [],
                            listen=getattr(args, "zenoh_listen", []) or [],
                            format=getattr(args, "zenoh_format", "json"),
-                           scouting=bool(getattr(args, "zenoh_scouting", False)))
+                           scouting=bool(getattr(args, "zenoh_scouting", False)),
+                           tolerance=np.where(limits.revolute, np.radians(1.0), 0.001))
     raise ValueError(f"unknown driver {kind!r} (choose from {DRIVERS})")
 
 

@@ -241,8 +241,10 @@ class RobotLink:
                 if self.on_connect is not None:
                     self.on_connect(m.position.copy())
             self._last_tick = None
-        dt = self.period if self._last_tick is None else min(max(now - self._last_tick, 0.2 * self.period),
-                                                              3.0 * self.period)
+        # the real elapsed time (so the limits hold against the stamps), at most 3 periods
+        dt = self.period if self._last_tick is None else min(now - self._last_tick, 3.0 * self.period)
+        if dt < 1e-4:  # a repeated tick: nothing to send
+            return False
         self._last_tick = now
         if self._enabled:
             target = self._target
@@ -303,15 +305,25 @@ class RobotLink:
             except Exception as exc:  # the link never dies: log, report, keep ticking
                 log.exception("robot link tick failed")
                 self._emit("error", str(exc))
-            next_t += self.period
-            delay = next_t - time.monotonic()
-            if delay < -self.period:  # late by more than a period: skip ahead, no burst
-                next_t = time.monotonic()
-                delay = 0.0
-            self._stop_thread.wait(max(delay, 0.0))
+            # fixed rate; a late tick is followed by at least half a period (no burst of catch-ups)
+            now = time.monotonic()
+            next_t = max(next_t + self.period, now + 0.5 * self.period)
+            self._stop_thread.wait(next_t - now)
+
+    def stop_and_close(self, timeout: float = 5.0) -> None:
+        """Ctrl-C of the server: Stop, keep streaming until standstill (or `timeout` s, or the link
+        is not up), then close."""
+        self.stop()
+        t_end = time.monotonic() + timeout
+        while self._thread is not None and self._link == LINK_OK and not self.shaper.at_rest:
+            if time.monotonic() > t_end:
+                log.warning("robot link: not at standstill after %.1f s, closing anyway", timeout)
+                break
+            time.sleep(self.period)
+        self.close()
 
     def close(self) -> None:
-        """Stop the thread and close the driver (call `stop()` first to brake a moving robot)."""
+        """Stop the thread and close the driver (`stop_and_close` brakes a moving robot first)."""
         self._stop_thread.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)

@@ -12,7 +12,7 @@ import numpy as np
 from .drivers.sim import DelayLine, SimulatedRobot
 from .drivers.zenoh_driver import ZenohLinkError, command_key, open_session, state_key
 from .limits import joint_limits
-from .messages import MessageError, decode_json, decode_ros2, encode_json, encode_ros2
+from .messages import MessageError, decode_json, decode_ros2, encode_json, encode_ros2, validate
 
 
 def main(args) -> int:
@@ -55,10 +55,12 @@ def main(args) -> int:
         return 1
     inbox, outbox = DelayLine(args.latency), DelayLine(args.latency)
     bad = {"n": 0, "logged": 0.0}
+    tolerance = np.where(limits.revolute, np.radians(1.0), 0.001)  # reject commands this far outside the limits
 
     def on_command(sample) -> None:  # zenoh's thread: decode, queue behind the latency
         try:
-            inbox.put(time.time(), decode(sample.payload.to_bytes()))
+            cmd = validate(decode(sample.payload.to_bytes()), limits.names, limits.lower, limits.upper, tolerance)
+            inbox.put(time.time(), cmd)
         except MessageError as exc:
             bad["n"] += 1
             if time.monotonic() - bad["logged"] >= 1.0:

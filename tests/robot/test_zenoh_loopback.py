@@ -77,7 +77,7 @@ def setup():
     rec = Recorder(ep)
     yield dict(limits=limits, ep=ep, q0=limits.from_gui(q0_deg), procs=procs, link=link, events=events,
                rec=rec, driver=driver)
-    link.close()
+    link.stop_and_close()
     rec.close()
     for p in procs:
         if p.poll() is None:
@@ -103,6 +103,16 @@ def test_enable_off_holds_on_reaches_then_lost_and_back_without_jump(setup):
     wait_until(lambda: np.abs(link.driver.measured().position - target).max() < 1e-3, timeout=30,
                what="measured robot at the target")
     assert check_stream(rec.commands(n0), limits) > 50  # every recorded command obeys the limits
+
+    link.set_target(s["q0"])  # Stop mid-motion: standstill within the limits, latched
+    wait_until(lambda: np.abs(rec.commands()[-1][2]).max() > 0.2, timeout=10, what="moving fast")
+    n_stop = rec.count()
+    link.stop()
+    wait_until(lambda: not rec.commands()[-1][2].any(), timeout=10, what="standstill")
+    assert link.stopped and not link.enabled and "stopped" in kinds(s["events"])
+    check_stream(rec.commands(n_stop - 1), limits)
+    time.sleep(0.3)
+    assert not np.allclose(link.driver.measured().position, s["q0"], atol=1e-3)  # it stopped short
 
     s["procs"][0].kill()  # robot-sim dies
     s["procs"][0].wait()
@@ -143,10 +153,15 @@ def test_bad_state_messages_are_counted_and_ignored(setup):
     link = s["link"]
     wait_until(lambda: link.link == LINK_OK, timeout=30, what="robot-sim state")
     pub = s["rec"].session.declare_publisher("cinegen/panda/state")
-    pub.put(b"{not json")
-    pub.put(b'{"seq": 1, "stamp": 1.0, "name": ["elbow"], "position": [0], "velocity": [0]}')
-    wait_until(lambda: link.driver.bad_messages >= 2, timeout=10, what="bad messages counted")
-    assert "unknown joint name" in link.driver.last_bad
+
+    def put(payload):  # repeated until it arrives: the new publisher's route may take a moment
+        pub.put(payload)
+        return link.driver.last_bad
+
+    assert "not JSON" in wait_until(lambda: put(b"{not json"), timeout=10, what="bad JSON counted")
+    wrong = b'{"seq": 1, "stamp": 1.0, "name": ["elbow"], "position": [0], "velocity": [0]}'
+    wait_until(lambda: "unknown joint name(s) ['elbow']" in put(wrong), timeout=10, what="unknown name counted")
+    assert link.driver.bad_messages >= 2
     wait_until(lambda: "bad message" in kinds(s["events"]), timeout=5, what="bad message event")
     assert link.link == LINK_OK  # good states keep coming; nothing else changed
     pub.undeclare()

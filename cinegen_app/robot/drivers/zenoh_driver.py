@@ -101,8 +101,9 @@ class ZenohDriver(Driver):
         self.names = list(names)
         self.lower = np.asarray(lower, dtype=float)
         self.upper = np.asarray(upper, dtype=float)
-        #: how far outside its limits a measured joint may be before the message is rejected
-        self.tolerance = np.radians(1.0) if tolerance is None else tolerance
+        #: how far outside its limits a measured joint may be before the message is rejected (SI,
+        #: scalar or per joint; `make_driver` passes 1 deg for revolute, 1 mm for prismatic joints)
+        self.tolerance = np.radians(1.0) if tolerance is None else np.asarray(tolerance, dtype=float)
         self.connect, self.listen = list(connect), list(listen)
         self.format = format
         self.scouting = scouting
