@@ -93,6 +93,7 @@ class RobotLink:
         self.events: collections.deque[RobotEvent] = collections.deque(maxlen=max_events)
         self._lock = threading.RLock()
         self._pending: list[tuple[str, str]] = []
+        self._connect_q: np.ndarray | None = None
         self._target: np.ndarray | None = None
         self._enabled = False
         self._stopped = False
@@ -124,6 +125,12 @@ class RobotLink:
     def _flush(self) -> None:
         with self._lock:
             pending, self._pending = self._pending, []
+            connect_q, self._connect_q = self._connect_q, None
+        if connect_q is not None and self.on_connect is not None:
+            try:
+                self.on_connect(connect_q)
+            except Exception:
+                log.exception("robot on_connect callback failed")
         for kind, detail in pending:
             ev = RobotEvent(self._clock(), kind, detail)
             self.events.append(ev)
@@ -238,8 +245,7 @@ class RobotLink:
             if first:
                 if self._target is None:
                     self._target = m.position.copy()
-                if self.on_connect is not None:
-                    self.on_connect(m.position.copy())
+                self._connect_q = m.position.copy()  # on_connect runs in _flush, unlocked
             self._last_tick = None
         # the real elapsed time (so the limits hold against the stamps), at most 3 periods
         dt = self.period if self._last_tick is None else min(now - self._last_tick, 3.0 * self.period)

@@ -185,3 +185,35 @@ def test_bad_endpoint_and_busy_port_are_clear_errors():
         assert p.returncode != 0 and "Address already in use" in err
     finally:
         holder.close()
+
+
+def test_ros2_format_end_to_end():
+    """CDR sensor_msgs/msg/JointState both ways: the link connects and the robot follows."""
+    from rosbags.typesys import Stores, get_typestore
+    _, _, limits = panda()
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    q0_deg = [0, -30, 0, -100, 0, 90, 0]
+    proc = robot_sim(ep, q0_deg, "--zenoh-format", "ros2")
+    link = RobotLink(ZenohDriver("panda", limits.names, limits.lower, limits.upper, connect=[ep], format="ros2"),
+                     limits)
+    session = open_session(connect=[ep])
+    raw = []
+    sub = session.declare_subscriber("cinegen/panda/command", lambda s: raw.append(s.payload.to_bytes()))
+    try:
+        link.start()
+        wait_until(lambda: link.link == LINK_OK, timeout=30, what="ros2 state")
+        np.testing.assert_allclose(link.initial_q(), limits.from_gui(q0_deg), atol=1e-9)
+        target = limits.from_gui(q0_deg) + np.radians(3.0)
+        link.set_target(target)
+        assert link.enable()
+        wait_until(lambda: np.abs(link.driver.measured().position - target).max() < 1e-3, timeout=20,
+                   what="robot at the target")
+        wait_until(lambda: raw, timeout=5, what="a command on the key")
+        msg = get_typestore(Stores.ROS2_HUMBLE).deserialize_cdr(raw[-1], "sensor_msgs/msg/JointState")
+        assert list(msg.name) == limits.names  # an independent CDR reader understands the command
+    finally:
+        link.stop_and_close()
+        sub.undeclare()
+        session.close()
+        proc.kill()
+        proc.wait(timeout=10)
