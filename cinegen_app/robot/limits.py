@@ -25,6 +25,7 @@ class JointLimits:
     vmax: np.ndarray
     amax: np.ndarray
     revolute: np.ndarray  # bool per joint
+    index: np.ndarray | None = None  # columns of the full q these joints are (None: all, in order)
 
     @property
     def n(self) -> int:
@@ -41,15 +42,19 @@ class JointLimits:
         return np.where(self.revolute, np.radians(v), v / 1000.0)
 
 
-def joint_limits(robot, kin) -> JointLimits:
-    """Limits of `kin.joints` (a `Kinematics` of `robot`): `Link.joint_name`, `kin.limits`,
-    `Link.velocity` / `Link.acceleration` or the defaults above."""
+def joint_limits(robot, kin, joints=None) -> JointLimits:
+    """Limits of `kin.joints` (a `Kinematics` of `robot`), or of the subset `joints` (link ids,
+    e.g. `kin.actuated` for a parallel robot): `Link.joint_name`, `kin.limits`,
+    `Link.velocity` / `Link.acceleration` or the defaults above. `index` maps them into q."""
+    ids = list(kin.joints) if joints is None else list(joints)
+    cols = np.array([kin.joint_index[j] for j in ids], dtype=int)
     names, vmax, amax = [], [], []
-    for j in kin.joints:
+    for j in ids:
         link = robot.links[j]
         names.append(link.joint_name)
         vmax.append(link.velocity if link.velocity else DEFAULT_VELOCITY[link.joint])
         amax.append(link.acceleration if link.acceleration else DEFAULT_ACCELERATION[link.joint])
-    lim = np.asarray(kin.limits, dtype=float).reshape(-1, 2)
+    lim = np.asarray(kin.limits, dtype=float).reshape(-1, 2)[cols]
     return JointLimits(names, lim[:, 0].copy(), lim[:, 1].copy(), np.asarray(vmax, dtype=float),
-                       np.asarray(amax, dtype=float), np.asarray(kin.revolute, dtype=bool).copy())
+                       np.asarray(amax, dtype=float), np.asarray(kin.revolute, dtype=bool)[cols].copy(),
+                       None if joints is None else cols)

@@ -16,7 +16,7 @@ from .messages import MessageError, decode_json, decode_ros2, encode_json, encod
 
 
 def main(args) -> int:
-    from ..kinematics import Kinematics
+    from ..kinematics import Kinematics, KinematicsError
     from ..raff.errors import RaffError
     from ..raff.parser import load_raff
     try:
@@ -31,7 +31,12 @@ def main(args) -> int:
     if name not in doc.robots:
         print(f"{args.file}: no robot {name!r} (robots: {', '.join(doc.robots)})", file=sys.stderr)
         return 2
-    kin = Kinematics(doc.robots[name])
+    try:
+        kin = Kinematics(doc.robots[name])
+        home = kin.home()
+    except KinematicsError as exc:
+        print(f"cinegen robot-sim: {args.file}: {exc}", file=sys.stderr)
+        return 2
     limits = joint_limits(doc.robots[name], kin)
     if args.initial:
         try:
@@ -45,7 +50,7 @@ def main(args) -> int:
             return 2
         q0 = limits.from_gui(values)
     else:
-        q0 = kin.home()
+        q0 = home
     robot = SimulatedRobot(limits, q0)
     encode, decode = (encode_json, decode_json) if args.zenoh_format == "json" else (encode_ros2, decode_ros2)
     try:

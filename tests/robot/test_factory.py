@@ -53,3 +53,24 @@ def test_sim_link_on_threads_reaches_target_within_limits():
         link.stop_and_close()
     assert check_stream(sent, limits) > 20
     assert not sent[-1][2].any()  # closed at standstill
+
+
+def test_joint_limits_read_the_model_and_default_where_missing():
+    import math
+
+    from cinegen_app.model import Link, Robot
+    from cinegen_app.kinematics import Kinematics
+    from cinegen_app.robot.limits import joint_limits
+    robot = Robot(name="r", links={
+        1: Link(id=1, pred=0, limits=(-1.0, 1.0), velocity=2.0, acceleration=5.0, name="shoulder"),
+        2: Link(id=2, pred=1, joint="prismatic", limits=(0.0, 0.3), actuated=True),
+        3: Link(id=3, pred=2, joint="fixed")})
+    kin = Kinematics(robot)
+    lim = joint_limits(robot, kin)
+    assert lim.names == ["shoulder", "joint2"]
+    np.testing.assert_allclose(lim.vmax, [2.0, 0.1])  # joint2: the prismatic default 100 mm/s
+    np.testing.assert_allclose(lim.amax, [5.0, 0.3])
+    np.testing.assert_allclose(lim.lower, [-1.0, 0.0])
+    np.testing.assert_allclose(lim.to_gui([math.pi, 0.25]), [180.0, 250.0])
+    sub = joint_limits(robot, kin, joints=kin.actuated)
+    assert sub.names == ["joint2"] and sub.index.tolist() == [1]
