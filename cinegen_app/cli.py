@@ -1,4 +1,4 @@
-"""`cinegen` command line: serve | check | import | export | replay | publish | sensor | fake-device (and more).
+"""`cinegen` command line: serve | check | import | export | replay | publish | robot-sim | sensor | fake-device.
 
 Each subcommand lives in the module that owns its job; this file only parses
 arguments and dispatches, importing lazily so `cinegen check` never loads viser.
@@ -48,6 +48,19 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--link", default=None, help="also make this path a symlink to the pty")
     f.add_argument("--duration", type=float, default=None, help="seconds to run (default: until Ctrl-C)")
 
+    rs = sub.add_parser("robot-sim", help="simulated robot on the Zenoh robot-link keys")
+    rs.add_argument("file", help="RAFF file")
+    rs.add_argument("--robot", default=None, help="robot name in the file (default: the first)")
+    rs.add_argument("--latency", type=float, default=0.1, help="one-way latency added both ways, s (default 0.1)")
+    rs.add_argument("--initial", default=None, help="start pose: comma-separated joint values in deg / mm "
+                   "(default: the RAFF home)")
+    rs.add_argument("--zenoh-connect", nargs="+", default=[], metavar="ENDPOINT", help="e.g. tcp/127.0.0.1:7447")
+    rs.add_argument("--zenoh-listen", nargs="+", default=[], metavar="ENDPOINT", help="e.g. tcp/127.0.0.1:7447")
+    rs.add_argument("--zenoh-format", choices=["json", "ros2"], default="json")
+    rs.add_argument("--zenoh-scouting", action="store_true", help="enable multicast scouting")
+    rs.add_argument("--rate", type=float, default=100.0, help="state rate in Hz (default 100)")
+    rs.add_argument("--duration", type=float, default=None, help="seconds to run (default: until Ctrl-C)")
+
     r = sub.add_parser("replay", help="replay a recorded session (.mcap) in the browser")
     r.add_argument("file")
     r.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
@@ -80,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
         from .sensors.monitor import main as run
     elif args.command == "fake-device":
         from .sensors.fake_device import main as run
+    elif args.command == "robot-sim":
+        from .robot.sim_process import main as run
     elif args.command == "replay":
         from .scene.replay import main as run
     elif args.command == "publish":
