@@ -3,7 +3,7 @@
 Everything here is written from a published definition and imports nothing from cinegen_app;
 the tests only feed it numbers (parsed models, cited dimensions) and compare cinegen against it.
 
-- Khalil-Kleinfinger product (DESIGN.md): pred_T_j = Rz(gamma) Tz(epsilon) Rx(alpha) Tx(d) Rz(theta) Tz(r),
+- Khalil-Kleinfinger product (docs/raff.md): pred_T_j = Rz(gamma) Tz(epsilon) Rx(alpha) Tx(d) Rz(theta) Tz(r),
   over a parsed model (SI units), with joint values optionally overridden; loop residuals and an
   independent Gauss-Newton (finite differences) on the loop equations.
 - Craig's modified-DH link matrix, entries as printed in Craig (eq. 3.6).

@@ -244,7 +244,7 @@ def test_missing_port_stays_disconnected_and_close_is_prompt(tmp_path):
 
 
 def test_engine_attach_moves_the_target(tmp_path, cleanup):
-    """Through Engine.attach (TEAM.md API): a D packet moves the node's target by the
+    """Through Engine.attach (its public API): a D packet moves the node's target by the
     mapped increment (world frame: p' = p + dp, R' = Exp(rw) R; rotation from scipy),
     and button 1 ("rezero" by default) snaps the target back onto the node's pose."""
     from scipy.spatial.transform import Rotation
