@@ -17,7 +17,6 @@ import numpy as np
 
 from .recorder import Recorder, joint_names_and_kinds, robot_source_from_file
 
-MINIDELTA = Path(__file__).resolve().parents[2] / "robots" / "minidelta.raff"
 
 
 def record_demo(directory, seconds: float = 4.0, rate_hz: float = 50.0, radius_m: float = 0.05,
@@ -27,7 +26,9 @@ def record_demo(directory, seconds: float = 4.0, rate_hz: float = 50.0, radius_m
     from ..kinematics.tree import Kinematics
     from ..raff.parser import load_raff
 
-    src = robot_source_from_file(MINIDELTA)
+    from ..library import robots_dir
+
+    src = robot_source_from_file(robots_dir() / "minidelta.raff")
     robot = load_raff(MINIDELTA).robots["minidelta"]
     kin = Kinematics(robot)
     solver = Solver(kin)
