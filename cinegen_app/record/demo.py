@@ -29,7 +29,7 @@ def record_demo(directory, seconds: float = 4.0, rate_hz: float = 50.0, radius_m
     from ..library import robots_dir
 
     src = robot_source_from_file(robots_dir() / "minidelta.raff")
-    robot = load_raff(MINIDELTA).robots["minidelta"]
+    robot = load_raff(robots_dir() / "minidelta.raff").robots["minidelta"]
     kin = Kinematics(robot)
     solver = Solver(kin)
     names, _ = joint_names_and_kinds(robot)
