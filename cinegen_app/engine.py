@@ -30,7 +30,7 @@ import logging
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any, Mapping, Protocol, Sequence
+from typing import Any, Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 
@@ -148,8 +148,17 @@ class Attachment:
         return self.rotation == 0
 
 
+#: Called on the engine thread after each solver step whose q was stored:
+#: (q, result, {node: Attachment}) — q and the mapping are the listener's own copies.
+StepListener = Callable[[np.ndarray, StepResult, Mapping[int, Attachment]], None]
+
+
 class Engine:
-    """The live state (q, targets, locks) and the fixed-rate thread that moves it."""
+    """The live state (q, targets, locks) and the fixed-rate thread that moves it.
+
+    `on_step` (a `StepListener` or None) is called on the engine thread after every solver
+    step whose q was stored (a recorder); it must only enqueue. An exception in it is
+    counted like a step error and the engine goes on."""
 
     def __init__(self, kin: KinematicsModel, solver: StepSolver | None = None, rate: float = 500.0):
         if not (np.isfinite(rate) and rate > 0):
@@ -192,6 +201,7 @@ class Engine:
         self._stop = threading.Event()
         self._wake = threading.Event()  # set by wake(): tick now instead of at the deadline
         self._listeners: list[threading.Event] = []
+        self.on_step: StepListener | None = None
 
     def subscribe(self, event: threading.Event) -> None:
         """`event` is set whenever q changes (the scene's publisher waits on it)."""
@@ -570,6 +580,13 @@ class Engine:
                 poses = self._poses_locked()
                 for a in passive:
                     a.target = np.array(poses[a.node], dtype=float)
+            listener = self.on_step
+            atts = dict(self._attachments) if listener is not None else None
+        if listener is not None:
+            try:
+                listener(q_new.copy(), result, atts)
+            except Exception as exc:  # a listener must not stop the engine
+                self._record_error(exc, "step listener")
         return result
 
     @staticmethod

@@ -90,10 +90,11 @@ class Recording:
         return main
 
     def load_document(self, robot: str):
-        """The robot's document, parsed from the attached text (graphics files resolved)."""
-        from ..raff.parser import load_raff
+        """The robot's document, parsed from the attached text (graphics files resolved):
+        RAFF, or URDF when the attached file name says so (`loading.load_robot`)."""
+        from ..loading import load_robot
 
-        return load_raff(self.extract(robot))
+        return load_robot(self.extract(robot))
 
 
 def _inside(root: Path, rel: str) -> Path:

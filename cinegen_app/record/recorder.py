@@ -71,13 +71,23 @@ def joint_names_and_kinds(robot) -> tuple[list[str], dict[str, str]]:
     return names, {n: robot.node(j).joint for n, j in zip(names, kin.joints)}
 
 
-def robot_source_from_file(path: str | os.PathLike, robot_name: str | None = None) -> RobotSource:
-    """A RobotSource from a RAFF file: its text, the graphics files below its folder, joint kinds."""
-    from ..raff.parser import load_raff
+def robot_source_from_file(path: str | os.PathLike, robot_name: str | None = None,
+                           xacro_args: dict[str, str] | None = None) -> RobotSource:
+    """A RobotSource from a robot file: its text, the graphics files below its folder, joint kinds.
+
+    RAFF and URDF files are kept as they are; a xacro file is kept expanded (as the URDF it
+    gives with `xacro_args`), since its includes would not resolve on replay."""
+    from ..loading import load_robot
 
     path = Path(path)
-    text = path.read_text()
-    doc = load_raff(path)
+    filename = path.name
+    if path.suffix.lower() == ".xacro":
+        from ..urdf.reading import expand_xacro
+        text = expand_xacro(path, xacro_args)
+        filename = path.stem + ".urdf"
+    else:
+        text = path.read_text()
+    doc = load_robot(path, xacro_args)
     robots = list(doc.robots.values())
     robot = doc.robots[robot_name] if robot_name else robots[0]
     folder = path.absolute().parent
@@ -95,7 +105,7 @@ def robot_source_from_file(path: str | os.PathLike, robot_name: str | None = Non
                     continue
                 assets[rel] = fp.read_bytes()
     _, kinds = joint_names_and_kinds(robot)
-    return RobotSource(text=text, filename=path.name, assets=assets, joint_kinds=kinds)
+    return RobotSource(text=text, filename=filename, assets=assets, joint_kinds=kinds)
 
 
 def session_name(robots, when: float | None = None) -> str:

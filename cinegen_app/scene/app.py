@@ -32,6 +32,8 @@ from .live import LiveRobot
 from .panels import GUI_RATE_HZ, Panels
 from .placement import place
 from .publisher import Publisher
+from ..record.session import DEFAULT_DIRECTORY, SessionRecorder
+from .recording_panel import RecordingPanel, attach_robot
 from .reload import FileWatcher, Source
 from .robot_view import safe_name
 
@@ -44,7 +46,7 @@ class App:
     """Everything on one viser server: sources, live robots, GUI, publisher, file watcher."""
 
     def __init__(self, server: viser.ViserServer, sources: list[Source], rate: float = 500.0,
-                 watch: bool = True):
+                 watch: bool = True, record_dir: str | None = None, record_format: str = "json"):
         if not sources:
             raise ValueError("no robot to show")
         self.server = server
@@ -70,6 +72,10 @@ class App:
         self.camera.setup()
         self.panels = Panels(self)
         self.panels.build()
+        # the session recorder (recording_panel.py): the "Recording" panel, hooks per robot
+        self.recording = SessionRecorder(record_dir or DEFAULT_DIRECTORY, record_format,
+                                         on_error=self._record_error)
+        self.recording_panel = self.panels.add(RecordingPanel(self, self.recording))
         self.publisher = Publisher(server, self.changed, self.stop_event, self.build_lock,
                                    lambda: [r.publish for r in self.robots])
         self.select(sources[0])
@@ -96,6 +102,15 @@ class App:
         def rejected() -> None:
             self.rejected += 1
         cs.on_reject = rejected
+        attach_robot(self.recording, r, r.doc)
+
+    def _record_error(self, message: str) -> None:
+        """The recorder's write error (its thread): shown in the Recording panel."""
+        self.recording_panel.on_error(message)
+
+    def start_recording(self):
+        """Start recording the robots shown (`cinegen serve --record`); RecordError when it cannot."""
+        return self.recording_panel.start()
 
     # -- robots -----------------------------------------------------------------------------
     def select(self, src: Source) -> None:
@@ -132,6 +147,7 @@ class App:
             r.close()
             r.remove_nodes()
         self.notes = []
+        self.recording.clear_robots()
         several = len(placements) > 1
         new = []
         with self.server.atomic():
@@ -165,6 +181,8 @@ class App:
     def show_error(self, text: str | None, title: str = "Error") -> None:
         if text:
             self.reload_error = text if title == "Error" else self.reload_error
+            if title == "Error" and getattr(self, "recording", None) is not None:
+                self.recording.event("error", message=text[:500])
         else:
             self.reload_error = None
         self.panels.controls.show_error(text, title)
@@ -195,6 +213,7 @@ class App:
                     log.warning("reload %s: %s", src.path, exc)
                     self.show_error(str(exc))
                     return False
+                self.recording.event("reload", file=src.path.name, robots=[r.robot.name for r in self.robots])
             src.doc = doc
             return True
 
@@ -235,3 +254,4 @@ class App:
             t.join(timeout=3.0)
         for r in self.robots:
             r.close()
+        self.recording_panel.stop()  # after the engines: their last steps are in the file

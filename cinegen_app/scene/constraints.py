@@ -137,6 +137,7 @@ class ConstraintSet(Mapping):
             self.by_node[node] = c
             self._make_gizmo(c)
             self._apply_choice(c)
+        self._record_event("constraint_added", c)
         self.on_change()
         return c
 
@@ -156,6 +157,7 @@ class ConstraintSet(Mapping):
                     pass
             if self.dragged == node:
                 self.dragged = None
+        self._record_event("constraint_removed", c)
         self.on_change()
 
     def set_choice(self, node: int, choice: str) -> None:
@@ -236,6 +238,9 @@ class ConstraintSet(Mapping):
         ok = c.gizmo_sensor.push_pose(h.position, h.wxyz)
         if ok:
             c.last_pose = pose_of(h.position, h.wxyz)
+            rec = self.robot.recorder
+            if rec is not None and rec.recording:
+                rec.on_reading(self.robot.robot.name, f"gizmo{c.node}", {"node": c.node, "pose": c.last_pose})
             if c.node not in engine.attachments():
                 c.choice = GIZMO
                 self._apply_choice(c)
@@ -251,6 +256,11 @@ class ConstraintSet(Mapping):
             self.robot.changed.set()
         # (no wake-up on updates: the engine wakes the publisher when q changes, and an
         # early empty publish would delay the real one by a display frame)
+
+    def _record_event(self, kind: str, c: Constraint) -> None:
+        rec = self.robot.recorder
+        if rec is not None and rec.recording:
+            rec.event(kind, robot=self.robot.robot.name, node=c.node, sensor=c.choice)
 
     def on_link_click(self, nid: int, client_id: int | None = None) -> None:
         """A click on link `nid`: give it a gizmo (if it has none) and show its task."""

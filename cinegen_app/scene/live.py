@@ -52,6 +52,7 @@ class LiveRobot:
         self.lift = 0.0  # z added to the placement so the robot stands on the grid at home
         self.constraints = ConstraintSet(self)
         self.sing = Singularity()
+        self.recorder: Any = None  # the app's SessionRecorder (raw readings, events, measured joints)
         # GUI handles of this robot (the panels fill them)
         self.sliders: dict[int, Any] = {}
         self.slider_touched: dict[int, float] = {}
@@ -80,11 +81,37 @@ class LiveRobot:
                     from ..sensors.serial_port import SerialDeviceSensor
                     s = SerialDeviceSensor(sid, spec.port, device=spec.device, baud=spec.baud,
                                            translation=spec.translation, rotation=spec.rotation)
+                    self._observe(s)
                     s.start()
                     self.sensors[sid] = s
                 except Exception as exc:  # a missing driver or port must not stop the app
                     log.warning("sensor %s (%s on %s) unavailable: %s", sid, spec.device, spec.port, exc)
                     self.notes.append(f"sensor {sid} ({spec.device} on {spec.port}) unavailable: {exc}")
+
+    def _observe(self, sensor) -> None:
+        """Copy every reading the device pushes (and its buttons held) to the recorder."""
+        push, held = sensor.push, [()]
+
+        def on_event(ev) -> None:
+            if hasattr(ev, "pressed"):  # a Buttons event
+                held[0] = tuple(sorted(map(str, ev.pressed)))
+
+        def observed(reading) -> None:
+            push(reading)
+            rec = self.recorder
+            if rec is not None and rec.recording:
+                node = next((n for n, (s, _, _) in self.engine.attachments().items() if s is sensor), None)
+                rec.on_reading(self.robot.name, sensor.name, reading, node, list(held[0]))
+
+        sensor.on_event = on_event
+        sensor.push = observed
+
+    def record_measured(self, position, velocity=None, stamp: float | None = None) -> None:
+        """A robot driver's feedback sample (rad / m, in `self.joints` order) for the recording."""
+        rec = self.recorder
+        if rec is not None and rec.recording:
+            names = [self.robot.node(j).joint_name for j in self.joints]
+            rec.on_measured(self.robot.name, names, position, velocity, stamp)
 
     def node_name(self, nid: int) -> str:
         return self.view.node_name(nid)

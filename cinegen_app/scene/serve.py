@@ -7,6 +7,9 @@
 - A RAFF file with errors: the error (file:line:column) on stderr, exit status 2.
 - No file: the library in robots/ is offered in the "Robot" dropdown.
 - Ctrl-C (SIGINT) or SIGTERM: threads joined, sensors closed, exit status 0.
+- `--record DIR [--record-format json|ros2]`: records the session from start to exit (the
+  recording is finished cleanly on Ctrl-C / SIGTERM); a directory that cannot be written is
+  an error (exit status 2). Without it the GUI's Record checkbox records into `recordings/`.
 """
 
 from __future__ import annotations
@@ -158,8 +161,17 @@ def main(args) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
     app = None
+    record_dir = getattr(args, "record", None)
     try:
-        app = App(server, sources, rate=rate)
+        app = App(server, sources, rate=rate, record_dir=record_dir,
+                  record_format=getattr(args, "record_format", "json"))
+        if record_dir:
+            from ..record.recorder import RecordError
+            try:
+                print(f"cinegen serve: recording to {app.start_recording()}", flush=True)
+            except RecordError as exc:
+                print(f"cinegen serve: --record: {exc}", file=sys.stderr)
+                return EXIT_BAD_FILE
         print(f"CINEGEN serving {', '.join(s.label for s in sources)} at {url_of(host, port)}", flush=True)
         while not stop:
             time.sleep(0.1)
