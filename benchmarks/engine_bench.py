@@ -42,9 +42,10 @@ def circle(home: np.ndarray, i: int) -> np.ndarray:
     return T
 
 
-def drag(path: Path, node: int, tr: int, rot: int, gap: float, seconds: float):
+def drag(path: Path, node: int, tr: int, rot: int, gap: float, seconds: float, record: bool = False):
     """Run the engine thread while pushing one gizmo pose every `gap` s (then wake(), as the
-    scene does); return engine.stats over the drag (warm-up left out)."""
+    scene does); return engine.stats over the drag (warm-up left out). record: the scene's
+    step listener feeds a SessionRecorder writing a JSON MCAP file meanwhile."""
     robot = next(iter(load_raff(path).robots.values()))
     kin = Kinematics(robot)
     eng = Engine(kin)
@@ -52,6 +53,17 @@ def drag(path: Path, node: int, tr: int, rot: int, gap: float, seconds: float):
     eng.attach(node, gizmo, tr, rot)
     home = eng.poses()[node].copy()
     eng.warmup()
+    session, tmp = None, None
+    if record:
+        import tempfile
+
+        from cinegen_app.record.session import SessionRecorder
+        from cinegen_app.scene.recording_panel import step_listener
+        tmp = tempfile.TemporaryDirectory()
+        session = SessionRecorder(tmp.name)
+        session.add_robot(robot.name, robot, path=path)
+        eng.on_step = step_listener(session, robot.name)
+        session.start()
     eng.start()
     try:
         i = 0
@@ -70,6 +82,9 @@ def drag(path: Path, node: int, tr: int, rot: int, gap: float, seconds: float):
         return eng.stats
     finally:
         eng.stop()
+        if session is not None:
+            session.stop()
+            tmp.cleanup()
 
 
 def hot_step(path: Path, node: int, tr: int, rot: int, n: int) -> np.ndarray:
@@ -127,14 +142,16 @@ def run(quick: bool = False) -> str:
     seconds = 1.5 if quick else 4.0
     out = ["engine during a scripted gizmo drag (engine thread 500 Hz, in-process, no viser): "
            "engine.stats as the GUI shows them; hot = Solver.step back to back"]
-    out.append(f"{'robot':<10} {'updates':>8} | {'tick med us':>11} {'p99 us':>7} | {'step med us':>11} "
-               f"{'p99 us':>7} {'steps':>6} | {'hot step med us':>15} {'p99 us':>7}")
+    out.append(f"{'robot':<10} {'updates':>8} {'record':>6} | {'rate Hz':>7} {'tick med us':>11} {'p99 us':>7} | "
+               f"{'step med us':>11} {'p99 us':>7} {'steps':>6} | {'hot step med us':>15} {'p99 us':>7}")
     for fname, node, tr, rot in ROBOTS:
         path = REPO / "robots" / fname
         hot = hot_step(path, node, tr, rot, 300 if quick else 2000) * 1e6
-        for gap in CADENCES:
-            st = drag(path, node, tr, rot, gap, seconds)
-            out.append(f"{fname.split('.')[0]:<10} {gap * 1e3:>5.0f} ms | {st.step_median_us:>11.1f} "
+        # the 16 ms cadence also while recording (the scene's step listener + SessionRecorder)
+        for gap, record in [(g, False) for g in CADENCES] + [(CADENCES[0], True)]:
+            st = drag(path, node, tr, rot, gap, seconds, record=record)
+            out.append(f"{fname.split('.')[0]:<10} {gap * 1e3:>5.0f} ms {'yes' if record else 'no':>6} | "
+                       f"{st.rate_hz:>7.1f} {st.step_median_us:>11.1f} "
                        f"{st.step_p99_us:>7.1f} | {st.solve_median_us:>11.1f} {st.solve_p99_us:>7.1f} "
                        f"{st.solve_count:>6} | {np.median(hot):>15.1f} {np.percentile(hot, 99):>7.1f}")
     out.append(thread_rate())

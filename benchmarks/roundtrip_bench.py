@@ -11,14 +11,16 @@ frame arrives):
 
 Prints median and p95 of both (target: first <= 5 ms). Output, not an assertion.
 
-    .venv/bin/python benchmarks/roundtrip_bench.py [robots/panda.raff] [--n 200] [--json]
+    .venv/bin/python benchmarks/roundtrip_bench.py [robots/panda.raff] [--n 200] [--json] [--record]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -92,33 +94,50 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n", type=int, default=200, help="timed updates (default 200)")
     ap.add_argument("--url", default=None, help="measure a server that is already running instead")
     ap.add_argument("--json", action="store_true", help="print one JSON line per cadence")
+    ap.add_argument("--record", action="store_true",
+                    help="measure while the server records the session (cinegen serve --record DIR)")
     args = ap.parse_args(argv)
     # two cadences: updates back to back (a script), and the browser's (it throttles gizmo updates to 50 ms)
     cadences = [(0.005, args.n), (0.050, max(20, args.n // 2))]
     if args.url:
         results = [measure(args.url, n, gap=gap) for gap, n in cadences]
     else:
-        with ServerProcess([args.robot], cwd=REPO) as srv:
+        with recording_server(args.robot, args.record) as srv:
             results = [measure(srv.url, n, gap=gap) for gap, n in cadences]
     for res in results:
+        res["record"] = args.record
         report(res, args.json)
     return 0
 
 
+@contextlib.contextmanager
+def recording_server(robot: str, record: bool):
+    """`cinegen serve ROBOT`, with `--record TMPDIR` when `record` (the file is thrown away)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        extra = ["--record", tmp] if record else []
+        with ServerProcess([robot], cwd=REPO, extra_args=extra) as srv:
+            yield srv
+
+
 def run(quick: bool = False) -> str:
-    """`make bench` entry: Panda and MiniDelta, browser cadence and back-to-back."""
+    """`make bench` entry: Panda and MiniDelta, browser cadence and back-to-back; the MiniDelta
+    back-to-back again while recording."""
     n = 40 if quick else 200
     lines = []
-    for robot in ("panda.raff", "minidelta.raff"):
-        with ServerProcess([str(REPO / "robots" / robot)], cwd=REPO) as srv:
-            for gap, count in ((0.050, max(20, n // 2)), (0.005, n)):
-                lines.append(format_result(measure(srv.url, count, gap=gap)))
+    for robot, record in (("panda.raff", False), ("minidelta.raff", False), ("minidelta.raff", True)):
+        with recording_server(str(REPO / "robots" / robot), record) as srv:
+            cadences = ((0.005, n),) if record else ((0.050, max(20, n // 2)), (0.005, n))
+            for gap, count in cadences:
+                res = measure(srv.url, count, gap=gap)
+                res["record"] = record
+                lines.append(format_result(res))
     return "\n".join(lines)
 
 
 def format_result(res: dict) -> str:
+    rec = ", recording" if res.get("record") else ""
     return (f"round trip gizmo update -> published pose ({res['robot']}, {res['gizmo']}, updates ~{res['gap_ms']:.0f} ms "
-            f"apart, {res['samples']} samples, {res['misses']} missed)\n"
+            f"apart, {res['samples']} samples, {res['misses']} missed{rec})\n"
             f"  first pose that reflects it: median {res['first_median_ms']:.2f} ms, p95 {res['first_p95_ms']:.2f} ms "
             f"(target <= 5 ms)\n"
             f"  pose within 0.1 mm of target: median {res['settle_median_ms']:.2f} ms, p95 {res['settle_p95_ms']:.2f} ms")
