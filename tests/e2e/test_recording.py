@@ -257,3 +257,19 @@ def test_record_checkbox_starts_and_stops_a_recording(tmp_path):
     kinds = [m["kind"] for _, m in rec.events]
     assert kinds[0] == "record_start" and kinds[-1] == "record_stop"
     assert len(rec.series("minidelta")) > 5
+
+
+def test_record_into_an_unwritable_place_is_an_error(tmp_path):
+    """`cinegen serve --record DIR` where DIR cannot be created (a file is in the way): exit status 2,
+    the reason on stderr naming the directory."""
+    import subprocess
+    import sys
+
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    env = dict(os.environ, PYTHONPATH=str(REPO), NUMBA_NUM_THREADS="1")
+    p = subprocess.run([sys.executable, "-m", "cinegen_app.cli", "serve", str(ROBOTS / "minidelta.raff"),
+                        "--port", "0", "--record", str(blocker / "rec")], capture_output=True, text=True,
+                       env=env, timeout=120)
+    assert p.returncode == 2, p.stdout + p.stderr
+    assert "--record" in p.stderr and str(blocker / "rec") in p.stderr
