@@ -93,8 +93,8 @@ class LiveRobot:
         push, held = sensor.push, [()]
 
         def on_event(ev) -> None:
-            if hasattr(ev, "pressed"):  # a Buttons event
-                held[0] = tuple(sorted(map(str, ev.pressed)))
+            if hasattr(ev, "pressed"):  # a Buttons event: the numbered keys held (the channel's integers)
+                held[0] = tuple(sorted(int(k) for k in ev.pressed if str(k).isdigit()))
 
         def observed(reading) -> None:
             push(reading)

@@ -172,3 +172,37 @@ def test_ros2_format_from_the_app(tmp_path):
         msgs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
     assert len(msgs) > 3
     np.testing.assert_allclose(np.array(msgs[-1].position), q_final, atol=0)
+
+
+def test_device_readings_constraint_events_and_reset_are_recorded(app):
+    """While recording: a serial-style sensor's pushed reading lands on its sensor channel with the
+    node it drives and the buttons held (its Buttons event), still reaching the engine; adding
+    and removing a constraint and pressing "Reset to home" (a real websocket client) are events."""
+    from types import SimpleNamespace
+
+    from cinegen_app.client import Client
+    from cinegen_app.sensors.base import Reading, Sensor
+
+    v = app.robots[0]
+    dev = Sensor(7, name="spaceball 7")
+    v._observe(dev)
+    v.engine.attach(30, dev, 3, 0)
+    path = app.start_recording()
+    dev.on_event(SimpleNamespace(pressed=frozenset({2})))
+    dev.push(Reading(delta=np.array([0.001, 0.0, 0.0, 0.0, 0.0, 0.0]), frame="world"))
+    polling.wait_until(lambda: dev.read() is None, 5, "the engine reading the device")
+    v.add_constraint(15)
+    v.remove_constraint(15)
+    with Client.connect(f"http://127.0.0.1:{app.server.get_port()}") as cl:
+        cl.wait_for_scene()
+        cl.press("Reset to home")
+        polling.wait_until(lambda: app.recording.recorder.status()["written"] > 0, 5, "messages written")
+        time.sleep(0.5)  # the click reaches the server
+    app.recording_panel.stop()
+    rec = open_recording(path)
+    (t, m), = rec.sensor("minidelta", "spaceball 7")
+    assert m["node"] == 30 and m["buttons"] == [2] and m["delta"][:3] == [0.001, 0.0, 0.0]
+    ev = [(e["kind"], e["detail"]) for _, e in rec.events]
+    assert ("constraint_added", {"node": 15, "sensor": "gizmo"}) in ev
+    assert ("constraint_removed", {"node": 15, "sensor": "gizmo"}) in ev
+    assert any(k == "reset" for k, _ in ev)
