@@ -102,7 +102,7 @@ class App:
         def rejected() -> None:
             self.rejected += 1
         cs.on_reject = rejected
-        attach_robot(self.recording, r, r.doc)
+        attach_robot(self.recording, r)
 
     def _record_error(self, message: str) -> None:
         """The recorder's write error (its thread): shown in the Recording panel."""

@@ -2,10 +2,12 @@
 
     Recording     [x] Record · status line (file, seconds, messages, dropped, error) · directory
 
-`attach_robot(rec, live, doc)` registers a live robot with the recorder and connects its
-sources of samples: the engine's step listener (commanded joints, solver, targets), the
-gizmo poses and serial-device readings (sensor channels) and the constraint events. Every
-hook checks `rec.recording` first, so it costs one attribute read when not recording.
+`attach_robot(rec, live)` connects a live robot's sources of samples to the recorder: the
+engine's step listener (commanded joints, solver, targets), the gizmo poses and
+serial-device readings (sensor channels) and the constraint events. Every
+hook checks `rec.recording` first, so it costs one attribute read when not recording. The
+robots shown are registered (`register_robot`: their file read for the attachments) when a
+recording starts, and again after a reload during one.
 """
 
 from __future__ import annotations
@@ -54,17 +56,24 @@ def robot_text_source(doc) -> dict:
     return {"text": write_raff(doc), "filename": f"{getattr(doc, 'name', 'robot') or 'robot'}.raff"}
 
 
-def attach_robot(rec: SessionRecorder, live: "LiveRobot", doc) -> None:
-    """Register `live` with the recorder and connect its hooks (engine, gizmos, devices)."""
-    name = live.robot.name
+def register_robot(rec: SessionRecorder, live: "LiveRobot") -> None:
+    """`rec.add_robot` for a live robot: its text (and graphics files) from its document's file."""
+    name, doc = live.robot.name, live.doc
     try:
         rec.add_robot(name, live.robot, **robot_text_source(doc))
     except Exception as exc:  # e.g. the file changed on disk since: keep its parsed form
         log.warning("recording: %s from its file: %s; keeping its RAFF text", name, exc)
         from ..raff.writer import write_raff
         rec.add_robot(name, live.robot, text=write_raff(doc), filename=f"{name}.raff")
+
+
+def attach_robot(rec: SessionRecorder, live: "LiveRobot") -> None:
+    """Connect a new live robot's hooks (engine, gizmos, devices) to the recorder; it is
+    registered (its file read) at the start of a recording, or now when one is running."""
     live.recorder = rec
-    live.engine.on_step = step_listener(rec, name)
+    live.engine.on_step = step_listener(rec, live.robot.name)
+    if rec.recording:
+        register_robot(rec, live)
 
 
 class RecordingPanel(Panel):
@@ -104,6 +113,9 @@ class RecordingPanel(Panel):
     def start(self) -> Path:
         """Start a recording (RecordError when it cannot); the checkbox shows it."""
         with self._lock:
+            self.rec.clear_robots()
+            for r in list(self.app.robots):
+                register_robot(self.rec, r)
             path = self.rec.start()
             self._errors = {r.robot.name: r.engine.stats.errors for r in list(self.app.robots)}
             self._engine_stats()

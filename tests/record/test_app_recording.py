@@ -206,3 +206,43 @@ def test_device_readings_constraint_events_and_reset_are_recorded(app):
     assert ("constraint_added", {"node": 15, "sensor": "gizmo"}) in ev
     assert ("constraint_removed", {"node": 15, "sensor": "gizmo"}) in ev
     assert any(k == "reset" for k, _ in ev)
+
+
+def test_reload_while_recording(tmp_path):
+    """A reload during a recording: a `reload` event naming the file, commanded samples from the
+    rebuilt robot after it, the attachment still the text the recording started with."""
+    import shutil
+
+    from cinegen_app.record.recorder import robot_source_from_file
+
+    for rel in robot_source_from_file(MINIDELTA).assets:  # the graphics files next to it
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(MINIDELTA.parent / rel, tmp_path / rel)
+    robot_file = tmp_path / "minidelta.raff"
+    original = MINIDELTA.read_text()
+    robot_file.write_text(original)
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    a = App(server, [Source("minidelta.raff", robot_file, load_raff(robot_file))], rate=500, watch=False,
+            record_dir=str(tmp_path / "rec"))
+    try:
+        path = a.start_recording()
+        _drive(a, -0.003)
+        polling.wait_until(lambda: a.robots[0].engine.stats.idle, 5, "the engine idle")
+        robot_file.write_text(original + "\n// edited\n")
+        assert a.reload()
+        eng = a.robots[0].engine
+        steps = eng.stats.steps
+        _drive(a, -0.004)
+        polling.wait_until(lambda: eng.stats.steps > steps and eng.stats.idle, 5, "the rebuilt engine stepped")
+        q_final = a.robots[0].engine.q
+        a.recording_panel.stop()
+    finally:
+        a.close()
+        server.stop()
+    rec = open_recording(path)
+    (t_reload, ev), = [(t, e) for t, e in rec.events if e["kind"] == "reload"]
+    assert ev["detail"] == {"file": "minidelta.raff", "robots": ["minidelta"]}
+    s = rec.series("minidelta")
+    assert (s.t > t_reload).sum() > 0
+    np.testing.assert_array_equal(s.position[-1], q_final)
+    assert rec.robots["minidelta"].text == original
