@@ -32,6 +32,7 @@ from .live import LiveRobot
 from .panels import GUI_RATE_HZ, Panels
 from .placement import place
 from .publisher import Publisher
+from ..record.recorder import RecordError
 from ..record.session import DEFAULT_DIRECTORY, SessionRecorder
 from .recording_panel import RecordingPanel, attach_robot
 from .reload import FileWatcher, Source
@@ -46,7 +47,8 @@ class App:
     """Everything on one viser server: sources, live robots, GUI, publisher, file watcher."""
 
     def __init__(self, server: viser.ViserServer, sources: list[Source], rate: float = 500.0,
-                 watch: bool = True, record_dir: str | None = None, record_format: str = "json"):
+                 watch: bool = True, record_dir: str | None = None, record_format: str = "json",
+                 record_on_start: bool = False):
         if not sources:
             raise ValueError("no robot to show")
         self.server = server
@@ -76,6 +78,10 @@ class App:
         self.recording = SessionRecorder(record_dir or DEFAULT_DIRECTORY, record_format,
                                          on_error=self._record_error)
         self.recording_panel = self.panels.add(RecordingPanel(self, self.recording))
+        # record_on_start (`cinegen serve --record`): the first robots' engines start recorded;
+        # a RecordError is kept in record_start_error
+        self._record_pending = record_on_start
+        self.record_start_error: Exception | None = None
         self.publisher = Publisher(server, self.changed, self.stop_event, self.build_lock,
                                    lambda: [r.publish for r in self.robots])
         self.select(sources[0])
@@ -163,6 +169,12 @@ class App:
         self.camera.resend()  # the new serial sensors get the latest camera
         self.camera.frame(new)
         self.panels.rebuild()
+        if self._record_pending:  # before the engines start: the file holds every step
+            self._record_pending = False
+            try:
+                self.start_recording()
+            except RecordError as exc:
+                self.record_start_error = exc
         for r in new:
             # warm up (compiles the solver kernels on first use) before the thread starts
             r.engine.warmup()  # left out of the engine statistics

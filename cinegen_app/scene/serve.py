@@ -164,14 +164,12 @@ def main(args) -> int:
     record_dir = getattr(args, "record", None)
     try:
         app = App(server, sources, rate=rate, record_dir=record_dir,
-                  record_format=getattr(args, "record_format", "json"))
+                  record_format=getattr(args, "record_format", "json"), record_on_start=bool(record_dir))
+        if app.record_start_error is not None:
+            print(f"cinegen serve: --record: {app.record_start_error}", file=sys.stderr)
+            return EXIT_BAD_FILE
         if record_dir:
-            from ..record.recorder import RecordError
-            try:
-                print(f"cinegen serve: recording to {app.start_recording()}", flush=True)
-            except RecordError as exc:
-                print(f"cinegen serve: --record: {exc}", file=sys.stderr)
-                return EXIT_BAD_FILE
+            print(f"cinegen serve: recording to {app.recording.recorder.status()['path']}", flush=True)
         print(f"CINEGEN serving {', '.join(s.label for s in sources)} at {url_of(host, port)}", flush=True)
         while not stop:
             time.sleep(0.1)

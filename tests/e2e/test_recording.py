@@ -273,3 +273,46 @@ def test_record_into_an_unwritable_place_is_an_error(tmp_path):
                        env=env, timeout=120)
     assert p.returncode == 2, p.stdout + p.stderr
     assert "--record" in p.stderr and str(blocker / "rec") in p.stderr
+
+
+def test_app_recording_exports_and_publishes(recorded, tmp_path):
+    """The app's file through `export_csv` (one row per commanded sample, the last row the last
+    sample in degrees, the MiniDelta's joints being revolute) and `publish` (index, viewer and
+    the .viser scene)."""
+    import csv
+
+    from cinegen_app.record.csv_export import export_csv
+    from cinegen_app.record.publish import publish
+    from cinegen_app.record.reader import open_recording
+
+    (path,) = recorded["files"]
+    s = open_recording(path).series("minidelta")
+    out = tmp_path / "out.csv"
+    assert export_csv(path, out) == len(s)
+    rows = [r for r in csv.reader(l for l in out.read_text().splitlines() if not l.startswith("#"))]
+    header, last = rows[0], rows[-1]
+    assert len(rows) == len(s) + 1
+    for j, name in enumerate(s.names):
+        col = header.index(f"minidelta/{name} [deg]")
+        assert float(last[col]) == pytest.approx(np.degrees(s.position[-1, j]), abs=1e-6)
+    index = publish(path, tmp_path / "site")
+    site = index.parent
+    assert (site / "viewer").is_dir() and (site / f"{path.stem}.viser").stat().st_size > 1000
+
+
+def test_sigterm_finishes_the_recording(tmp_path):
+    """SIGTERM (a supervisor stopping the app) ends `cinegen serve --record` with status 0 and a
+    finished file (summary present, record_stop last)."""
+    srv = ServerProcess([ROBOTS / "minidelta.raff"], cwd=REPO, extra_args=["--record", str(tmp_path)])
+    try:
+        with Client.connect(srv.url) as c:
+            c.wait_for_scene()
+            _drag(c, n=5)
+        srv.proc.send_signal(signal.SIGTERM)
+        assert srv.proc.wait(30) == 0
+    finally:
+        srv.stop()
+    (path,) = sorted(tmp_path.glob("*.mcap"))
+    msgs = _messages(path)
+    assert msgs["/events"][-1][1]["kind"] == "record_stop"
+    assert len(msgs["/minidelta/joints/commanded"]) > 3
