@@ -26,14 +26,14 @@ from typing import Iterator
 
 import viser
 
+from ..record.recorder import RecordError
+from ..record.session import DEFAULT_DIRECTORY, SessionRecorder
 from .camera import Camera
 from .constraints import Constraint
 from .live import LiveRobot
 from .panels import GUI_RATE_HZ, Panels
 from .placement import place
 from .publisher import Publisher
-from ..record.recorder import RecordError
-from ..record.session import DEFAULT_DIRECTORY, SessionRecorder
 from .recording_panel import RecordingPanel, attach_robot
 from .reload import FileWatcher, Source
 from .robot_view import safe_name

@@ -125,10 +125,12 @@ class RecordingPanel(Panel):
             return path
 
     def stop(self) -> Path | None:
+        """Finish the recording (if one runs); return the last file written (None: none yet)."""
         with self._lock:
+            was = self.rec.recording
             self._engine_stats()
             path = self.rec.stop()
-            if path is not None:
+            if was:
                 log.info("recorded %s", path)
             self.set_box(False)
             self.show(self.rec.status_text())
