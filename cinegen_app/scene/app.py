@@ -26,12 +26,15 @@ from typing import Iterator
 
 import viser
 
+from ..record.recorder import RecordError
+from ..record.session import DEFAULT_DIRECTORY, SessionRecorder
 from .camera import Camera
 from .constraints import Constraint
 from .live import LiveRobot
 from .panels import GUI_RATE_HZ, Panels
 from .placement import place
 from .publisher import Publisher
+from .recording_panel import RecordingPanel, attach_robot
 from .reload import FileWatcher, Source
 from .robot_view import safe_name
 
@@ -44,7 +47,8 @@ class App:
     """Everything on one viser server: sources, live robots, GUI, publisher, file watcher."""
 
     def __init__(self, server: viser.ViserServer, sources: list[Source], rate: float = 500.0,
-                 watch: bool = True):
+                 watch: bool = True, record_dir: str | None = None, record_format: str = "json",
+                 record_on_start: bool = False):
         if not sources:
             raise ValueError("no robot to show")
         self.server = server
@@ -70,6 +74,14 @@ class App:
         self.camera.setup()
         self.panels = Panels(self)
         self.panels.build()
+        # the session recorder (recording_panel.py): the "Recording" panel, hooks per robot
+        self.recording = SessionRecorder(record_dir or DEFAULT_DIRECTORY, record_format,
+                                         on_error=self._record_error)
+        self.recording_panel = self.panels.add(RecordingPanel(self, self.recording))
+        # record_on_start (`cinegen serve --record`): the first robots' engines start recorded;
+        # a RecordError is kept in record_start_error
+        self._record_pending = record_on_start
+        self.record_start_error: Exception | None = None
         self.publisher = Publisher(server, self.changed, self.stop_event, self.build_lock,
                                    lambda: [r.publish for r in self.robots])
         self.select(sources[0])
@@ -78,7 +90,7 @@ class App:
     # -- hooks ------------------------------------------------------------------------------
     def allow(self, client_id: int | None, action: str, node: int | None = None) -> bool:
         """Whether client `client_id` may do `action` ("gizmo", "click", "joint", "constraint",
-        "device", "select", "reset", "free") on `node`; every client can, until operator roles
+        "device", "select", "reset", "free", "record") on `node`; every client can, until operator roles
         say otherwise (override or replace this method)."""
         return True
 
@@ -96,6 +108,15 @@ class App:
         def rejected() -> None:
             self.rejected += 1
         cs.on_reject = rejected
+        attach_robot(self.recording, r)
+
+    def _record_error(self, message: str) -> None:
+        """The recorder's write error (its thread): shown in the Recording panel."""
+        self.recording_panel.on_error(message)
+
+    def start_recording(self):
+        """Start recording the robots shown (`cinegen serve --record`); RecordError when it cannot."""
+        return self.recording_panel.start()
 
     # -- robots -----------------------------------------------------------------------------
     def select(self, src: Source) -> None:
@@ -132,6 +153,7 @@ class App:
             r.close()
             r.remove_nodes()
         self.notes = []
+        self.recording.clear_robots()
         several = len(placements) > 1
         new = []
         with self.server.atomic():
@@ -147,6 +169,12 @@ class App:
         self.camera.resend()  # the new serial sensors get the latest camera
         self.camera.frame(new)
         self.panels.rebuild()
+        if self._record_pending:  # before the engines start: the file holds every step
+            self._record_pending = False
+            try:
+                self.start_recording()
+            except RecordError as exc:
+                self.record_start_error = exc
         for r in new:
             # warm up (compiles the solver kernels on first use) before the thread starts
             r.engine.warmup()  # left out of the engine statistics
@@ -165,6 +193,8 @@ class App:
     def show_error(self, text: str | None, title: str = "Error") -> None:
         if text:
             self.reload_error = text if title == "Error" else self.reload_error
+            if title == "Error" and getattr(self, "recording", None) is not None:
+                self.recording.event("error", message=text[:500])
         else:
             self.reload_error = None
         self.panels.controls.show_error(text, title)
@@ -195,6 +225,7 @@ class App:
                     log.warning("reload %s: %s", src.path, exc)
                     self.show_error(str(exc))
                     return False
+                self.recording.event("reload", file=src.path.name, robots=[r.robot.name for r in self.robots])
             src.doc = doc
             return True
 
@@ -235,3 +266,4 @@ class App:
             t.join(timeout=3.0)
         for r in self.robots:
             r.close()
+        self.recording_panel.stop()  # after the engines: their last steps are in the file
