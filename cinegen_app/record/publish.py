@@ -29,8 +29,13 @@ from .reader import open_recording
 
 #: Frames per second of the published animation.
 FPS = 30.0
-TEMPLATE_DIR = Path(__file__).resolve().parents[2] / "static" / "publish"
 TEMPLATE_FILES = ("index.html", "style.css", "logo.svg")
+
+
+def template_dir() -> Path:
+    """The page template folder (`publish/` of the shipped web assets)."""
+    from ..library import static_dir
+    return static_dir() / "publish"
 
 
 def viser_client_build() -> Path:
@@ -86,7 +91,7 @@ def publish(mcap_path: str | os.PathLike, out_dir: str | os.PathLike, fps: float
     viser_name = f"{mcap_path.stem}.viser"
     (out / viser_name).write_bytes(data)
     for name in TEMPLATE_FILES[1:]:
-        shutil.copyfile(TEMPLATE_DIR / name, out / name)
+        shutil.copyfile(template_dir() / name, out / name)
     names = ", ".join(rec.robots)
     summary = (f"{names}: {rec.end - rec.start:.1f} s recorded"
                + (f", {len(rec.events)} events" if rec.events else "")
@@ -97,7 +102,7 @@ def publish(mcap_path: str | os.PathLike, out_dir: str | os.PathLike, fps: float
 
     camera = (f', initialCameraPosition: "{vec(pos)}", initialCameraLookAt: "{vec(look)}", '
               f'initialCameraUp: "0,0,1"')
-    page = (TEMPLATE_DIR / "index.html").read_text()
+    page = (template_dir() / "index.html").read_text()
     page = (page.replace("{{title}}", html.escape(title or f"{names} session"))
                 .replace("{{summary}}", html.escape(summary))
                 .replace("{{viser_file}}", viser_name)

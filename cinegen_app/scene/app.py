@@ -131,7 +131,7 @@ class App:
         for r in old:
             r.close()
             r.remove_nodes()
-        self.notes = []
+        self.notes = list(getattr(doc, "warnings", ()))  # the loader's (e.g. a missing URDF mesh)
         several = len(placements) > 1
         new = []
         with self.server.atomic():
@@ -181,8 +181,7 @@ class App:
         with self.build_lock:
             try:
                 src.mtime = src.path.stat().st_mtime
-                from .. import load_raff
-                doc = load_raff(src.path)
+                doc = src.load()
             except Exception as exc:
                 log.warning("reload %s: %s", src.path, exc)
                 self.show_error(str(exc))

@@ -1,10 +1,10 @@
-"""Robot sources and live reload: parsing a RAFF file and watching it for changes."""
+"""Robot sources and live reload: loading a robot file (RAFF, URDF, xacro, a library robot) and watching it."""
 
 from __future__ import annotations
 
 import logging
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
@@ -16,12 +16,16 @@ WATCH_PERIOD_S = 1.0
 
 @dataclass
 class Source:
-    """Where a document comes from: a RAFF file (or an already parsed document)."""
+    """Where a document comes from: a `.raff`, `.urdf` or `.xacro` file (through `load_robot`, with
+    `xacro_args`), a URDF library robot (`library`: a `cinegen_app.urdf.library` name, loaded with
+    its tool gizmo; `path` is its URDF), or an already parsed document (`doc`, no path)."""
 
     label: str
     path: Path | None
     doc: Any = None
     mtime: float = 0.0
+    xacro_args: dict[str, str] = field(default_factory=dict)
+    library: str | None = None
 
     def stamp(self) -> None:
         """Note the file's modification time (when not known yet)."""
@@ -31,12 +35,18 @@ class Source:
             except OSError:
                 pass
 
-    def parse(self):
-        """Parse the file (RaffError propagates); the document and its mtime are kept."""
-        from .. import load_raff
+    def load(self):
+        """A fresh Document from the file (RaffError / OSError propagate); nothing is kept."""
+        if self.library is not None:
+            from ..urdf.library import load_library_robot
+            return load_library_robot(self.library)
+        from ..loading import load_robot
+        return load_robot(self.path, self.xacro_args)
 
+    def parse(self):
+        """Load the file (RaffError propagates); the document and its mtime are kept."""
         mtime = self.path.stat().st_mtime
-        doc = load_raff(self.path)
+        doc = self.load()
         self.doc, self.mtime = doc, mtime
         return doc
 

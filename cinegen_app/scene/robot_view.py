@@ -10,6 +10,7 @@ second, translucent copy (a measured-robot ghost) is another `RobotView` under
     <root>/links/<id>       link or frame <id>: base_T_node (robot base frame)
         .../axes            its frame axes ("Show frames")
         .../mesh/<k>        graphics file k ("Show meshes")
+        .../visual/<k>      part k of the node's model Visuals (URDF meshes and primitives, "Show meshes")
         .../geom/joint|body|rail|axes   generated Kleinfinger geometry ("Show generated geometry")
 """
 
@@ -25,6 +26,7 @@ import viser
 from ..rotations import matrix_to_quat_wxyz
 from . import meshes as M
 from .publisher import NodePoses
+from .visuals import visual_parts
 
 log = logging.getLogger(__name__)
 
@@ -68,6 +70,8 @@ class RobotView:
         self.hull = np.zeros((1, 3))  # convex-hull vertices of that geometry, base frame
         self.poses = NodePoses()  # what was last published of the link nodes
         self._pts: list[np.ndarray] = []
+        self._files = 0  # mesh files of the model Visuals, read so far (progress in the log)
+        self._read = 0
 
     # -- building -------------------------------------------------------------------------
     def build(self, poses: dict[int, np.ndarray]) -> None:
@@ -79,6 +83,9 @@ class RobotView:
         nodes = [0] + sorted(list(self.robot.links) + list(self.robot.frames))
         self._pts = []
         built = {nid: np.asarray(poses.get(nid, np.eye(4)), dtype=float) for nid in nodes}
+        self._files = sum(1 for nid in nodes for v in getattr(self.robot.node(nid), "visuals", ())
+                          if v.kind == "mesh")
+        self._read = 0
         for k, nid in enumerate(nodes):
             self._build_node(nid, k, built[nid])
         pts = np.vstack(self._pts) if self._pts else np.zeros((1, 3))
@@ -132,6 +139,7 @@ class RobotView:
             meshes.append(mh)
             self.file_meshes.setdefault(nid, []).append((mname, mh, None if own else color, mesh))
             self._pts.append(M.transform_points(pose, mesh.vertices))
+        meshes += self._build_visuals(nid, node, name, color, pose)
         self.mesh_nodes[nid] = meshes
 
         # generated geometry
@@ -157,6 +165,34 @@ class RobotView:
             gh.append(sc.add_frame(f"{name}/geom/axes", axes_length=4 * self.radius,
                                    axes_radius=0.25 * self.radius))
         self.geom_nodes[nid] = gh
+
+    def _build_visuals(self, nid: int, node, name: str, color, pose: np.ndarray) -> list[Any]:
+        """The node's model Visuals (URDF meshes, primitives) as meshes under its handle, in their
+        own colour (else the node's); an unreadable mesh file is a note, the node keeps its
+        generated geometry. Mesh files are reported in the log as they are read (n of m)."""
+        out = []
+        for v in getattr(node, "visuals", ()) or ():
+            if v.kind == "mesh":
+                self._read += 1
+                log.info("%s: reading mesh %d of %d: %s", self.robot.name, self._read, self._files,
+                         getattr(v.filename, "name", v.filename))
+            parts = visual_parts(v)
+            if not parts and v.kind == "mesh":
+                label = getattr(node, "node_name", None) or getattr(node, "name", None) or nid
+                self.notes.append(f"{self.robot.name} link {label}: cannot read mesh {v.filename} "
+                                  "(generated geometry instead)")
+            for part in parts:
+                pcolor = part.color if part.color is not None else color
+                opacity = part.opacity * self.opacity
+                kw = {} if opacity >= 1.0 else {"opacity": opacity}
+                vname = f"{name}/visual/{len(out)}"
+                vh = self.server.scene.add_mesh_simple(vname, part.mesh.vertices, part.mesh.faces,
+                                                       color=pcolor, **kw)
+                self._clickable(vh, nid)
+                out.append(vh)
+                self.file_meshes.setdefault(nid, []).append((vname, vh, pcolor, part.mesh))
+                self._pts.append(M.transform_points(pose, part.mesh.vertices))
+        return out
 
     def _clickable(self, handle, nid: int) -> None:
         if nid == 0 or self.on_click is None:

@@ -1,11 +1,14 @@
-"""`cinegen serve [FILE ...] [--host H] [--port P] [--rate HZ]`: the teleoperation app.
+"""`cinegen serve [FILE ...] [--host H] [--port P] [--rate HZ] [--xacro-arg N:=V]`: the teleoperation app.
 
 - Binds 127.0.0.1 unless --host says otherwise (a warning for a non-loopback address:
   anyone who can reach the port can move the robot).
 - A busy port is an error ("port N is busy"); viser would silently take the next one.
   --port 0 picks a free port. The URL is printed on stdout.
-- A RAFF file with errors: the error (file:line:column) on stderr, exit status 2.
-- No file: the library in robots/ is offered in the "Robot" dropdown.
+- FILE is a `.raff`, `.urdf` or `.xacro` file (`--xacro-arg name:=value` for xacro), or a URDF
+  library robot name (`panda-urdf`, `ur5-urdf`: example-robot-data's robot with a tool gizmo).
+- A file with errors: the error (file:line:column) on stderr, exit status 2.
+- No file: the library in robots/ (and the installed URDF robots, "panda (URDF)" ...) is offered
+  in the "Robot" dropdown.
 - Ctrl-C (SIGINT) or SIGTERM: threads joined, sensors closed, exit status 0.
 """
 
@@ -65,19 +68,67 @@ def url_of(host: str, port: int) -> str:
     return f"http://{shown}:{port}/"
 
 
+def _assemble(doc) -> None:
+    """Compile and assemble every robot (KinematicsError: e.g. a loop that cannot close)."""
+    from .. import Kinematics
+    for robot in doc.robots.values():
+        Kinematics(robot).home()
+
+
+def file_source(arg: str, xacro_args: dict[str, str]):
+    """The Source of one `cinegen serve` argument: an existing file (`.raff`, `.urdf`, `.xacro`), else
+    a URDF library robot name (`panda-urdf`, `ur5-urdf`: loaded with its tool gizmo). Loaded and
+    assembled; RaffError / KinematicsError / OSError / KeyError propagate."""
+    from ..urdf import library as urdf_library
+    from .reload import Source
+
+    path = Path(arg)
+    name = None if path.exists() or not arg.endswith("-urdf") else urdf_library.library_name(arg)
+    if name is not None:
+        src = Source(label=urdf_library.label(name), path=urdf_library.urdf_path(name), library=name)
+    else:
+        src = Source(label=path.name, path=path, xacro_args=dict(xacro_args))
+    doc = src.parse()
+    for w in doc.warnings:
+        print(w, file=sys.stderr)
+    _assemble(doc)
+    return src
+
+
+def library_sources() -> list:
+    """The library: every robot file of robots/, then the installed URDF robots ("panda (URDF)"...);
+    a file that cannot be shown is skipped with a warning on stderr."""
+    from .. import RaffError
+    from ..kinematics.tree import KinematicsError
+    from ..library import library_files
+    from ..urdf import library as urdf_library
+    from .reload import Source
+
+    out = [Source(label=p.name, path=p) for p in library_files()]
+    out += [Source(label=urdf_library.label(n), path=urdf_library.urdf_path(n), library=n)
+            for n in urdf_library.installed()]
+    sources = []
+    for src in out:
+        try:
+            _assemble(src.parse())
+        except KinematicsError as exc:
+            print(f"warning: skipping {src.path}: {exc}", file=sys.stderr)
+            continue
+        except (RaffError, OSError) as exc:
+            print(f"warning: skipping {exc}", file=sys.stderr)
+            continue
+        sources.append(src)
+    return sources
+
+
 def main(args) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("websockets").setLevel(logging.WARNING)
-    from .. import RaffError, load_raff
+    from .. import RaffError
     from ..library import robots_dir
+    from ..loading import parse_xacro_args
     from ..kinematics.tree import KinematicsError
-    from .app import App, Source
-
-    def assemble(doc) -> None:
-        """Compile and assemble every robot (KinematicsError: e.g. a loop that cannot close)."""
-        from .. import Kinematics
-        for robot in doc.robots.values():
-            Kinematics(robot).home()
+    from .app import App
 
     host = args.host
     port = int(args.port)
@@ -88,37 +139,31 @@ def main(args) -> int:
     if not (0 <= port <= 65535):
         print(f"cinegen serve: --port must be 0..65535, got {port}", file=sys.stderr)
         return EXIT_BAD_FILE
+    try:
+        xacro_args = parse_xacro_args(getattr(args, "xacro_arg", None))
+    except ValueError as exc:
+        print(f"cinegen serve: {exc}", file=sys.stderr)
+        return EXIT_BAD_FILE
 
-    # 1. robots: explicit files must all parse; the library skips bad files with a warning
-    sources: list[Source] = []
+    # 1. robots: explicit files must all load; the library skips bad files with a warning
+    sources = []
     if args.files:
         for f in args.files:
-            path = Path(f)
             try:
-                doc = load_raff(path)
-                assemble(doc)
+                sources.append(file_source(f, xacro_args))
             except (RaffError, KinematicsError) as exc:
-                print(f"{path}: {exc}" if isinstance(exc, KinematicsError) else str(exc), file=sys.stderr)
+                print(f"{f}: {exc}" if isinstance(exc, KinematicsError) else str(exc), file=sys.stderr)
                 return EXIT_BAD_FILE
             except OSError as exc:
                 print(f"{f}: {exc.strerror or exc}", file=sys.stderr)
                 return EXIT_BAD_FILE
-            sources.append(Source(label=path.name, path=path, doc=doc, mtime=path.stat().st_mtime))
+            except KeyError as exc:
+                print(f"{f}: {exc.args[0]}", file=sys.stderr)
+                return EXIT_BAD_FILE
     else:
-        lib = robots_dir()
-        for path in sorted(lib.glob("*.raff")):
-            try:
-                doc = load_raff(path)
-                assemble(doc)
-            except KinematicsError as exc:
-                print(f"warning: skipping {path}: {exc}", file=sys.stderr)
-                continue
-            except (RaffError, OSError) as exc:
-                print(f"warning: skipping {exc}", file=sys.stderr)
-                continue
-            sources.append(Source(label=path.name, path=path, doc=doc, mtime=path.stat().st_mtime))
+        sources = library_sources()
         if not sources:
-            print(f"cinegen serve: no RAFF file given and none readable in {lib}", file=sys.stderr)
+            print(f"cinegen serve: no robot file given and none readable in {robots_dir()}", file=sys.stderr)
             return EXIT_BAD_FILE
     # first robot shown: the MiniDelta when the library has it
     for i, s in enumerate(sources):

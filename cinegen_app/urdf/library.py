@@ -3,6 +3,9 @@
     robots_dir()          # example-robot-data's robots/ folder, or None when not installed
     urdf_path("panda")    # the Panda's URDF (FileNotFoundError saying how to install it)
     load_library_robot("panda")   # its Document, with a gizmo on the tool frame ready to drag
+    library_name("panda-urdf")    # "panda": a `cinegen serve` argument naming a library robot
+    installed()                   # the names whose URDF is installed (["panda", "ur10", ...])
+    label("panda")                # "panda (URDF)": its entry in the app's "Robot" dropdown
 
 Command line: `python -m cinegen_app.urdf.library panda` prints the URDF path (exit 1 with the
 install hint when the package is missing), for `make run ROBOT=panda-urdf`.
@@ -17,7 +20,8 @@ from pathlib import Path
 
 from ..model import Document, SensorConstraint, SensorSpec
 
-__all__ = ["LIBRARY", "robots_dir", "urdf_path", "load_library_robot", "INSTALL_HINT"]
+__all__ = ["LIBRARY", "robots_dir", "urdf_path", "load_library_robot", "library_name", "installed",
+           "label", "INSTALL_HINT"]
 
 #: name -> (URDF path inside example-robot-data's robots/, the link a gizmo drives)
 LIBRARY: dict[str, tuple[str, str]] = {
@@ -55,6 +59,25 @@ def urdf_path(name: str) -> Path:
     if not path.is_file():
         raise FileNotFoundError(f"{path} is missing from example-robot-data")
     return path
+
+
+def library_name(arg: str) -> str | None:
+    """The library name an argument like `panda-urdf` (or `panda`) names, else None."""
+    name = str(arg).removesuffix("-urdf")
+    return name if name in LIBRARY else None
+
+
+def installed() -> list[str]:
+    """The library robots whose URDF is installed, sorted ([] without example-robot-data)."""
+    root = robots_dir()
+    if root is None:
+        return []
+    return sorted(n for n, (rel, _) in LIBRARY.items() if (root / rel).is_file())
+
+
+def label(name: str) -> str:
+    """The dropdown entry of library robot `name`."""
+    return f"{name.removesuffix('-urdf')} (URDF)"
 
 
 def load_library_robot(name: str) -> Document:
