@@ -4,19 +4,30 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 ROBOT ?= robots/minidelta.raff
+comma := ,
+# CI installs the robots extra too (example-robot-data, ~130 MB): the URDF robot tests need it there
+EXTRAS := test$(if $(filter true,$(CI)),$(comma)robots)
 HOST ?= 127.0.0.1
 PORT ?= 8080
 
-.PHONY: run test test-install bench check clean demo-spaceball
+.PHONY: run robots test test-install bench check clean demo-spaceball
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[test]'
+	$(PY) -m pip install -q -e '.[$(EXTRAS)]'
 	touch $(STAMP)
 
+# ROBOT is a robot file or a URDF library robot (panda-urdf, ur5-urdf, ur3-urdf, ur10-urdf): the
+# first use of one installs the robots extra (example-robot-data), then serves it with its tool gizmo.
 run: $(STAMP)
-	$(VENV)/bin/cinegen serve $(ROBOT) --host $(HOST) --port $(PORT)
+	@case '$(ROBOT)' in *-urdf) \
+	  $(PY) -m cinegen_app.urdf.library '$(ROBOT)' >/dev/null 2>&1 || $(MAKE) --no-print-directory robots;; esac
+	$(VENV)/bin/cinegen serve '$(ROBOT)' --host $(HOST) --port $(PORT)
+
+# The optional robot library (example-robot-data: Panda, UR3/5/10 with their meshes, ~130 MB).
+robots: $(STAMP)
+	$(PY) -m pip install -q -e '.[robots]'
 
 # A fake Spaceball 4000 FLX on a pty (linked at /tmp/cinegen-spaceball) drives the RV-M1's
 # flange; the fake device is stopped when the server exits (Ctrl-C included).

@@ -29,7 +29,7 @@ from cinegen_app.testing import ServerProcess
 pytestmark = [pytest.mark.install, pytest.mark.e2e]
 
 REPO = Path(__file__).resolve().parents[1]
-SHIPPED = ("pyproject.toml", "setup.py", "README.md", "cinegen_app", "robots")
+SHIPPED = ("pyproject.toml", "setup.py", "README.md", "cinegen_app", "robots", "static")
 
 
 def run(cmd, **kw) -> subprocess.CompletedProcess:
@@ -82,6 +82,16 @@ def test_the_installed_package_ships_the_library(installed):
     assert sorted(p.name for p in (robots / "meshes").iterdir()) == sorted(p.name for p in (REPO / "robots" / "meshes").iterdir())
 
 
+def test_the_installed_package_ships_the_web_assets(installed):
+    """static/ (the publish page template, the demo recording) is inside the installed package, file for file."""
+    venv, vpy, env, elsewhere = installed
+    static = Path(run([vpy, "-c", "from cinegen_app.library import static_dir; print(static_dir())"],
+                      cwd=elsewhere, env=env).stdout.strip())
+    assert static.is_relative_to(venv), static
+    shipped = sorted(str(p.relative_to(REPO / "static")) for p in (REPO / "static").rglob("*") if p.is_file())
+    assert sorted(str(p.relative_to(static)) for p in static.rglob("*") if p.is_file()) == shipped
+
+
 def test_cinegen_check_accepts_the_installed_library(installed):
     venv, vpy, env, elsewhere = installed
     robots = Path(run([vpy, "-c", "from cinegen_app.library import robots_dir; print(robots_dir())"],
@@ -95,7 +105,10 @@ def test_cinegen_check_accepts_the_installed_library(installed):
 
 def test_cinegen_serve_without_a_file_offers_the_installed_library(installed):
     venv, vpy, env, elsewhere = installed
-    expected = sorted(p.name for p in (REPO / "robots").glob("*.raff"))
+    from cinegen_app.urdf.library import installed as urdf_robots
+
+    # the library files, and example-robot-data's robots when this environment has them
+    expected = sorted([p.name for p in (REPO / "robots").glob("*.raff")] + [f"{n} (URDF)" for n in urdf_robots()])
     with ServerProcess([], program=[venv / "bin" / "cinegen"], cwd=elsewhere, env=env) as srv:
         with Client.connect(srv.url) as c:
             c.wait_for_scene()

@@ -10,11 +10,7 @@ joints) for the fingers relative to the hand.
 from __future__ import annotations
 
 import math
-import os
-import signal
-import sys
 import time
-import warnings
 
 import numpy as np
 import pytest
@@ -22,34 +18,9 @@ import pytest
 from e2e_helpers import settled
 
 from cinegen_app.client import Client, ClientError
-from cinegen_app.testing import ServerProcess
+from urdf_helpers import serve
 
 pytestmark = pytest.mark.e2e
-
-
-def library_urdf(name: str):
-    """The URDF of library robot `name`; skips loudly without example-robot-data (fails under CI=true)."""
-    from cinegen_app.urdf.library import INSTALL_HINT, installed, urdf_path
-
-    if name not in installed():
-        reason = f"example-robot-data is not installed ({INSTALL_HINT}): URDF robot tests NOT run"
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(f"CI=true and {reason}")
-        warnings.warn(reason)
-        print(f"\n*** WARNING: {reason} ***\n", file=sys.stderr)
-        pytest.skip(reason)
-    return urdf_path(name)
-
-
-def serve(name: str):
-    path = library_urdf(name)
-    srv = ServerProcess([f"{name}-urdf"], startup=240)
-    try:
-        yield path, srv
-    finally:
-        code = srv.stop()
-        if code not in (0, -signal.SIGINT):
-            print(f"warning: `cinegen serve {name}-urdf` exited with {code} on SIGINT:\n{srv.output}")
 
 
 @pytest.fixture(scope="module")

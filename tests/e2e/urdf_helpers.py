@@ -1,0 +1,37 @@
+"""Shared by the URDF robot e2e tests: example-robot-data's robots served by `cinegen serve NAME-urdf`."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import warnings
+
+import pytest
+
+from cinegen_app.testing import ServerProcess
+
+
+def library_urdf(name: str):
+    """The URDF of library robot `name`; skips loudly without example-robot-data (fails under CI=true)."""
+    from cinegen_app.urdf.library import INSTALL_HINT, installed, urdf_path
+
+    if name not in installed():
+        reason = f"example-robot-data is not installed ({INSTALL_HINT}): URDF robot tests NOT run"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(f"CI=true and {reason}")
+        warnings.warn(reason)
+        print(f"\n*** WARNING: {reason} ***\n", file=sys.stderr)
+        pytest.skip(reason)
+    return urdf_path(name)
+
+
+def serve(name: str):
+    path = library_urdf(name)
+    srv = ServerProcess([f"{name}-urdf"], startup=240)
+    try:
+        yield path, srv
+    finally:
+        code = srv.stop()
+        if code not in (0, -signal.SIGINT):
+            print(f"warning: `cinegen serve {name}-urdf` exited with {code} on SIGINT:\n{srv.output}")
