@@ -1,0 +1,118 @@
+"""URDF load time: example-robot-data's Panda and UR5 with their meshes — parsing, display meshes
+cold (files read, decimated) and warm (cached), drawing them on a viser server, and `cinegen serve
+NAME-urdf` from start to a client's first complete scene. Prints a table, asserts nothing.
+
+    .venv/bin/python benchmarks/urdf_bench.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+ROBOTS = ("panda", "ur5")
+
+
+def _median(fn, n: int) -> float:
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def _nodes(robot):
+    return [robot.node(0)] + [robot.node(i) for i in sorted(list(robot.links) + list(robot.frames))]
+
+
+def _meshes(robot) -> tuple[int, int, int]:
+    """(mesh files, display parts, display triangles) of a robot, reading every Visual."""
+    from cinegen_app.scene.visuals import node_parts
+
+    files = parts = tris = 0
+    for node in _nodes(robot):
+        files += sum(v.kind == "mesh" for v in node.visuals)
+        ps = node_parts(node)
+        parts += len(ps)
+        tris += sum(len(p.mesh.faces) for p in ps)
+    return files, parts, tris
+
+
+def _cold() -> None:
+    from cinegen_app.scene import visuals
+
+    visuals._read_parts.cache_clear()
+    visuals._display_parts.cache_clear()
+
+
+def _draw(robot) -> float:
+    """Seconds to build the robot's RobotView (meshes warm) on a fresh viser server."""
+    import viser
+
+    from cinegen_app import Kinematics
+    from cinegen_app.scene.robot_view import RobotView
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        kin = Kinematics(robot)
+        poses = kin.forward(kin.home())
+        t0 = time.perf_counter()
+        RobotView(server, robot, "/robots/bench", 0.02).build(poses)
+        return time.perf_counter() - t0
+    finally:
+        server.stop()
+
+
+def _serve(name: str) -> float:
+    """Seconds from starting `cinegen serve NAME-urdf` until a client has its whole scene."""
+    from cinegen_app.testing import ServerProcess
+
+    t0 = time.perf_counter()
+    srv = ServerProcess([f"{name}-urdf"], startup=300)
+    took = time.perf_counter() - t0
+    srv.stop()
+    return took
+
+
+def run(quick: bool = False) -> str:
+    from cinegen_app.urdf.library import INSTALL_HINT, installed, load_library_robot
+
+    have = installed()
+    missing = [n for n in ROBOTS if n not in have]
+    if missing:
+        return f"skipped: {', '.join(missing)} not installed ({INSTALL_HINT})"
+    n = 3 if quick else 10
+    rows = [f"{'robot':<7} {'files':>5} {'parts':>5} {'triangles':>9} {'parse':>9} {'meshes cold':>11} "
+            f"{'warm':>9} {'draw':>8} {'serve':>8}"]
+    for name in ROBOTS:
+        parse = _median(lambda: load_library_robot(name), n)
+        robot = next(iter(load_library_robot(name).robots.values()))
+
+        def cold() -> None:
+            _cold()
+            _meshes(robot)
+        t_cold = _median(cold, 2 if quick else 3)
+        files, parts, tris = _meshes(robot)
+        t_warm = _median(lambda: _meshes(robot), n)
+        t_draw = _draw(robot)
+        t_serve = _serve(name)
+        rows.append(f"{name:<7} {files:>5} {parts:>5} {tris:>9} {parse * 1e3:>7.1f}ms {t_cold:>10.2f}s "
+                    f"{t_warm * 1e3:>7.1f}ms {t_draw:>7.2f}s {t_serve:>7.1f}s")
+    rows.append("parse: URDF to Document; meshes: display parts of every Visual (cold: files read and "
+                "decimated to the triangle budget); draw: RobotView.build on a viser server; serve: "
+                "`cinegen serve NAME-urdf` started until a client has the scene (includes Python start-up "
+                "and the numba kernel cache)")
+    return "\n".join(rows)
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    print(run(quick=ap.parse_args().quick))
