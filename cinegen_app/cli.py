@@ -15,7 +15,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("serve", help="open the teleoperation app in the browser")
-    s.add_argument("files", nargs="*", help="RAFF files (default: offer the library in robots/)")
+    s.add_argument("files", nargs="*", help="robot files (.raff, .urdf, .xacro) or library names like panda-urdf "
+                   "(default: offer the library in robots/ and the installed URDF robots)")
     s.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     s.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 = any free port)")
     s.add_argument("--rate", type=float, default=500.0, help="solver rate in Hz (default 500)")
