@@ -1,6 +1,7 @@
 """URDF load time: example-robot-data's Panda and UR5 with their meshes — parsing, display meshes
 cold (files read, decimated) and warm (cached), drawing them on a viser server, and `cinegen serve
-NAME-urdf` from start to a client's first complete scene. Prints a table, asserts nothing.
+NAME-urdf` from start to a client's first complete scene; and a generated 50-link chain with one
+20,480-triangle STL per link. Prints a table, asserts nothing.
 
     .venv/bin/python benchmarks/urdf_bench.py [--quick]
 """
@@ -34,12 +35,13 @@ def _nodes(robot):
 
 def _meshes(robot) -> tuple[int, int, int]:
     """(mesh files, display parts, display triangles) of a robot, reading every Visual."""
+    from cinegen_app.scene.robot_view import display_budget
     from cinegen_app.scene.visuals import node_parts
 
-    files = parts = tris = 0
+    files = sum(v.kind == "mesh" for node in _nodes(robot) for v in node.visuals)
+    parts = tris = 0
     for node in _nodes(robot):
-        files += sum(v.kind == "mesh" for v in node.visuals)
-        ps = node_parts(node)
+        ps = node_parts(node, display_budget(files))
         parts += len(ps)
         tris += sum(len(p.mesh.faces) for p in ps)
     return files, parts, tris
@@ -81,6 +83,46 @@ def _serve(name: str) -> float:
     return took
 
 
+def chain50(folder: Path, links: int = 50) -> Path:
+    """A URDF chain of `links` revolute joints, each link with its own STL (an icosphere, 20,480 triangles)."""
+    import trimesh
+
+    (folder / "meshes").mkdir(parents=True, exist_ok=True)
+    parts = ['<robot name="chain50">', '<link name="l0"/>']
+    for i in range(1, links + 1):
+        mesh = folder / "meshes" / f"l{i}.stl"
+        trimesh.creation.icosphere(subdivisions=5, radius=0.02 + 0.0001 * i).export(mesh)
+        parts.append(f'<link name="l{i}"><visual><geometry><mesh filename="meshes/l{i}.stl"/></geometry></visual></link>')
+        parts.append(f'<joint name="j{i}" type="revolute"><parent link="l{i - 1}"/><child link="l{i}"/>'
+                     f'<origin xyz="0 0 0.05" rpy="0 {0.3 * (i % 2)} 0"/><axis xyz="0 {i % 2} {1 - i % 2}"/>'
+                     '<limit lower="-3" upper="3" effort="1" velocity="1"/></joint>')
+    parts.append("</robot>")
+    path = folder / "chain50.urdf"
+    path.write_text("\n".join(parts))
+    return path
+
+
+def _chain_row() -> str:
+    import tempfile
+
+    from cinegen_app import load_robot
+
+    with tempfile.TemporaryDirectory() as d:
+        path = chain50(Path(d))
+        t0 = time.perf_counter()
+        doc = load_robot(path)
+        parse = time.perf_counter() - t0
+        robot = next(iter(doc.robots.values()))
+        _cold()
+        t0 = time.perf_counter()
+        files, parts, tris = _meshes(robot)
+        cold = time.perf_counter() - t0
+        warm = _median(lambda: _meshes(robot), 3)
+        draw = _draw(robot)
+    return (f"{'chain50':<7} {files:>5} {parts:>5} {tris:>9} {parse * 1e3:>7.1f}ms {cold:>10.2f}s "
+            f"{warm * 1e3:>7.1f}ms {draw:>7.2f}s {'-':>8}")
+
+
 def run(quick: bool = False) -> str:
     from cinegen_app.urdf.library import INSTALL_HINT, installed, load_library_robot
 
@@ -105,8 +147,9 @@ def run(quick: bool = False) -> str:
         t_serve = _serve(name)
         rows.append(f"{name:<7} {files:>5} {parts:>5} {tris:>9} {parse * 1e3:>7.1f}ms {t_cold:>10.2f}s "
                     f"{t_warm * 1e3:>7.1f}ms {t_draw:>7.2f}s {t_serve:>7.1f}s")
+    rows.append(_chain_row())
     rows.append("parse: URDF to Document; meshes: display parts of every Visual (cold: files read and "
-                "decimated to the triangle budget); draw: RobotView.build on a viser server; serve: "
+                "decimated to the triangle budget: 20,000 per file, 300,000 per robot); draw: RobotView.build on a viser server; serve: "
                 "`cinegen serve NAME-urdf` started until a client has the scene (includes Python start-up "
                 "and the numba kernel cache)")
     return "\n".join(rows)

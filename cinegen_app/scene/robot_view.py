@@ -26,7 +26,7 @@ import viser
 from ..rotations import matrix_to_quat_wxyz
 from . import meshes as M
 from .publisher import NodePoses
-from .visuals import visual_parts
+from .visuals import DISPLAY_TRIANGLES, visual_parts
 
 log = logging.getLogger(__name__)
 
@@ -34,6 +34,14 @@ log = logging.getLogger(__name__)
 RAIL_COLOR = (170, 175, 185)
 #: Opacity of the warning halo around a graphics file with its own colours.
 HALO_OPACITY = 0.45
+#: Triangles a whole robot's mesh Visuals may show (shared among its mesh files, each at most
+#: DISPLAY_TRIANGLES): a robot with many detailed meshes stays light in the browser.
+ROBOT_TRIANGLES = 300_000
+
+
+def display_budget(mesh_files: int) -> int:
+    """Triangle budget of each of a robot's `mesh_files` mesh Visuals."""
+    return max(2_000, min(DISPLAY_TRIANGLES, ROBOT_TRIANGLES // max(mesh_files, 1)))
 
 
 def safe_name(name: str) -> str:
@@ -176,7 +184,7 @@ class RobotView:
                 self._read += 1
                 log.info("%s: reading mesh %d of %d: %s", self.robot.name, self._read, self._files,
                          getattr(v.filename, "name", v.filename))
-            parts = visual_parts(v)
+            parts = visual_parts(v, display_budget(self._files))
             if not parts and v.kind == "mesh":
                 label = getattr(node, "node_name", None) or getattr(node, "name", None) or nid
                 self.notes.append(f"{self.robot.name} link {label}: cannot read mesh {v.filename} "
