@@ -19,6 +19,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     s.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 = any free port)")
     s.add_argument("--rate", type=float, default=500.0, help="solver rate in Hz (default 500)")
+    # roles (docs/sharing.md): operator token; --share shows viser's share button
+    s.add_argument("--token", default=None, help="operator token (a non-loopback --host generates one)")
+    s.add_argument("--share", action="store_true", help="show viser's share button (needs a token)")
 
     c = sub.add_parser("check", help="validate RAFF files and print their structure")
     c.add_argument("files", nargs="+")

@@ -198,12 +198,17 @@ def decode_frame(data: bytes) -> tuple[list[dict], float | None]:
 # --------------------------------------------------------------------- client
 
 
-def _ws_url(url: str) -> str:
+def _ws_url(url: str, token: str | None = None) -> str:
+    """The websocket URL of a page URL: its `?websocket=` parameter when it has one (as viser's
+    page does: an operator URL), else the page's own address; `token` joins the query."""
     parts = urlsplit(url if "://" in url else "ws://" + url)
+    if parts.query.startswith("websocket="):
+        return _ws_url(parts.query[len("websocket="):], token)
     scheme = {"http": "ws", "https": "wss", "ws": "ws", "wss": "wss"}.get(parts.scheme)
     if scheme is None:
         raise ClientError(f"not a server URL: {url!r}")
-    return urlunsplit((scheme, parts.netloc, parts.path or "/", parts.query, ""))
+    query = parts.query if token is None else "&".join(q for q in (parts.query, f"token={token}") if q)
+    return urlunsplit((scheme, parts.netloc, parts.path or "/", query, ""))
 
 
 _MISMATCH = re.compile(r"Client:\s*'?([^,']*)'?,\s*Server:\s*'?([^\s']+)'?")
@@ -219,6 +224,7 @@ class Client:
         version: str | None = None,
         image_size: tuple[int, int] = (1280, 720),
         max_size: int = 512 * 1024 * 1024,
+        token: str | None = None,
     ) -> None:
         from websockets.exceptions import InvalidHandshake, InvalidURI
         from websockets.sync.client import connect as ws_connect
@@ -240,7 +246,7 @@ class Client:
         self._send_lock = threading.Lock()
         try:
             self._ws = ws_connect(
-                _ws_url(url),
+                _ws_url(url, token),  # token: operator (docs/sharing.md)
                 subprotocols=[self.subprotocol],
                 max_size=max_size,
                 open_timeout=timeout,

@@ -1,7 +1,8 @@
-"""`cinegen serve [FILE ...] [--host H] [--port P] [--rate HZ]`: the teleoperation app.
+"""`cinegen serve [FILE ...] [--host H] [--port P] [--rate HZ] [--token T] [--share]`: the teleoperation app.
 
-- Binds 127.0.0.1 unless --host says otherwise (a warning for a non-loopback address:
-  anyone who can reach the port can move the robot).
+- Binds 127.0.0.1 unless --host says otherwise; a non-loopback address needs an operator
+  token (--token, or one generated): the operator and viewer URLs are printed
+  (docs/sharing.md). viser's share button only with --share (which needs a token).
 - A busy port is an error ("port N is busy"); viser would silently take the next one.
   --port 0 picks a free port. The URL is printed on stdout.
 - A RAFF file with errors: the error (file:line:column) on stderr, exit status 2.
@@ -132,10 +133,16 @@ def main(args) -> int:
             sources.insert(0, sources.pop(i))
             break
 
+    # roles (docs/sharing.md): a token makes every client without it a viewer
+    from .roles import print_urls, resolve_token
+    from .roles_gui import install as install_roles
+    try:
+        token = resolve_token(host, getattr(args, "token", None), bool(getattr(args, "share", False)))
+    except ValueError as exc:
+        print(f"cinegen serve: {exc}", file=sys.stderr)
+        return EXIT_BAD_FILE
+
     # 2. the port
-    if not is_loopback(host):
-        print(f"warning: binding {host}: anyone who can reach this port can move the robot",
-              file=sys.stderr)
     try:
         port = reserve_port(host, port)
     except PortBusy as exc:
@@ -151,6 +158,8 @@ def main(args) -> int:
         server.stop()
         print(f"cinegen serve: port {port} is busy", file=sys.stderr)
         return EXIT_BUSY_PORT
+    server.gui.configure_theme(show_share_button=bool(getattr(args, "share", False)))
+    roles = install_roles(server, token, share=bool(getattr(args, "share", False)))
 
     # A plain flag, polled: a signal handler must not touch threading locks (Event.set() in a
     # handler deadlocks when the signal lands while the main thread holds the Event's lock).
@@ -167,12 +176,14 @@ def main(args) -> int:
     try:
         app = App(server, sources, rate=rate)
         print(f"CINEGEN serving {', '.join(s.label for s in sources)} at {url_of(host, port)}", flush=True)
+        print_urls(url_of(host, port), token)
         while not stop:
             time.sleep(0.1)
         print("cinegen serve: stopping", file=sys.stderr, flush=True)
     finally:
         if app is not None:
             app.close()
+        roles.close()
         server.stop()
         # stopped: the process is about to exit, and interpreter shutdown would put the default
         # handlers back (a late signal would then end it with -SIGTERM instead of status 0)

@@ -1,0 +1,172 @@
+"""The viser 1.1.1 private API the roles need: each websocket's request, a gate on incoming messages, per-client sends.
+
+Everything here reaches into viser internals (checked by tests/app/test_roles.py::
+test_private_api_still_works, which fails when an upgrade moves them):
+
+- `server._websock_server` (infra.WebsockServer): `_live_connections[client_id]` is the
+  websockets `ServerConnection` (its `.request.path` / `.request.headers` are the upgrade
+  request, so the `?token=` of the websocket URL); `_handle_incoming_message` is the coroutine
+  every decoded client message goes through before any viser handler (GUI, gizmo, click,
+  share, upload) sees it; `on_client_connect` / `on_client_disconnect` fire for every socket,
+  before its messages are read.
+- The per-connection `WebsockClientConnection` gets the same message (its own handlers:
+  camera, client-scoped GUI); it is gated too, with the server-level verdict.
+- `server.gui._gui_input_handle_from_uuid`, `server.scene._handle_from_transform_controls_name`:
+  the handles a message names.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from typing import Any, Callable
+
+log = logging.getLogger("cinegen.roles")
+
+
+def _ws(server):
+    return server._websock_server
+
+
+def request_path(server, client_id: int) -> str | None:
+    """The websocket upgrade request's path with its query ('/?token=...'), None if gone."""
+    conn = _ws(server)._live_connections.get(client_id)
+    req = getattr(conn, "request", None)
+    return None if req is None else req.path
+
+
+def request_headers(server, client_id: int) -> dict[str, str]:
+    conn = _ws(server)._live_connections.get(client_id)
+    req = getattr(conn, "request", None)
+    return {} if req is None else {k: v for k, v in req.headers.raw_items()}
+
+
+def gui_handle(server, uuid: str):
+    """The server GUI input handle with this uuid (None: unknown or client-scoped)."""
+    return server.gui._gui_input_handle_from_uuid.get(uuid)
+
+
+def handle_uuid(handle) -> str:
+    """The uuid messages carry for a GUI handle."""
+    return handle._impl.uuid
+
+
+def gizmo_handle(server, name: str):
+    return server.scene._handle_from_transform_controls_name.get(name)
+
+
+class Gate:
+    """Installs `decide(client_id, message) -> "ok" | "drop" | "close:<reason>"` in front of
+    every viser message handler, and per-socket open/close callbacks."""
+
+    def __init__(self, server, decide: Callable[[int, Any], str],
+                 on_open: Callable[[int, str | None], None], on_close: Callable[[int], None],
+                 max_message_bytes: int = 1 << 20):
+        self.server = server
+        self.decide = decide
+        self.max_message_bytes = int(max_message_bytes)
+        self.connections: dict[int, Any] = {}  # client id -> infra WebsockClientConnection
+        self._verdicts: dict[int, bool] = {}  # id(message) -> allowed (server level, for the client level)
+        ws = _ws(server)
+        self._orig = ws._handle_incoming_message
+
+        async def gated(client_id, message) -> None:
+            ok = self._check(client_id, message)
+            if len(self._verdicts) > 10000:  # never popped (a message without client-level pass)
+                self._verdicts.clear()
+            self._verdicts[id(message)] = ok
+            if ok:
+                await self._orig(client_id, message)
+
+        ws._handle_incoming_message = gated
+
+        async def opened(conn) -> None:
+            cid = conn.client_id
+            live = ws._live_connections.get(cid)
+            try:  # client->server messages are small: a huge one closes the socket (1009)
+                live.protocol.max_message_size = self.max_message_bytes
+            except AttributeError:
+                log.warning("cannot limit the message size of client %s", cid)
+            self.connections[cid] = conn
+            orig_conn = conn._handle_incoming_message
+
+            async def conn_gated(client_id, message) -> None:
+                ok = self._verdicts.pop(id(message), None)
+                if ok is None:  # the server-level gate has not seen it (not expected)
+                    ok = self._check(client_id, message)
+                if ok:
+                    await orig_conn(client_id, message)
+
+            conn._handle_incoming_message = conn_gated
+            on_open(cid, request_path(server, cid))
+
+        async def closed(conn) -> None:
+            self.connections.pop(conn.client_id, None)
+            on_close(conn.client_id)
+
+        # infra level: fires per socket before its first message is read (viser's own
+        # client-connect waits for a camera message)
+        ws.on_client_connect(opened)
+        ws.on_client_disconnect(closed)
+
+    def _check(self, client_id: int, message) -> bool:
+        try:
+            v = self.decide(client_id, message)
+        except Exception:
+            log.exception("gate: client %s %s", client_id, type(message).__name__)
+            return False
+        if v == "ok":
+            return True
+        if v.startswith("close"):
+            self.disconnect(client_id, v.partition(":")[2] or "policy violation")
+        return False
+
+    def disconnect(self, client_id: int, reason: str) -> None:
+        """Close a client's socket (1008 policy violation); from any thread."""
+        live = _ws(self.server)._live_connections.get(client_id)
+        if live is None:
+            return
+        loop = self.server._websock_server._broadcast_buffer.event_loop
+
+        async def close() -> None:
+            try:
+                await asyncio.wait_for(live.close(1008, reason[:120]), 2.0)
+            except Exception:
+                pass
+            try:
+                live.transport.abort()
+            except Exception:
+                pass
+
+        try:
+            running = asyncio.get_running_loop()
+        except RuntimeError:
+            running = None
+        if running is loop:
+            loop.create_task(close())
+        else:
+            asyncio.run_coroutine_threadsafe(close(), loop)
+
+    def send(self, client_id: int, message) -> bool:
+        """Queue a viser message for one client only."""
+        conn = self.connections.get(client_id)
+        if conn is None:
+            return False
+        conn.queue_message(message)
+        return True
+
+
+def gui_disable_message(uuid: str, disabled: bool):
+    from viser import _messages
+    return _messages.GuiUpdateMessage(uuid, {"disabled": bool(disabled)})
+
+
+def gizmo_pose_messages(name: str, position, wxyz) -> list:
+    from viser import _messages
+    return [_messages.SetPositionMessage(name, tuple(float(v) for v in position)),
+            _messages.SetOrientationMessage(name, tuple(float(v) for v in wxyz))]
+
+
+def input_uuids(server) -> dict[str, Any]:
+    """uuid -> handle of every server GUI input (buttons, sliders, dropdowns ...)."""
+    return dict(server.gui._gui_input_handle_from_uuid)
