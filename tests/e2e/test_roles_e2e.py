@@ -1,0 +1,182 @@
+"""`cinegen serve robots/panda.raff --token T` on loopback (roles on) driven by headless clients:
+without the token nothing changes, with it the robot moves, control passes between operators.
+
+Truths: the published link poses and the joint values recovered from them with the
+Khalil-Kleinfinger transform of conftest (independent of cinegen_app.kinematics), the GUI
+slider values, and the target poses we send.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from e2e_helpers import settled
+
+from cinegen_app.client import Client, ClientError, ServerProcess
+
+pytestmark = pytest.mark.e2e
+
+TOKEN = "e2e-operator-token-0123"
+ROOT = "/robots/panda"
+GIZMO = f"{ROOT}/gizmos/8"
+FLANGE = f"{ROOT}/links/8"
+
+
+@pytest.fixture(scope="module")
+def roles_server():
+    from conftest import REPO, ROBOTS
+
+    srv = ServerProcess([ROBOTS / "panda.raff"], cwd=REPO, extra_args=["--token", TOKEN])
+    try:
+        yield srv
+    finally:
+        code = srv.stop()
+        if code not in (0, -signal.SIGINT):
+            print(f"warning: cinegen serve exited with {code}:\n{srv.output}")
+
+
+def _state(c: Client, robot, joints_from_poses):
+    poses = {n: c.pose(n) for n in c.nodes() if n.startswith(f"{ROOT}/links/") or n == f"{ROOT}/base"}
+    sliders = {g.label: g.value for g in c.gui_components() if g.kind == "slider" and g.label.startswith("joint")}
+    return poses, joints_from_poses(robot, poses, ROOT), sliders
+
+
+def _release_all(url: str) -> None:
+    with Client.connect(url, token=TOKEN) as op:
+        op.wait_for_scene()
+        op.press("Take control")
+        op.press("Reset to home")
+        op.press("free")
+        settled(op, FLANGE)
+        op.press("Release control")
+        time.sleep(0.3)
+
+
+def test_printed_urls_and_no_token_in_logs(roles_server):
+    out = roles_server.output
+    assert f"?websocket=ws://127.0.0.1:{roles_server.port}/?token={TOKEN}" in out
+    assert f"viewer URL: http://127.0.0.1:{roles_server.port}/" in out
+    # the token appears only in the operator URL line; log lines show a prefix
+    assert [line for line in out.splitlines() if TOKEN in line] == \
+        [line for line in out.splitlines() if line.startswith("operator URL")]
+    assert f"operator token {TOKEN[:4]}…" in out
+
+
+def test_without_token_200_attempts_change_nothing(roles_server, robot_model, joints_from_poses):
+    robot = robot_model("panda")
+    _release_all(roles_server.url)
+    with Client.connect(roles_server.url) as watcher, Client.connect(roles_server.url) as viewer:
+        watcher.wait_for_scene()
+        viewer.wait_for_scene()
+        settled(watcher, FLANGE)
+        poses0, q0, sliders0 = _state(watcher, robot, joints_from_poses)
+        g0 = viewer.pose(GIZMO)
+        slider = next(iter(sliders0))
+        for k in range(200):
+            t = g0.copy()
+            t[:3, 3] += 0.04 * np.array([np.cos(k), np.sin(k), 0.5])
+            viewer.drag(GIZMO, [t])
+            viewer.set_value(slider, float(sliders0[slider]) + 10.0 + (k % 7))
+            viewer.press(["Reset to home", "free", "Take control"][k % 3])
+            viewer.click(f"{ROOT}/links/{3 + k % 4}/geom/body")
+            viewer.set_value("Robot", "stewart.raff")
+        time.sleep(1.5)  # anything accepted would have been published by now
+        assert viewer.connected, viewer.close_reason  # ignored, not over the rate
+        poses1, q1, sliders1 = _state(watcher, robot, joints_from_poses)
+        assert poses1.keys() == poses0.keys()
+        for n in poses0:
+            assert np.array_equal(poses1[n], poses0[n]), n
+        assert q1 == q0 and sliders1 == sliders0
+        assert watcher.gizmos("panda") == ["8"]  # no link click added a gizmo
+        assert "In control: <b>nobody</b>" in " ".join(watcher.gui_texts())
+    assert "ignored gizmo" in roles_server.output and "(viewer)" in roles_server.output
+
+
+def test_with_token_the_drag_moves_the_flange(roles_server, robot_model, joints_from_poses):
+    robot = robot_model("panda")
+    _release_all(roles_server.url)
+    with Client.connect(roles_server.url) as watcher, Client.connect(roles_server.url, token=TOKEN) as op:
+        watcher.wait_for_scene()
+        op.wait_for_scene()
+        _, q0, _ = _state(watcher, robot, joints_from_poses)
+        target = op.pose(GIZMO)
+        target[2, 3] -= 0.05
+        op.drag(GIZMO, [target])
+        watcher.wait_for(lambda: np.linalg.norm(watcher.pose(FLANGE)[:3, 3] - target[:3, 3]) < 1e-3, 10)
+        _, q1, _ = _state(watcher, robot, joints_from_poses)
+        assert max(abs(q1[j] - q0[j]) for j in q0) > 1e-3
+        watcher.wait_for(lambda: "client" in " ".join(t for t in watcher.gui_texts() if "In control" in t)
+                         and "nobody" not in " ".join(t for t in watcher.gui_texts() if "In control" in t), 5)
+        op.press("Reset to home")
+        settled(watcher, FLANGE)
+        op.press("Release control")
+
+
+def test_control_hand_over_between_two_operators(roles_server):
+    _release_all(roles_server.url)
+    url = roles_server.url
+    with Client.connect(url, token=TOKEN) as a, Client.connect(url, token=TOKEN) as b:
+        a.wait_for_scene()
+        b.wait_for_scene()
+        a.press("Take control")
+        a.wait_for(lambda: any("In control" in t and "nobody" not in t for t in a.gui_texts()), 5)
+        start = a.pose(FLANGE)
+        # b is not in control: its drag changes nothing
+        t = b.pose(GIZMO)
+        t[2, 3] -= 0.05
+        b.drag(GIZMO, [t])
+        time.sleep(1.0)
+        assert np.array_equal(a.pose(FLANGE), start)
+        # a is active: b cannot take control yet (idle rule), a releases, b takes it and drives
+        b.press("Take control")
+        time.sleep(0.5)
+        b.drag(GIZMO, [t])
+        time.sleep(1.0)
+        assert np.array_equal(a.pose(FLANGE), start)
+        a.press("Release control")
+        time.sleep(0.3)
+        b.press("Take control")
+        time.sleep(0.3)
+        b.drag(GIZMO, [t])
+        a.wait_for(lambda: np.linalg.norm(a.pose(FLANGE)[:3, 3] - t[:3, 3]) < 1e-3, 10)
+        # now a is refused until b lets go; b closes its page: control is free again
+        moved = a.pose(FLANGE)
+        u = a.pose(GIZMO)
+        u[2, 3] += 0.03
+        a.drag(GIZMO, [u])
+        time.sleep(1.0)
+        assert np.array_equal(a.pose(FLANGE), moved)
+        b.close()
+        time.sleep(0.5)
+        a.wait_for(lambda: any("In control: <b>nobody</b>" in t for t in a.gui_texts()), 5)
+        a.drag(GIZMO, [u])  # the first operator to act takes control
+        a.wait_for(lambda: np.linalg.norm(a.pose(FLANGE)[:3, 3] - u[:3, 3]) < 1e-3, 10)
+        a.press("Reset to home")
+        settled(a, FLANGE)
+        a.press("Release control")
+
+
+def test_flooding_viewer_is_disconnected_and_the_operator_still_drives(roles_server):
+    _release_all(roles_server.url)
+    with Client.connect(roles_server.url) as flood, Client.connect(roles_server.url, token=TOKEN) as op:
+        flood.wait_for_scene()
+        op.wait_for_scene()
+        msg = {"type": "TransformControlsUpdateMessage", "name": GIZMO, "wxyz": [1.0, 0.0, 0.0, 0.0],
+               "position": [0.3, 0.3, 0.3], "owner": ""}
+        with pytest.raises(ClientError):
+            for _ in range(50000):
+                flood.send(msg)
+            flood.wait_for(lambda: False, 5)
+        assert flood.close_code == 1008, flood.close_reason
+        target = op.pose(GIZMO)
+        target[2, 3] -= 0.04
+        op.drag(GIZMO, [target])
+        op.wait_for(lambda: np.linalg.norm(op.pose(FLANGE)[:3, 3] - target[:3, 3]) < 1e-3, 10)
+        op.press("Reset to home")
+        settled(op, FLANGE)
+        op.press("Release control")
+    assert "disconnected: over the gizmo rate" in roles_server.output
