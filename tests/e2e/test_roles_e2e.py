@@ -180,3 +180,112 @@ def test_flooding_viewer_is_disconnected_and_the_operator_still_drives(roles_ser
         settled(op, FLANGE)
         op.press("Release control")
     assert "disconnected: over the gizmo rate" in roles_server.output
+
+
+# --------------------------------------------------------------------------- a real browser
+DELTA = "/robots/minidelta"
+DELTA_GIZMO = f"{DELTA}/gizmos/30"
+DELTA_PLATFORM = f"{DELTA}/links/30"
+
+
+@pytest.fixture(scope="module")
+def browser():
+    import browser_helpers as B
+
+    reason = B.chromium_missing_reason()
+    if reason:
+        pytest.skip(reason)
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=B.CHROMIUM,
+                              args=B.CHROMIUM_ARGS + ["--disable-gpu"])
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+@pytest.fixture(scope="module")
+def delta_server():
+    from conftest import REPO, ROBOTS
+
+    srv = ServerProcess([ROBOTS / "minidelta.raff"], cwd=REPO, extra_args=["--token", TOKEN])
+    try:
+        yield srv
+    finally:
+        srv.stop()
+
+
+def _open(browser, url: str):
+    import browser_helpers as B
+
+    pg = browser.new_page(viewport={"width": 1280, "height": 800})
+    pg.camera = B.ViewerCamera(pg)
+    pg.goto(url)
+    pg.get_by_text("Reset to home").first.wait_for(timeout=30_000)
+    pg.locator("canvas").first.wait_for(timeout=30_000)
+    try:
+        pg.locator(".mantine-Notification-closeButton").first.click(timeout=4000)
+    except Exception:
+        pass
+    return pg
+
+
+def _drag_gizmo(pg, c: Client) -> None:
+    import browser_helpers as B
+
+    g = c.pose(DELTA_GIZMO)
+    scale = float(c.node(DELTA_GIZMO).props["scale"])
+    grip = B.gizmo_arrow_grip(g, scale, axis=0)
+    left, top, w, h = pg.eval_on_selector(
+        "canvas", "c => { const r = c.getBoundingClientRect(); return [r.left, r.top, r.width, r.height]; }")
+    pg.camera.wait_stable()
+    x0, y0 = pg.camera.project(grip, w, h)
+    x1, y1 = pg.camera.project(grip + 0.04 * g[:3, 0], w, h)
+    B.mouse_drag(pg, (left + x0, top + y0), (left + x1, top + y1), steps=20, dt=0.04)
+
+
+@pytest.mark.browser
+def test_browser_viewer_page_is_view_only(browser, delta_server):
+    with Client.connect(delta_server.url) as watcher:
+        watcher.wait_for_scene()
+        settled(watcher, DELTA_PLATFORM)
+        p0 = watcher.pose(DELTA_PLATFORM)
+        pg = _open(browser, delta_server.url)
+        try:
+            pg.wait_for_function("() => document.body.innerText.includes('View only.')", timeout=10_000)
+            reset = pg.get_by_role("button", name="Reset to home")
+            take = pg.get_by_role("button", name="Take control")
+            deadline = time.monotonic() + 10
+            while not (reset.is_disabled() and take.is_disabled()) and time.monotonic() < deadline:
+                time.sleep(0.2)
+            assert reset.is_disabled() and take.is_disabled()
+            _drag_gizmo(pg, watcher)  # the page may move its own gizmo: the server ignores it
+            time.sleep(1.0)
+            assert np.array_equal(watcher.pose(DELTA_PLATFORM), p0)
+        finally:
+            pg.close()
+    assert "(viewer): ignored gizmo" in delta_server.output
+
+
+@pytest.mark.browser
+def test_browser_operator_url_drags(browser, delta_server):
+    from cinegen_app.scene.roles import operator_url
+
+    with Client.connect(delta_server.url) as watcher:
+        watcher.wait_for_scene()
+        settled(watcher, DELTA_PLATFORM)
+        p0 = watcher.pose(DELTA_PLATFORM)
+        g = watcher.pose(DELTA_GIZMO)
+        pg = _open(browser, operator_url(delta_server.url + "/", TOKEN))
+        try:
+            time.sleep(1.0)
+            assert "View only." not in pg.inner_text("body")
+            assert not pg.get_by_role("button", name="Reset to home").is_disabled()
+            _drag_gizmo(pg, watcher)
+            watcher.wait_for(lambda: float((watcher.pose(DELTA_PLATFORM)[:3, 3] - p0[:3, 3]) @ g[:3, 0]) > 0.02,
+                             timeout=5, what="the platform to follow the operator's drag")
+            pg.get_by_role("button", name="Reset to home").click()
+        finally:
+            pg.close()
