@@ -12,8 +12,10 @@ sends; `roles_gui` wires it to a viser server (see docs/sharing.md).
   `idle_takeover_s` seconds. A holder who disconnects releases control. Every change of
   holder first calls the `on_controller_change` callbacks (the robot's Stop goes there).
 - Flood protection (always on, every role): a token bucket per client per message kind;
-  a message over its bucket is dropped; a client whose drops (or malformed messages) keep
-  coming is to be disconnected (verdict "disconnect").
+  a message over its bucket is dropped (verdict "limited": the caller also stops reading
+  that socket for a moment, so the sender is slowed by TCP, at no cost to the others); a
+  client sending malformed messages (unknown fields, huge values) spends strikes and is
+  disconnected when they run out (verdict "disconnect").
 """
 
 from __future__ import annotations
@@ -63,11 +65,11 @@ ACTION_KIND = {
 }
 #: Actions anybody may do (their own view, answers to the server).
 FREE_ACTIONS = {"camera", "reply"}
-#: Abuse budget: each dropped or malformed message spends one strike; strikes refill at
+#: Abuse budget: each malformed message spends MALFORMED_COST strikes; strikes refill at
 #: STRIKE_RATE per second up to STRIKE_BURST; a client with none left is disconnected.
-STRIKE_RATE = 100.0
+STRIKE_RATE = 10.0
 STRIKE_BURST = 2000.0
-MALFORMED_COST = 100.0  # a malformed message costs this many strikes (20 of them: disconnected)
+MALFORMED_COST = 100.0  # 20 malformed messages in a row: disconnected
 
 _TOKEN_RE = re.compile(r"^[A-Za-z0-9._~-]{8,256}$")
 _NAME_RE = re.compile(r"[^\w .@-]+")
@@ -163,7 +165,6 @@ class TokenBucket:
         if self.tokens >= cost:
             self.tokens -= cost
             return True
-        self.tokens = max(self.tokens - cost, -self.burst)  # keeps draining while abused
         return False
 
 
@@ -359,9 +360,10 @@ class Roles:
                 rate, burst = RATES[kind]
                 b = m.buckets[kind] = TokenBucket(rate, burst, now)
             if not b.take(now):
+                # over the rate: dropped, and the caller slows the client's socket down (reading
+                # paused: TCP makes the sender wait); a rate alone never disconnects (a test
+                # client's burst of drag updates is legitimate)
                 m.dropped[kind] = m.dropped.get(kind, 0) + 1
-                if not m.strikes.take(now):
-                    return self._doom(m, f"over the {kind} rate ({RATES[kind][0]:g}/s)")
                 self._log_limited(m, f"dropped {kind} messages over the rate ({m.dropped[kind]} so far)")
                 return "limited"
             if action in FREE_ACTIONS:

@@ -113,7 +113,9 @@ class Session:
         if v == "ok":
             return "ok"
         if v == "disconnect":
-            return "close:message rate limit exceeded"
+            return "close:malformed messages"
+        if v == "limited":
+            return "slow"
         if v == "ignored":
             try:
                 self._undo_locally(client_id, action, message)

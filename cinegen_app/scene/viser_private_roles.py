@@ -66,6 +66,8 @@ class Gate:
         self.decide = decide
         self.max_message_bytes = int(max_message_bytes)
         self.connections: dict[int, Any] = {}  # client id -> infra WebsockClientConnection
+        self._paused: set[int] = set()  # clients whose socket is not read for a moment
+        self._closing: set[int] = set()
         self._verdicts: dict[int, bool] = {}  # id(message) -> allowed (server level, for the client level)
         ws = _ws(server)
         self._orig = ws._handle_incoming_message
@@ -117,26 +119,56 @@ class Gate:
             return False
         if v == "ok":
             return True
-        if v.startswith("close"):
+        if v == "slow":
+            self.slow_down(client_id)
+        elif v.startswith("close"):
             self.disconnect(client_id, v.partition(":")[2] or "policy violation")
         return False
 
-    def disconnect(self, client_id: int, reason: str) -> None:
-        """Close a client's socket (1008 policy violation); from any thread."""
-        live = _ws(self.server)._live_connections.get(client_id)
-        if live is None:
+    def slow_down(self, client_id: int, seconds: float = 0.25) -> None:
+        """Stop reading this client's socket for `seconds` (called in the event loop): its
+        messages wait in TCP buffers and its sender blocks, costing the server nothing (what
+        was already read, up to one 64 KiB chunk, is still decoded and dropped)."""
+        if client_id in self._paused:
             return
+        live = _ws(self.server)._live_connections.get(client_id)
+        transport = getattr(live, "transport", None)
+        if transport is None:
+            return
+        try:
+            transport.pause_reading()
+        except Exception:
+            return
+        self._paused.add(client_id)
+
+        def resume() -> None:
+            self._paused.discard(client_id)
+            try:
+                if not transport.is_closing():
+                    transport.resume_reading()
+            except Exception:
+                pass
+
+        asyncio.get_running_loop().call_later(seconds, resume)
+
+    def disconnect(self, client_id: int, reason: str) -> None:
+        """Close a client's socket (1008 policy violation); from any thread; once."""
+        live = _ws(self.server)._live_connections.get(client_id)
+        if live is None or client_id in self._closing:
+            return
+        self._closing.add(client_id)
         loop = self.server._websock_server._broadcast_buffer.event_loop
 
         async def close() -> None:
             try:
-                await asyncio.wait_for(live.close(1008, reason[:120]), 2.0)
+                await asyncio.wait_for(live.close(1008, reason[:120]), 0.5)
             except Exception:
                 pass
             try:
                 live.transport.abort()
             except Exception:
                 pass
+            self._closing.discard(client_id)
 
         try:
             running = asyncio.get_running_loop()
@@ -150,7 +182,7 @@ class Gate:
     def send(self, client_id: int, message) -> bool:
         """Queue a viser message for one client only."""
         conn = self.connections.get(client_id)
-        if conn is None:
+        if conn is None or client_id not in _ws(self.server)._live_connections:
             return False
         conn.queue_message(message)
         return True

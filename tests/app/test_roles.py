@@ -173,24 +173,24 @@ def test_controller_change_stops_the_robot_first_while_commands_are_enabled():
 
 
 # ------------------------------------------------------------------ flood protection
-def test_rate_limit_drops_over_the_bucket_and_disconnects_sustained_abuse():
+def test_rate_limit_drops_what_is_over_the_bucket():
     r, clock = make()
     r.join(1, "/")
     rate, burst = R.RATES["gizmo"]
     verdicts = [r.verdict(1, "gizmo") for _ in range(int(burst) + 50)]
     assert verdicts[: int(burst)] == ["ignored"] * int(burst)  # within the rate: only the role refuses
     assert set(verdicts[int(burst):]) == {"limited"}
-    clock.t += 1.0  # refills `rate` tokens, less the 50 dropped ones (an abuser keeps paying)
-    again = [r.verdict(1, "gizmo") for _ in range(int(rate))]
-    assert again == ["ignored"] * (int(rate) - 50) + ["limited"] * 50
-    # 10,000 messages a second: the strike budget runs out, the client is to be disconnected
+    clock.t += 1.0  # refills `rate` tokens
+    assert [r.verdict(1, "gizmo") for _ in range(int(rate) + 1)] == ["ignored"] * int(rate) + ["limited"]
+    # 10,000 messages a second for 2 s: about `rate` a second pass, the rest is dropped, and a
+    # rate alone never disconnects (the gate slows the socket down instead)
     out = []
     for k in range(20000):
         clock.t += 1e-4
         out.append(r.verdict(1, "gizmo"))
-    first = out.index("disconnect")
-    assert 0 < first < 5000 and set(out[first:]) == {"disconnect"}
-    assert r.verdict(1, "camera") == "disconnect"
+    assert set(out) == {"ignored", "limited"}
+    assert abs(out.count("ignored") - 2 * rate) <= 2
+    assert r.verdict(1, "camera") == "ok"
 
 
 def test_a_browser_rate_is_never_limited():
@@ -255,15 +255,27 @@ def test_private_api_still_works():
             assert any("View only" in t for t in viewer.gui_texts())
             # the gizmo the viewer moved in its page was put back for it
             viewer.wait_for(lambda: np.allclose(viewer.pose("/g")[:3, 3], 0.0), 5)
-            # a huge message closes the socket; a flood gets the client disconnected
-            with pytest.raises(ClientError):
-                for _ in range(50000):
-                    viewer.send({"type": "TransformControlsUpdateMessage", "name": "/g",
-                                 "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [1.0, 0.0, 0.0], "owner": ""})
-                viewer.wait_for(lambda: False, 5)
-            assert viewer.close_code == 1008
+            # a flood is slowed down (its socket is not read for a while): sending takes time,
+            # nothing of it lands, the operator is still served
+            t0 = time.monotonic()
+            for _ in range(10000):
+                viewer.send({"type": "TransformControlsUpdateMessage", "name": "/g",
+                             "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [1.0, 0.0, 0.0], "owner": ""})
+            sent_in = time.monotonic() - t0
+            op.set_value("s", 4.0)  # served at once, while the flood is still being read
+            op.wait_for(lambda: slider.value == 4.0, 2)
+            vid = next(c for c, v in session.roles.counts().items() if v["role"] == R.VIEWER)
+            viewer.wait_for(lambda: session.roles.counts()[vid]["dropped"].get("gizmo", 0) > 1000, 20)
             assert np.allclose(gizmo.position, 0.0)
-            assert op.connected
+            assert viewer.connected and op.connected
+            print(f"10,000 flood messages sent in {sent_in:.1f} s")
+        # malformed messages (a GUI update of another property) end in a disconnect
+        with Client.connect(url) as bad:
+            with pytest.raises(ClientError):
+                for _ in range(100):
+                    bad.send({"type": "GuiUpdateMessage", "uuid": "x", "updates": {"label": "pwned"}})
+                bad.wait_for(lambda: False, 5)
+            assert bad.close_code == 1008
         with Client.connect(url, token=TOKEN) as op2:
             with pytest.raises(ClientError):
                 op2.send({"type": "GuiUpdateMessage", "uuid": "x", "updates": {"value": "x" * (2 << 20)}})

@@ -57,6 +57,9 @@ def _release_all(url: str) -> None:
 
 
 def test_printed_urls_and_no_token_in_logs(roles_server):
+    deadline = time.monotonic() + 10
+    while "roles on" not in roles_server.output and time.monotonic() < deadline:
+        time.sleep(0.1)
     out = roles_server.output
     assert f"?websocket=ws://127.0.0.1:{roles_server.port}/?token={TOKEN}" in out
     assert f"viewer URL: http://127.0.0.1:{roles_server.port}/" in out
@@ -72,7 +75,7 @@ def test_without_token_200_attempts_change_nothing(roles_server, robot_model, jo
     with Client.connect(roles_server.url) as watcher, Client.connect(roles_server.url) as viewer:
         watcher.wait_for_scene()
         viewer.wait_for_scene()
-        settled(watcher, FLANGE)
+        settled(watcher, FLANGE, quiet=0.6)
         poses0, q0, sliders0 = _state(watcher, robot, joints_from_poses)
         g0 = viewer.pose(GIZMO)
         slider = next(iter(sliders0))
@@ -124,7 +127,7 @@ def test_control_hand_over_between_two_operators(roles_server):
         b.wait_for_scene()
         a.press("Take control")
         a.wait_for(lambda: any("In control" in t and "nobody" not in t for t in a.gui_texts()), 5)
-        start = a.pose(FLANGE)
+        start = settled(a, FLANGE)
         # b is not in control: its drag changes nothing
         t = b.pose(GIZMO)
         t[2, 3] -= 0.05
@@ -144,7 +147,7 @@ def test_control_hand_over_between_two_operators(roles_server):
         b.drag(GIZMO, [t])
         a.wait_for(lambda: np.linalg.norm(a.pose(FLANGE)[:3, 3] - t[:3, 3]) < 1e-3, 10)
         # now a is refused until b lets go; b closes its page: control is free again
-        moved = a.pose(FLANGE)
+        moved = settled(a, FLANGE)
         u = a.pose(GIZMO)
         u[2, 3] += 0.03
         a.drag(GIZMO, [u])
@@ -160,26 +163,42 @@ def test_control_hand_over_between_two_operators(roles_server):
         a.press("Release control")
 
 
-def test_flooding_viewer_is_disconnected_and_the_operator_still_drives(roles_server):
+def test_flooding_viewer_is_slowed_and_the_operator_still_drives(roles_server):
     _release_all(roles_server.url)
     with Client.connect(roles_server.url) as flood, Client.connect(roles_server.url, token=TOKEN) as op:
         flood.wait_for_scene()
         op.wait_for_scene()
+        start = op.pose(FLANGE)
         msg = {"type": "TransformControlsUpdateMessage", "name": GIZMO, "wxyz": [1.0, 0.0, 0.0, 0.0],
                "position": [0.3, 0.3, 0.3], "owner": ""}
-        with pytest.raises(ClientError):
-            for _ in range(50000):
-                flood.send(msg)
-            flood.wait_for(lambda: False, 5)
-        assert flood.close_code == 1008, flood.close_reason
+        for _ in range(20000):
+            flood.send(msg)
+        assert np.array_equal(op.pose(FLANGE), start)
         target = op.pose(GIZMO)
         target[2, 3] -= 0.04
-        op.drag(GIZMO, [target])
-        op.wait_for(lambda: np.linalg.norm(op.pose(FLANGE)[:3, 3] - target[:3, 3]) < 1e-3, 10)
+        op.drag(GIZMO, [target])  # while the flood is still being read
+        op.wait_for(lambda: np.linalg.norm(op.pose(FLANGE)[:3, 3] - target[:3, 3]) < 1e-3, 5)
         op.press("Reset to home")
         settled(op, FLANGE)
         op.press("Release control")
-    assert "disconnected: over the gizmo rate" in roles_server.output
+        assert flood.connected  # rate-limited, not disconnected
+    assert "dropped gizmo messages over the rate" in roles_server.output
+
+
+def test_malformed_messages_disconnect(roles_server):
+    with Client.connect(roles_server.url) as bad:
+        bad.wait_for_scene()
+        with pytest.raises(ClientError):
+            for _ in range(100):
+                bad.send({"type": "GuiUpdateMessage", "uuid": "x", "updates": {"value": "x" * 100_000}})
+            bad.wait_for(lambda: False, 5)
+        assert bad.close_code == 1008, bad.close_reason
+    with Client.connect(roles_server.url) as huge:
+        huge.wait_for_scene()
+        with pytest.raises(ClientError):
+            huge.send({"type": "GuiUpdateMessage", "uuid": "x", "updates": {"value": "x" * (2 << 20)}})
+            huge.wait_for(lambda: False, 5)
+        assert huge.close_code == 1009  # over the message size limit
 
 
 # --------------------------------------------------------------------------- a real browser
