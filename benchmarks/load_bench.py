@@ -181,6 +181,7 @@ def run(quick: bool = False, robot: str = "robots/panda.raff", minutes: float = 
     with ServerProcess([REPO / robot], extra_args=["--token", TOKEN], cwd=REPO) as srv:
         views = viewers(srv.url, VIEWERS)
         op = Operator(srv.url)
+        op.c.wait_for(lambda: engine_figures(op.c) is not None, 10, "the engine status text")
         op.thread.start()
         try:
             lines.append(fmt(phase(f"{VIEWERS} viewers + 1 op", 60.0 * minutes, srv, op, views)))

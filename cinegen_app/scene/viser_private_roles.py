@@ -67,6 +67,8 @@ class Gate:
         self.max_message_bytes = int(max_message_bytes)
         self.connections: dict[int, Any] = {}  # client id -> infra WebsockClientConnection
         self._paused: set[int] = set()  # clients whose socket is not read for a moment
+        self._slow_level: dict[int, tuple[int, float]] = {}
+        self._orig_resume: dict[int, Any] = {}
         self._closing: set[int] = set()
         self._verdicts: dict[int, bool] = {}  # id(message) -> allowed (server level, for the client level)
         ws = _ws(server)
@@ -104,6 +106,9 @@ class Gate:
 
         async def closed(conn) -> None:
             self.connections.pop(conn.client_id, None)
+            self._slow_level.pop(conn.client_id, None)
+            self._orig_resume.pop(conn.client_id, None)
+            self._paused.discard(conn.client_id)
             on_close(conn.client_id)
 
         # infra level: fires per socket before its first message is read (viser's own
@@ -125,16 +130,35 @@ class Gate:
             self.disconnect(client_id, v.partition(":")[2] or "policy violation")
         return False
 
-    def slow_down(self, client_id: int, seconds: float = 0.25) -> None:
-        """Stop reading this client's socket for `seconds` (called in the event loop): its
-        messages wait in TCP buffers and its sender blocks, costing the server nothing (what
-        was already read, up to one 64 KiB chunk, is still decoded and dropped)."""
+    def slow_down(self, client_id: int) -> None:
+        """Stop reading this client's socket for a while (called in the event loop): its
+        messages wait in TCP buffers and its sender blocks, costing the server nothing. What
+        was already read (one chunk, up to 256 KiB) is still decoded and dropped, so the pause
+        doubles (0.25 s ... 4 s) while the client keeps going over its rate. websockets'
+        own flow control resumes reading when its queue drains: held off meanwhile."""
         if client_id in self._paused:
             return
         live = _ws(self.server)._live_connections.get(client_id)
         transport = getattr(live, "transport", None)
         if transport is None:
             return
+        loop = asyncio.get_running_loop()
+        now = loop.time()
+        level, last = self._slow_level.get(client_id, (0, -1e9))
+        level = min(level + 1, 5) if now - last < 5.0 else 1
+        self._slow_level[client_id] = (level, now)
+        orig = self._orig_resume.get(client_id)
+        if orig is None:
+            orig = self._orig_resume[client_id] = transport.resume_reading
+
+            def guarded_resume() -> None:
+                if client_id not in self._paused:
+                    orig()
+
+            try:
+                transport.resume_reading = guarded_resume
+            except AttributeError:
+                pass
         try:
             transport.pause_reading()
         except Exception:
@@ -145,11 +169,11 @@ class Gate:
             self._paused.discard(client_id)
             try:
                 if not transport.is_closing():
-                    transport.resume_reading()
+                    orig()
             except Exception:
                 pass
 
-        asyncio.get_running_loop().call_later(seconds, resume)
+        loop.call_later(0.25 * 2 ** (level - 1), resume)
 
     def disconnect(self, client_id: int, reason: str) -> None:
         """Close a client's socket (1008 policy violation); from any thread; once."""
