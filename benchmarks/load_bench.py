@@ -174,17 +174,18 @@ def fmt(r: dict) -> str:
             f"{'':<18} server RSS MB {rss}")
 
 
-def run(quick: bool = False, robot: str = "robots/panda.raff", minutes: float = 1.0, flood_seconds: float = 20.0) -> str:
+def run(quick: bool = False, robot: str = "robots/panda.raff", minutes: float = 1.0, flood_seconds: float = 20.0,
+        n_viewers: int = VIEWERS) -> str:
     if quick:
         minutes, flood_seconds = 0.25, 9.0
     lines = []
     with ServerProcess([REPO / robot], extra_args=["--token", TOKEN], cwd=REPO) as srv:
-        views = viewers(srv.url, VIEWERS)
+        views = viewers(srv.url, n_viewers)
         op = Operator(srv.url)
         op.c.wait_for(lambda: engine_figures(op.c) is not None, 10, "the engine status text")
         op.thread.start()
         try:
-            lines.append(fmt(phase(f"{VIEWERS} viewers + 1 op", 60.0 * minutes, srv, op, views)))
+            lines.append(fmt(phase(f"{n_viewers} viewers + 1 op", 60.0 * minutes, srv, op, views)))
             for kind in ("gizmo", "huge", "malformed"):
                 stop = threading.Event()
                 stats = {"connections": 0, "disconnects": 0, "sent": 0}
@@ -205,7 +206,7 @@ def run(quick: bool = False, robot: str = "robots/panda.raff", minutes: float = 
             for v in views:
                 v.close()
         lines.append(f"operator round trips missed (no pose within 1 s): {op.misses}")
-    return "== load_bench (10 viewers + 1 operator, cinegen serve --token)\n" + "\n".join(lines)
+    return f"== load_bench ({n_viewers} viewers + 1 operator, cinegen serve --token)\n" + "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -213,9 +214,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("robot", nargs="?", default="robots/panda.raff")
     ap.add_argument("--minutes", type=float, default=1.0, help="load phase length (default 1; 5 for memory)")
     ap.add_argument("--flood-seconds", type=float, default=20.0, help="flood phases, in all (default 20)")
+    ap.add_argument("--viewers", type=int, default=VIEWERS, help=f"headless viewers (default {VIEWERS})")
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args(argv)
-    print(run(a.quick, a.robot, a.minutes, a.flood_seconds), flush=True)
+    print(run(a.quick, a.robot, a.minutes, a.flood_seconds, a.viewers), flush=True)
     return 0
 
 
