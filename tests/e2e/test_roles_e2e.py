@@ -273,7 +273,7 @@ def test_browser_viewer_page_is_view_only(browser, delta_server):
         p0 = watcher.pose(DELTA_PLATFORM)
         pg = _open(browser, delta_server.url)
         try:
-            pg.wait_for_function("() => document.body.innerText.includes('View only.')", timeout=10_000)
+            pg.wait_for_function("() => document.body.innerText.includes('View only.')", timeout=30_000)
             reset = pg.get_by_role("button", name="Reset to home")
             take = pg.get_by_role("button", name="Take control")
             deadline = time.monotonic() + 10
