@@ -247,6 +247,9 @@ def _html(s: str) -> str:
 
 
 def install(server, token: str | None, share: bool = False, idle_takeover_s: float | None = None) -> Session:
-    """The roles on `server` (call right after creating it): `token=None` an open session."""
+    """The roles on `server` (call right after creating it): `token=None` an open session.
+    viser's share button (a public relay) is hidden unless `share`; share requests are refused
+    by the gate anyway. (A later `configure_theme` call must pass `show_share_button` again.)"""
     kw = {} if idle_takeover_s is None else {"idle_takeover_s": idle_takeover_s}
+    server.gui.configure_theme(show_share_button=bool(share))
     return Session(server, Roles(token, share=share, **kw))

@@ -158,7 +158,6 @@ def main(args) -> int:
         server.stop()
         print(f"cinegen serve: port {port} is busy", file=sys.stderr)
         return EXIT_BUSY_PORT
-    server.gui.configure_theme(show_share_button=bool(getattr(args, "share", False)))
     roles = install_roles(server, token, share=bool(getattr(args, "share", False)))
 
     # A plain flag, polled: a signal handler must not touch threading locks (Event.set() in a

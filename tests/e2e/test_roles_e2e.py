@@ -308,3 +308,18 @@ def test_browser_operator_url_drags(browser, delta_server):
             pg.get_by_role("button", name="Reset to home").click()
         finally:
             pg.close()
+
+
+def test_share_needs_a_token():
+    import subprocess
+    import sys
+
+    from conftest import REPO, ROBOTS
+
+    p = subprocess.run([sys.executable, "-m", "cinegen_app.cli", "serve", str(ROBOTS / "fourbar.raff"), "--share",
+                        "--port", "0"], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    assert "--share" in p.stderr and "--token" in p.stderr
+    p = subprocess.run([sys.executable, "-m", "cinegen_app.cli", "serve", str(ROBOTS / "fourbar.raff"),
+                        "--token", "no spaces allowed"], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "--token: a token is 8 to 256 characters" in p.stderr
