@@ -27,7 +27,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Sequence
-from urllib.parse import urlsplit, urlunsplit
+from urllib.parse import unquote, urlsplit, urlunsplit
 
 import msgpack
 import numpy as np
@@ -203,7 +203,7 @@ def _ws_url(url: str, token: str | None = None) -> str:
     page does: an operator URL), else the page's own address; `token` joins the query."""
     parts = urlsplit(url if "://" in url else "ws://" + url)
     if parts.query.startswith("websocket="):
-        return _ws_url(parts.query[len("websocket="):], token)
+        return _ws_url(unquote(parts.query[len("websocket="):]), token)
     scheme = {"http": "ws", "https": "wss", "ws": "ws", "wss": "wss"}.get(parts.scheme)
     if scheme is None:
         raise ClientError(f"not a server URL: {url!r}")
