@@ -70,6 +70,8 @@ def test_operator_url_carries_the_token_in_the_websocket_query():
     ws = parse_qs(page.query)["websocket"][0]  # what viser's page connects to
     assert ws == f"ws://10.0.0.5:8080/?token={TOKEN}"
     assert R.query_of(urlsplit(ws).path + "?" + urlsplit(ws).query)["token"] == TOKEN
+    from cinegen_app.client import _ws_url  # the headless client follows the URL as the page does
+    assert _ws_url(url) == ws == _ws_url("http://10.0.0.5:8080", token=TOKEN)
     assert R.operator_url("https://site.example/", "abcdefgh").endswith("websocket=wss://site.example/?token=abcdefgh")
     out = io.StringIO()
     R.print_urls("http://10.0.0.5:8080/", TOKEN, out=out)
