@@ -124,7 +124,8 @@ class Session:
         return "drop"
 
     def _undo_locally(self, client_id: int, action: str, message) -> None:
-        """Show the refusing client the server's state again (its page moved the control)."""
+        """Show the refused client the server's gizmo pose again (its page moved the gizmo: the
+        server does not echo a client's own drag)."""
         now = time.monotonic()
         if action in ("gizmo", "gizmo_end"):
             if action == "gizmo" and now - self._gizmo_reset.get(client_id, -1e9) < 0.2:
@@ -134,11 +135,8 @@ class Session:
             if h is not None:
                 for m in P.gizmo_pose_messages(message.name, h.position, h.wxyz):
                     self.gate.send(client_id, m)
-        elif action in ("slider", "dropdown", "checkbox", "gui") and type(message).__name__ == "GuiUpdateMessage":
-            h = P.gui_handle(self.server, message.uuid)
-            if h is not None:
-                from viser import _messages
-                self.gate.send(client_id, _messages.GuiUpdateMessage(message.uuid, {"value": h.value}))
+        # (no such undo for GUI values: a viewer's inputs are disabled in its page, and a
+        # per-client value could arrive after a newer broadcast one and stay stale)
         m = self.roles.member(client_id)
         if m is not None and m.role == OPERATOR and action not in ("share",) and \
                 now - self._notified.get(client_id, -1e9) >= NOTIFY_EVERY_S:
