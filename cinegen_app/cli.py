@@ -25,6 +25,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--record-format", choices=["json", "ros2"], default="json",
                    help="recording format: json (MCAP with JSON channels, default) or ros2 (rosbag2, CDR)")
     _xacro_option(s)
+    # roles (docs/sharing.md): operator token; --share shows viser's share button
+    s.add_argument("--token", default=None, help="operator token (a non-loopback --host generates one)")
+    s.add_argument("--share", action="store_true", help="show viser's share button (needs a token)")
 
     c = sub.add_parser("check", help="validate RAFF, URDF or xacro files and print their structure")
     c.add_argument("files", nargs="+")

@@ -42,6 +42,7 @@ class Client:
         version: str | None = None,
         image_size: tuple[int, int] = (1280, 720),
         max_size: int = 512 * 1024 * 1024,
+        token: str | None = None,
     ) -> None:
         from websockets.exceptions import InvalidHandshake, InvalidURI
         from websockets.sync.client import connect as ws_connect
@@ -60,7 +61,7 @@ class Client:
         self._send_lock = threading.Lock()
         try:
             self._ws = ws_connect(
-                ws_url(url),
+                ws_url(url, token),  # token: operator (docs/sharing.md)
                 subprotocols=[self.subprotocol],
                 max_size=max_size,
                 open_timeout=timeout,

@@ -11,7 +11,7 @@ from __future__ import annotations
 import importlib.metadata
 import re
 from typing import Any
-from urllib.parse import urlsplit, urlunsplit
+from urllib.parse import unquote, urlsplit, urlunsplit
 
 import msgpack
 import numpy as np
@@ -42,13 +42,18 @@ def server_version_in(close_reason: str) -> str | None:
     return m.group(2) if m else None
 
 
-def ws_url(url: str) -> str:
-    """The websocket URL of a server URL (http://, https://, ws://, wss:// or bare host:port)."""
+def ws_url(url: str, token: str | None = None) -> str:
+    """The websocket URL of a server URL (http://, https://, ws://, wss:// or bare host:port): its
+    `?websocket=` parameter when it has one (as viser's page does: an operator URL), else the
+    page's own address; `token` joins the query (the operator token, docs/sharing.md)."""
     parts = urlsplit(url if "://" in url else "ws://" + url)
+    if parts.query.startswith("websocket="):
+        return ws_url(unquote(parts.query[len("websocket="):]), token)
     scheme = {"http": "ws", "https": "wss", "ws": "ws", "wss": "wss"}.get(parts.scheme)
     if scheme is None:
         raise ClientError(f"not a server URL: {url!r}")
-    return urlunsplit((scheme, parts.netloc, parts.path or "/", parts.query, ""))
+    query = parts.query if token is None else "&".join(q for q in (parts.query, f"token={token}") if q)
+    return urlunsplit((scheme, parts.netloc, parts.path or "/", query, ""))
 
 
 def encode_message(message: dict) -> bytes:
