@@ -13,15 +13,19 @@ import time
 
 import numpy as np
 import pytest
+from pathlib import Path
 
 from e2e_helpers import settled
 
 from cinegen_app.client import Client, ClientError
+from cinegen_app.library import robots_dir
 from cinegen_app.testing import ServerProcess
 
 pytestmark = pytest.mark.e2e
 
 TOKEN = "e2e-operator-token-0123"
+REPO = Path(__file__).resolve().parents[2]
+ROBOTS = robots_dir()
 ROOT = "/robots/panda"
 GIZMO = f"{ROOT}/gizmos/8"
 FLANGE = f"{ROOT}/links/8"
@@ -29,8 +33,6 @@ FLANGE = f"{ROOT}/links/8"
 
 @pytest.fixture(scope="module")
 def roles_server():
-    from conftest import REPO, ROBOTS
-
     srv = ServerProcess([ROBOTS / "panda.raff"], cwd=REPO, extra_args=["--token", TOKEN])
     try:
         yield srv
@@ -228,8 +230,6 @@ def browser():
 
 @pytest.fixture(scope="module")
 def delta_server():
-    from conftest import REPO, ROBOTS
-
     srv = ServerProcess([ROBOTS / "minidelta.raff"], cwd=REPO, extra_args=["--token", TOKEN])
     try:
         yield srv
@@ -314,8 +314,6 @@ def test_browser_operator_url_drags(browser, delta_server):
 def test_share_needs_a_token():
     import subprocess
     import sys
-
-    from conftest import REPO, ROBOTS
 
     p = subprocess.run([sys.executable, "-m", "cinegen_app.cli", "serve", str(ROBOTS / "fourbar.raff"), "--share",
                         "--port", "0"], cwd=REPO, capture_output=True, text=True, timeout=120)
