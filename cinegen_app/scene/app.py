@@ -6,7 +6,7 @@
   and `ConstraintSet` (constraints.py); warning levels and singularity in status.py;
 - `Camera` (camera.py): grid, initial camera, base_R_camera for camera-frame sensors;
 - `Panels` (panels.py, device_panel.py): the GUI, refreshed by the GUI thread;
-- `Publisher` (publisher.py): the display-rate pose thread (fast setters in fastpose.py);
+- `Publisher` (publisher.py): the display-rate pose thread (fast setters in viser_private.py);
 - `FileWatcher` (reload.py): live reload of the shown file; placement.py places its robots.
 
 Scene tree (documented in docs/scene.md; the e2e client relies on it):

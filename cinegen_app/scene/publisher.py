@@ -19,7 +19,7 @@ import numpy as np
 import viser
 
 from ..rotations import matrix_to_quat_wxyz, quats_wxyz
-from . import fastpose
+from . import viser_private as fastpose
 
 log = logging.getLogger(__name__)
 

@@ -1,4 +1,4 @@
-"""The fast pose path (scene/fastpose.py): in use with the installed viser, equivalent to viser's
+"""The fast pose path (scene/viser_private.py): in use with the installed viser, equivalent to viser's
 own setters, and the only module touching viser's private API.
 
 Truths: viser's public setters (the message they queue and the state they leave), the path
@@ -14,13 +14,15 @@ import numpy as np
 import pytest
 import viser
 
-from cinegen_app.scene import fastpose
+from cinegen_app.scene import viser_private as fastpose
 from cinegen_app.scene.app import App, Source
 from cinegen_app.scene.publisher import NodePoses
 
 REPO = Path(__file__).resolve().parents[2]
 PACKAGE = REPO / "cinegen_app"
-PRIVATE = re.compile(r"\._impl\b|_queue_scene_message|viser\._messages|from\s+viser\s+import\s+_messages")
+PRIVATE = re.compile(r"\._impl\b|_queue_scene_message|viser\._messages|from\s+viser\s+import\s+_messages|"
+                     r"_websock_server|_live_connections|_handle_incoming_message|_broadcast_buffer|"
+                     r"_gui_input_handle_from_uuid|_handle_from_transform_controls_name")
 
 
 @pytest.fixture()
@@ -122,4 +124,4 @@ def test_node_poses_sends_only_what_moved(server):
 def test_no_other_module_uses_viser_private_api():
     users = sorted(str(p.relative_to(REPO)) for p in PACKAGE.rglob("*.py")
                    if PRIVATE.search(p.read_text(encoding="utf-8")))
-    assert users == ["cinegen_app/scene/fastpose.py"], users
+    assert users == ["cinegen_app/scene/viser_private.py"], users
