@@ -118,8 +118,6 @@ def test_panda_urdf_hand_follows_a_50mm_drag(panda):
         drag_tool(c, "panda", node_ids(path)["panda_hand_tcp"])
 
 
-@pytest.mark.xfail(strict=False, reason="mimic joints are folded into their master by the solver "
-                   "(kinematics kernels); until then the mimic finger may not follow its master")
 def test_panda_urdf_fingers_move_together(panda):
     """Moving finger joint 1 to 20 mm (its slider) moves both fingers: each finger's pose relative to the
     hand equals yourdfpy's at finger_joint1 = 0.02 m (finger_joint2 mimics it), to 0.1 mm."""
