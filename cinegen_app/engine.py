@@ -9,6 +9,11 @@ Each tick (default 500 Hz):
 3. run one bounded `solver.step(q, targets, locked)`,
 4. store the new q (under a lock; the scene reads it at display rate).
 
+A tick with nothing to solve during a live drag (a reading changed a target in the last
+REHEARSE_WINDOW_S) calls `solver.rehearse()` when the solver has one: the latest step repeated
+and discarded, outside the lock and outside the statistics, so the next real step finds its code
+and data in the CPU caches (a step after a 16 ms idle gap costs several times a warm one).
+
 The thread sleeps to its next deadline (waiting on an Event; a busy loop would starve viser's
 threads through the GIL); `wake()` (the scene calls it after pushing a gizmo pose) ends the
 wait early, so a new reading is solved at once instead of up to a period later. It never
@@ -46,6 +51,9 @@ STATS_WINDOW = 1000
 STARTUP_GRACE_S = 1.0
 #: The engine reports "idle" when no solver step ran for this long, s.
 IDLE_AFTER_S = 0.5
+#: A drag is live while a sensor reading changed a target this recently, s: the ticks without a
+#: solver step then rehearse the latest step (`Solver.rehearse`) to keep its caches warm.
+REHEARSE_WINDOW_S = 0.25
 
 
 class KinematicsModel(Protocol):
@@ -101,6 +109,8 @@ class EngineStats:
     loop_error: float | None
     target_error: float | None
     running: bool
+    missed_rate: float = 0.0  # missed / ticks counted since the grace period or reset_stats()
+    rehearsals: int = 0  # rehearsed steps (not in the solve_* figures)
 
 
 def apply_delta(base_T_target: np.ndarray, delta: np.ndarray, frame: str,
@@ -182,6 +192,9 @@ class Engine:
         self._ticks = 0
         self._steps = 0
         self._missed = 0
+        self._counted = 0  # ticks of the thread checked against their deadline (missed_rate)
+        self._rehearsals = 0
+        self._last_reading_at = -1e9  # monotonic time a reading last changed a target
         self._errors = 0
         self._last_error: str | None = None
         self._last_error_log = 0.0
@@ -240,6 +253,7 @@ class Engine:
             self._solve_times.clear()
             self._tick_stamps.clear()
             self._missed = 0
+            self._counted = 0
             self._last_step_at = None
 
     def warmup(self) -> StepResult | None:
@@ -254,9 +268,13 @@ class Engine:
         wake = self._wake
         while not self._stop.is_set():
             wake.clear()  # a wake() from here on is seen by the wait below
-            self.tick()
+            if self.tick() is None:
+                self._rehearse()
             deadline += self.period
             now = time.monotonic()
+            if now >= self._grace_until:
+                with self._lock:
+                    self._counted += 1
             if now > deadline:
                 # the tick ended after its slot: count it; when more than a whole period
                 # late, restart the schedule from now instead of bursting to catch up
@@ -271,6 +289,20 @@ class Engine:
             if wake.wait(delay):
                 # woken early (new reading): tick now, the next deadline a period after it
                 deadline = time.monotonic()
+
+    def _rehearse(self) -> None:
+        """A tick without a solver step during a live drag: rehearse the latest step (outside the
+        lock, not in the statistics; a solver without `rehearse` is left alone)."""
+        if time.monotonic() - self._last_reading_at > REHEARSE_WINDOW_S:
+            return
+        rehearse = getattr(self.solver, "rehearse", None)
+        if rehearse is None:
+            return
+        try:
+            if rehearse():
+                self._rehearsals += 1
+        except Exception as exc:  # the thread must never die
+            self._record_error(exc, "rehearse")
 
     # -- sensors and targets ----------------------------------------------------------------
     def attach(self, node: int, sensor: Sensor, translation: int = 3, rotation: int = 3) -> None:
@@ -466,6 +498,7 @@ class Engine:
             stamps = list(self._tick_stamps)
             res = self._last_result
             missed, errors, last_error = self._missed, self._errors, self._last_error
+            counted, rehearsals = self._counted, self._rehearsals
             ticks, steps = self._ticks, self._steps
             last_step = self._last_step_at
         idle = last_step is None or time.monotonic() - last_step > IDLE_AFTER_S
@@ -483,7 +516,8 @@ class Engine:
             tick_count=int(times.size), solve_count=int(solves.size), idle=idle,
             missed=missed, errors=errors, last_error=last_error, ticks=ticks, steps=steps,
             status=getattr(res, "status", None), loop_error=_float(getattr(res, "loop_error", None)),
-            target_error=_float(getattr(res, "target_error", None)), running=self.running)
+            target_error=_float(getattr(res, "target_error", None)), running=self.running,
+            missed_rate=missed / counted if counted else 0.0, rehearsals=rehearsals)
 
     # -- one tick ---------------------------------------------------------------------------
     def tick(self) -> StepResult | None:
@@ -612,6 +646,7 @@ class Engine:
         if changed:
             att.passive = False
             self._dirty = True
+            self._last_reading_at = time.monotonic()
 
     def _record_error(self, exc: BaseException, where: str = "step") -> None:
         msg = f"{where}: {type(exc).__name__}: {exc}"

@@ -81,7 +81,8 @@ def stats_markdown(stats) -> str:
             solve += " · now idle (nothing to solve)"
     else:
         solve = "solver idle (no step since start)"
-    tail = f"missed deadlines {stats.missed} · errors {stats.errors}"
+    rate = float(getattr(stats, "missed_rate", 0.0) or 0.0)
+    tail = f"missed deadlines {rate * 100:.2f} % of ticks ({stats.missed}) · errors {stats.errors}"
     out = f"{head}\n\n{solve}\n\n{tail}"
     if stats.last_error:
         out += f"\n\nlast error: `{str(stats.last_error)[:200]}`"

@@ -370,3 +370,77 @@ def test_missed_deadlines_are_not_counted_in_the_first_second():
         assert eng.stats.missed >= 1
     finally:
         eng.stop()
+
+
+class RehearsingSolver(StillSolver):
+    """Converges at once (so the ticks after a reading have nothing to solve) and counts the
+    rehearsals the engine asks for, with the thread that asked."""
+
+    def __init__(self):
+        super().__init__()
+        self.rehearsed = 0
+
+    def rehearse(self):
+        self.rehearsed += 1
+        return True
+
+
+def test_idle_ticks_rehearse_only_while_a_drag_is_live_and_stay_out_of_the_stats():
+    """Truth: the wall clock and the solver's own call counts. After one reading the engine
+    steps once, then rehearses on its idle ticks for REHEARSE_WINDOW_S, then stops; the solve
+    statistics count the real steps only."""
+    from cinegen_app.engine import REHEARSE_WINDOW_S
+    from cinegen_app.sensors.gizmo import GizmoSensor
+    kin = PlanarKin()
+    solver = RehearsingSolver()
+    eng = Engine(kin, solver, rate=200)
+    g = GizmoSensor(1, 3, 0)
+    eng.attach(3, g, 3, 0)
+    eng.start()
+    try:
+        time.sleep(0.3)
+        assert solver.rehearsed == 0  # no reading yet: nothing is rehearsed
+        p = planar_pose(kin.home(), 3)[:3, 3] + (0.0, 0.01, 0.0)
+        g.push_pose(p, np.array([1.0, 0.0, 0.0, 0.0]))
+        eng.wake()
+        time.sleep(REHEARSE_WINDOW_S + 0.25)
+        steps = len(solver.calls)
+        n = solver.rehearsed
+        # ~REHEARSE_WINDOW_S * 200 Hz idle ticks rehearsed (a loaded machine ticks slower)
+        assert 5 <= n <= REHEARSE_WINDOW_S * 200 + 5
+        st = eng.stats
+        assert st.rehearsals == n and st.solve_count == steps and st.steps == steps
+        assert steps <= 3  # the attach, the reading: rehearsals are not steps
+        time.sleep(0.2)
+        assert solver.rehearsed == n  # the drag is over: no more rehearsals
+    finally:
+        eng.stop()
+
+
+class SlowSolver(BusySolver):
+    """Every step runs and takes `delay` s."""
+
+    delay = 0.0
+
+    def step(self, q, targets, locked):
+        time.sleep(self.delay)
+        return super().step(q, targets, locked)
+
+
+def test_missed_rate_is_missed_over_counted_ticks(monkeypatch):
+    """Truth: the wall clock. A solver that takes two periods on every step misses every
+    deadline: the rate is 1; the GUI line shows it in percent."""
+    import cinegen_app.engine as engine_mod
+    from cinegen_app.scene.gui import stats_markdown
+    monkeypatch.setattr(engine_mod, "STARTUP_GRACE_S", 0.0)
+    solver = SlowSolver()
+    solver.delay = 0.02
+    eng = Engine(PlanarKin(), solver, rate=100)
+    eng.start()
+    try:
+        time.sleep(0.5)
+    finally:
+        eng.stop()
+    st = eng.stats
+    assert st.missed >= 5 and st.missed_rate == pytest.approx(1.0)
+    assert "missed deadlines 100.00 % of ticks" in stats_markdown(st)
