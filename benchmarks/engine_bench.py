@@ -107,7 +107,7 @@ class _Still:
         return {k: np.eye(4) for k in range(4)}
 
 
-def thread_rate(rate: float = 200.0, seconds: float = 0.5) -> str:
+def thread_rate(rate: float = 500.0, seconds: float = 2.0) -> str:
     """The engine thread alone: achieved tick rate and process CPU time over wall time (the
     thread sleeps between ticks: the share stays well below 1)."""
     eng = Engine(_Still(), _Busy(), rate=rate)
@@ -119,16 +119,19 @@ def thread_rate(rate: float = 200.0, seconds: float = 0.5) -> str:
     st = eng.stats
     return (f"engine thread at {rate:.0f} Hz for {seconds:.1f} s: {st.rate_hz:.1f} Hz achieved, "
             f"{st.ticks} ticks, tick median {st.step_median_us:.1f} us / p99 {st.step_p99_us:.1f} us, "
-            f"CPU {cpu / wall:.2f} of wall time")
+            f"CPU {cpu / wall:.2f} of wall time, missed deadlines {st.missed_rate * 100:.1f} % of ticks "
+            "(a solver that costs nothing: the machine's own scheduling delay)")
 
 
 def run(quick: bool = False) -> str:
     warmup()
     seconds = 1.5 if quick else 4.0
     out = ["engine during a scripted gizmo drag (engine thread 500 Hz, in-process, no viser): "
-           "engine.stats as the GUI shows them; hot = Solver.step back to back"]
+           "engine.stats as the GUI shows them (idle ticks rehearse the latest step); hot = Solver.step back "
+           "to back; ratio = engine step median / hot step median; missed = share of the last 1000 ticks"]
     out.append(f"{'robot':<10} {'updates':>8} | {'tick med us':>11} {'p99 us':>7} | {'step med us':>11} "
-               f"{'p99 us':>7} {'steps':>6} | {'hot step med us':>15} {'p99 us':>7}")
+               f"{'p99 us':>7} {'steps':>6} {'rehearsed':>9} | {'hot step med us':>15} {'p99 us':>7} | {'ratio':>5} | "
+               f"{'missed':>6}")
     for fname, node, tr, rot in ROBOTS:
         path = REPO / "robots" / fname
         hot = hot_step(path, node, tr, rot, 300 if quick else 2000) * 1e6
@@ -136,7 +139,8 @@ def run(quick: bool = False) -> str:
             st = drag(path, node, tr, rot, gap, seconds)
             out.append(f"{fname.split('.')[0]:<10} {gap * 1e3:>5.0f} ms | {st.step_median_us:>11.1f} "
                        f"{st.step_p99_us:>7.1f} | {st.solve_median_us:>11.1f} {st.solve_p99_us:>7.1f} "
-                       f"{st.solve_count:>6} | {np.median(hot):>15.1f} {np.percentile(hot, 99):>7.1f}")
+                       f"{st.solve_count:>6} {st.rehearsals:>9} | {np.median(hot):>15.1f} {np.percentile(hot, 99):>7.1f} | "
+                       f"{st.solve_median_us / np.median(hot):>4.1f}x | {st.missed_rate * 100:>5.1f}%")
     out.append(thread_rate())
     return "\n".join(out)
 

@@ -109,7 +109,7 @@ class EngineStats:
     loop_error: float | None
     target_error: float | None
     running: bool
-    missed_rate: float = 0.0  # missed / ticks counted since the grace period or reset_stats()
+    missed_rate: float = 0.0  # share of the last STATS_WINDOW thread ticks that missed their deadline
     rehearsals: int = 0  # rehearsed steps (not in the solve_* figures)
 
 
@@ -192,7 +192,8 @@ class Engine:
         self._ticks = 0
         self._steps = 0
         self._missed = 0
-        self._counted = 0  # ticks of the thread checked against their deadline (missed_rate)
+        # per thread tick checked against its deadline (after the grace period): missed or not
+        self._missed_flags: collections.deque[bool] = collections.deque(maxlen=STATS_WINDOW)
         self._rehearsals = 0
         self._last_reading_at = -1e9  # monotonic time a reading last changed a target
         self._errors = 0
@@ -253,7 +254,7 @@ class Engine:
             self._solve_times.clear()
             self._tick_stamps.clear()
             self._missed = 0
-            self._counted = 0
+            self._missed_flags.clear()
             self._last_step_at = None
 
     def warmup(self) -> StepResult | None:
@@ -274,7 +275,7 @@ class Engine:
             now = time.monotonic()
             if now >= self._grace_until:
                 with self._lock:
-                    self._counted += 1
+                    self._missed_flags.append(now > deadline)
             if now > deadline:
                 # the tick ended after its slot: count it; when more than a whole period
                 # late, restart the schedule from now instead of bursting to catch up
@@ -498,7 +499,7 @@ class Engine:
             stamps = list(self._tick_stamps)
             res = self._last_result
             missed, errors, last_error = self._missed, self._errors, self._last_error
-            counted, rehearsals = self._counted, self._rehearsals
+            flags, rehearsals = list(self._missed_flags), self._rehearsals
             ticks, steps = self._ticks, self._steps
             last_step = self._last_step_at
         idle = last_step is None or time.monotonic() - last_step > IDLE_AFTER_S
@@ -517,7 +518,7 @@ class Engine:
             missed=missed, errors=errors, last_error=last_error, ticks=ticks, steps=steps,
             status=getattr(res, "status", None), loop_error=_float(getattr(res, "loop_error", None)),
             target_error=_float(getattr(res, "target_error", None)), running=self.running,
-            missed_rate=missed / counted if counted else 0.0, rehearsals=rehearsals)
+            missed_rate=sum(flags) / len(flags) if flags else 0.0, rehearsals=rehearsals)
 
     # -- one tick ---------------------------------------------------------------------------
     def tick(self) -> StepResult | None:

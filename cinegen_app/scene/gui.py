@@ -82,7 +82,8 @@ def stats_markdown(stats) -> str:
     else:
         solve = "solver idle (no step since start)"
     rate = float(getattr(stats, "missed_rate", 0.0) or 0.0)
-    tail = f"missed deadlines {rate * 100:.2f} % of ticks ({stats.missed}) · errors {stats.errors}"
+    tail = (f"missed deadlines {rate * 100:.2f} % of ticks (last {n_ticks}) · {stats.missed} since start"
+            f" · errors {stats.errors}")
     out = f"{head}\n\n{solve}\n\n{tail}"
     if stats.last_error:
         out += f"\n\nlast error: `{str(stats.last_error)[:200]}`"

@@ -7,6 +7,9 @@
 - A RAFF file with errors: the error (file:line:column) on stderr, exit status 2.
 - No file: the library in robots/ is offered in the "Robot" dropdown.
 - Ctrl-C (SIGINT) or SIGTERM: threads joined, sensors closed, exit status 0.
+- The solver kernels are compiled (or loaded from the user cache) in a background thread from
+  the start, shown as "preparing solver…" on stderr and in the page; the engines start, and the
+  URL line is printed, once they are ready (preparing.py).
 """
 
 from __future__ import annotations
@@ -89,6 +92,9 @@ def main(args) -> int:
         print(f"cinegen serve: --port must be 0..65535, got {port}", file=sys.stderr)
         return EXIT_BAD_FILE
 
+    from .preparing import Preparation
+    preparation = Preparation().start()  # in parallel with parsing and viser's start
+
     # 1. robots: explicit files must all parse; the library skips bad files with a warning
     sources: list[Source] = []
     if args.files:
@@ -159,6 +165,11 @@ def main(args) -> int:
         signal.signal(sig, on_signal)
     app = None
     try:
+        preparation.show_in(server)
+        while preparation.wait(0.1) is None and not stop:
+            pass
+        if stop:
+            return 0
         app = App(server, sources, rate=rate)
         print(f"CINEGEN serving {', '.join(s.label for s in sources)} at {url_of(host, port)}", flush=True)
         while not stop:

@@ -429,7 +429,7 @@ class SlowSolver(BusySolver):
 
 def test_missed_rate_is_missed_over_counted_ticks(monkeypatch):
     """Truth: the wall clock. A solver that takes two periods on every step misses every
-    deadline: the rate is 1; the GUI line shows it in percent."""
+    deadline: the rate (over the last ticks) is 1; the GUI line shows it in percent."""
     import cinegen_app.engine as engine_mod
     from cinegen_app.scene.gui import stats_markdown
     monkeypatch.setattr(engine_mod, "STARTUP_GRACE_S", 0.0)

@@ -1,0 +1,127 @@
+"""Start-up benchmark: `cinegen serve` to an interactive page, first-drag latency, missed deadlines
+during a scripted drag, with a cold (fresh CINEGEN_CACHE_DIR) and a warm kernel cache.
+
+For each cache state: the server is started as a subprocess (`testing.ServerProcess`, MiniDelta);
+"page" is the time until it printed its URL and a headless client got a scene with the robot;
+"solver ready" is what the server printed when its background preparation ended. A client then
+drags the platform gizmo: "first drag" is the first gizmo update to the first platform pose
+published back, "later drags" the median of the next updates (one every 16 ms, as viser sends
+them while the mouse moves, for `DRAG_S`); "missed" is the rate the GUI's engine line shows at
+the end of the drag (share of the last 1000 engine ticks at 500 Hz that missed their deadline).
+
+    .venv/bin/python benchmarks/startup_bench.py [--quick]
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from cinegen_app.client import Client  # noqa: E402
+from cinegen_app.testing import ServerProcess  # noqa: E402
+
+ROOT = "/robots/minidelta"
+GIZMO = f"{ROOT}/gizmos/30"
+PLATFORM = f"{ROOT}/links/30"
+DRAG_S = 4.0
+
+
+def _wait_update(c: Client, n0: int, timeout: float, moved_from=None) -> float:
+    """Seconds until the platform pose is published again (and, with moved_from, moved off it
+    by more than 0.1 mm: the solver's answer, not an unrelated publish)."""
+    t0 = time.perf_counter()
+    if moved_from is None:
+        pred = lambda: c.pose_updates(PLATFORM) > n0  # noqa: E731
+    else:
+        pred = lambda: np.linalg.norm(c.pose(PLATFORM)[:3, 3] - moved_from[:3, 3]) > 1e-4  # noqa: E731
+    c.wait_for(pred, timeout=timeout, what="a published platform pose")
+    return time.perf_counter() - t0
+
+
+def _settle(c: Client, quiet: float = 0.5, timeout: float = 20.0) -> None:
+    """Wait until no platform pose arrived for `quiet` s."""
+    t_end = time.monotonic() + timeout
+    n, since = c.pose_updates(PLATFORM), time.monotonic()
+    while time.monotonic() < t_end and time.monotonic() - since < quiet:
+        time.sleep(0.02)
+        if c.pose_updates(PLATFORM) != n:
+            n, since = c.pose_updates(PLATFORM), time.monotonic()
+
+
+def _missed_rate(c: Client) -> str:
+    for text in c.gui_texts():
+        m = re.search(r"missed deadlines ([0-9.]+) % of ticks", str(text))
+        if m:
+            return f"{float(m.group(1)):.2f} %"
+    return "?"
+
+
+def one_start(cache: str, drag_s: float) -> dict:
+    env = dict(os.environ, CINEGEN_CACHE_DIR=cache, PYTHONPATH=str(REPO), NUMBA_NUM_THREADS="1")
+    t0 = time.monotonic()
+    with ServerProcess([REPO / "robots" / "minidelta.raff"], startup=600.0, env=env) as srv:
+        page = time.monotonic() - t0
+        ready = next((float(m.group(1)) for line in srv.lines
+                      if (m := re.search(r"solver ready \(([0-9.]+) s\)", line))), float("nan"))
+        with Client.connect(srv.url) as c:
+            c.wait_for_scene()
+            c.set_camera()
+            c.wait_for(lambda: c.has_node(GIZMO) and c.has_node(PLATFORM), timeout=10, what="the gizmo")
+            _settle(c)
+            start = c.pose(PLATFORM)
+            c.drag_start(GIZMO)
+            try:
+                T = start.copy()
+                T[:3, 3] += (0.002, 0.0, 0.0)
+                n0 = c.pose_updates(PLATFORM)
+                c.drag_update(GIZMO, T)
+                first = _wait_update(c, n0, 120.0, moved_from=start)
+                later = []
+                t_end = time.monotonic() + drag_s
+                i = 0
+                while time.monotonic() < t_end:
+                    i += 1
+                    a = 0.05 * i
+                    T = start.copy()
+                    T[:3, 3] += 0.01 * np.array([np.cos(a) - 1.0, np.sin(a), 0.0]) + (0.002, 0.0, 0.0)
+                    n0 = c.pose_updates(PLATFORM)
+                    c.drag_update(GIZMO, T)
+                    try:
+                        later.append(_wait_update(c, n0, 1.0))
+                    except Exception:
+                        pass
+                    time.sleep(0.016)
+                time.sleep(0.6)  # one GUI refresh of the engine line
+                missed = _missed_rate(c)
+            finally:
+                c.drag_end(GIZMO)
+    return {"page": page, "ready": ready, "first": first, "later": float(np.median(later)) if later else float("nan"),
+            "n": len(later), "missed": missed}
+
+
+def run(quick: bool = False) -> str:
+    drag_s = 2.5 if quick else DRAG_S
+    out = ["start-up: `cinegen serve robots/minidelta.raff` (subprocess) to an interactive page; first gizmo "
+           "update -> first published platform pose; later updates every 16 ms; missed = the GUI's engine line "
+           "at the end of the drag (last 1000 ticks at 500 Hz)"]
+    out.append(f"{'kernel cache':<14} | {'page s':>7} {'solver ready s':>14} | {'first drag ms':>13} "
+               f"{'later drags med ms':>18} {'updates':>7} | {'missed':>7}")
+    with tempfile.TemporaryDirectory(prefix="cinegen-cache-") as cache:
+        for label in ("cold (fresh)", "warm"):
+            r = one_start(cache, drag_s)
+            out.append(f"{label:<14} | {r['page']:>7.1f} {r['ready']:>14.1f} | {r['first'] * 1e3:>13.1f} "
+                       f"{r['later'] * 1e3:>18.1f} {r['n']:>7} | {r['missed']:>7}")
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    print(run(quick="--quick" in sys.argv))
