@@ -19,7 +19,9 @@ def _tiny_robot():
 
 
 def prepare(progress: Progress | None = None) -> float:
-    """See `cinegen_app.kinematics.prepare`."""
+    """Compile (or load from the disk cache) every kernel the app uses, by running each on a tiny
+    robot with a loop, a mimic joint and pose / position targets. `progress(done, total, label)` is
+    called before each phase and once at the end (done == total). Returns the seconds spent."""
     from .solver import Solver
     from .tree import Kinematics
     t0 = time.perf_counter()
