@@ -89,6 +89,44 @@ def hot_step(path: Path, node: int, tr: int, rot: int, n: int) -> np.ndarray:
     return ts
 
 
+def several(path: Path, gap: float, seconds: float) -> list:
+    """Every robot of one file (the four-arm cell), one engine each at 500 Hz, all dragged at
+    once (one gizmo pose per robot every `gap` s); engine.stats per robot."""
+    doc = load_raff(path)
+    engines, gizmos, homes = [], [], []
+    for robot in doc.robots.values():
+        node = robot.sensor_constraints[0].node
+        eng = Engine(Kinematics(robot))
+        g = GizmoSensor(1, 3, 3)
+        eng.attach(node, g, 3, 3)
+        homes.append(eng.poses()[node].copy())
+        eng.warmup()
+        engines.append(eng)
+        gizmos.append(g)
+    for eng in engines:
+        eng.start()
+    try:
+        i = 0
+        t_reset = time.monotonic() + 1.2
+        reset = False
+        t_end = t_reset + seconds
+        while time.monotonic() < t_end:
+            for eng, g, home in zip(engines, gizmos, homes):
+                T = circle(home, i)
+                g.push_pose(T[:3, 3], matrix_to_quat_wxyz(T[:3, :3]))
+                eng.wake()
+            i += 1
+            time.sleep(gap)
+            if not reset and time.monotonic() >= t_reset:
+                for eng in engines:
+                    eng.reset_stats()
+                reset = True
+        return [eng.stats for eng in engines]
+    finally:
+        for eng in engines:
+            eng.stop()
+
+
 class _Busy:
     """A solver that never converges (every tick runs a step) and costs nothing."""
 
@@ -141,6 +179,10 @@ def run(quick: bool = False) -> str:
                        f"{st.step_p99_us:>7.1f} | {st.solve_median_us:>11.1f} {st.solve_p99_us:>7.1f} "
                        f"{st.solve_count:>6} {st.rehearsals:>9} | {np.median(hot):>15.1f} {np.percentile(hot, 99):>7.1f} | "
                        f"{st.solve_median_us / np.median(hot):>4.1f}x | {st.missed_rate * 100:>5.1f}%")
+    stats = several(REPO / "robots" / "fourarm.raff", 0.016, seconds)
+    out.append("four robots in one scene (robots/fourarm.raff, one engine each at 500 Hz, all dragged, 16 ms): "
+               + "; ".join(f"arm{k + 1} {st.rate_hz:.0f} Hz, step med {st.solve_median_us:.0f} us, missed "
+                           f"{st.missed_rate * 100:.1f}%" for k, st in enumerate(stats)))
     out.append(thread_rate())
     return "\n".join(out)
 

@@ -166,6 +166,40 @@ def serial_chain(n: int, seed: int = 0) -> Robot:
     return Robot(name=f"chain{n}", links=links)
 
 
+def tree_robot(branches: int, links: int, seed: int = 0) -> Robot:
+    """`branches` serial branches of `links` random Kleinfinger links each, from the base."""
+    rng = np.random.default_rng(seed)
+    out, nid = {}, 0
+    for b in range(branches):
+        pred = 0
+        for k in range(links):
+            nid += 1
+            out[nid] = Link(id=nid, pred=pred, gamma=2 * math.pi * b / branches if k == 0 else 0.0,
+                            alpha=float(rng.uniform(-1.5, 1.5)), d=1.0 / links, r=0.2 / links,
+                            theta=float(rng.uniform(-0.5, 0.5)))
+            pred = nid
+    return Robot(name=f"tree{branches}x{links}", links=out)
+
+
+def bench_multi_step(kin: Kinematics, nodes, n: int):
+    """`bench_step` with a full-pose target on each of `nodes`, all circling at once."""
+    solver = Solver(kin)
+    q = kin.home()
+    home = kin.forward(q)
+    state = {"q": q}
+
+    def tick(i):
+        a = i * 0.05
+        targets = {}
+        for node in nodes:
+            T = home[node].copy()
+            T[:3, 3] += 0.01 * np.array([math.cos(a) - 1.0, math.sin(a), 0.3 * math.sin(2 * a)])
+            targets[node] = T
+        state["q"] = solver.step(state["q"], targets).q
+    _timed(tick, 50)
+    return _timed(tick, n)
+
+
 # --- other libraries on the same Panda targets (optional `bench` extra) -------------------------
 
 #: The published Franka modified-DH (Craig) table, (a_{i-1} m, alpha_{i-1} rad, d_i m); theta_i = q_i.
@@ -408,6 +442,8 @@ def run(quick: bool = False) -> str:
     for path in sorted(glob.glob(str(REPO / "robots" / "*.raff"))):
         doc = load_raff(path)
         stem = Path(path).stem
+        if len(doc.robots) > 3:  # a cell of copies (fourarm: four RV-M1): engine_bench runs it
+            continue
         for name, robot in doc.robots.items():
             # label by file: two files may hold the same robot (rv-m1, rv-m1-spaceball)
             robots.append((name, robot, stem if len(doc.robots) == 1 else f"{stem}:{name}"))
@@ -474,12 +510,24 @@ def run(quick: bool = False) -> str:
                    f"{dt1 * 1e6:.1f} us")
 
     # scaling with chain length
-    out.append("serial chains (random Kleinfinger parameters, full-pose drag of the tip):")
+    out.append("serial chains (random Kleinfinger parameters, full-pose drag of the tip), a tree and the Stewart "
+               "platform (joints):")
     out.append(f"  {'links':>6} | {'step med us':>11} {'p99 us':>8}")
     for n in (6, 24, 96, 384):
         kin = Kinematics(serial_chain(n))
         _, _, ts = bench_step(kin, max(100, n_step // (1 + n // 24)))
         out.append(f"  {n:>6} | {np.median(ts) * 1e6:>11.1f} {np.percentile(ts, 99) * 1e6:>8.1f}")
+    tree = Kinematics(tree_robot(4, 24))
+    tips = [24 * (b + 1) for b in range(4)]
+    ts = bench_multi_step(tree, tips, max(100, n_step // 5))
+    out.append(f"  {'96':>6} | {np.median(ts) * 1e6:>11.1f} {np.percentile(ts, 99) * 1e6:>8.1f}   tree: 4 branches x 24 "
+               "links, a full-pose target on each of the 4 tips")
+    stewart = next((r for n, r, _ in robots if n == "stewart"), None)
+    if stewart is not None:
+        kin = Kinematics(stewart)
+        node, kind, ts = bench_step(kin, max(100, n_step // 4))
+        out.append(f"  {kin.n:>6} | {np.median(ts) * 1e6:>11.1f} {np.percentile(ts, 99) * 1e6:>8.1f}   Stewart "
+                   f"platform: {len(kin.loops)} loops, {kind} target on node {node}")
 
     # other libraries
     if panda_goals is not None:

@@ -9,6 +9,11 @@ Each tick (default 500 Hz):
 3. run one bounded `solver.step(q, targets, locked)`,
 4. store the new q (under a lock; the scene reads it at display rate).
 
+When the machine cannot hold the requested rate (more than ADAPT_HIGH of the deadlines missed
+over ADAPT_EVERY_S, e.g. several robots on two cores) the engine lowers its own rate step by step
+to one it can hold, and climbs back when the misses stop; `stats.rate_now_hz` is the rate in use
+and the GUI says so.
+
 A tick with nothing to solve during a live drag (a reading changed a target in the last
 REHEARSE_WINDOW_S) calls `solver.rehearse()` when the solver has one: the latest step repeated
 and discarded, outside the lock and outside the statistics, so the next real step finds its code
@@ -54,6 +59,15 @@ IDLE_AFTER_S = 0.5
 #: A drag is live while a sensor reading changed a target this recently, s: the ticks without a
 #: solver step then rehearse the latest step (`Solver.rehearse`) to keep its caches warm.
 REHEARSE_WINDOW_S = 0.25
+#: Adaptive rate: every ADAPT_EVERY_S the share of missed deadlines since the last check decides:
+#: above ADAPT_HIGH the tick rate drops by ADAPT_DOWN (not below MIN_RATE_HZ), below ADAPT_LOW it
+#: climbs back by ADAPT_UP toward the requested rate.
+ADAPT_EVERY_S = 0.5
+ADAPT_HIGH = 0.05
+ADAPT_LOW = 0.005
+ADAPT_DOWN = 0.8
+ADAPT_UP = 1.1
+MIN_RATE_HZ = 50.0
 
 
 class KinematicsModel(Protocol):
@@ -110,6 +124,7 @@ class EngineStats:
     target_error: float | None
     running: bool
     missed_rate: float = 0.0  # share of the last STATS_WINDOW thread ticks that missed their deadline
+    rate_now_hz: float = 0.0  # the adaptive tick rate in use (target_rate_hz when it holds)
     rehearsals: int = 0  # rehearsed steps (not in the solve_* figures)
 
 
@@ -171,6 +186,7 @@ class Engine:
         self.solver = solver
         self.rate = float(rate)
         self.period = 1.0 / self.rate
+        self.rate_now = self.rate  # the adaptive rate (see ADAPT_*)
         self.joints = list(kin.joints)
         self._index = {j: i for i, j in enumerate(self.joints)}
         self._home = np.array(kin.home(), dtype=float)
@@ -264,25 +280,45 @@ class Engine:
         self.reset_stats()
         return result
 
+    def _adapt(self, now: float, counted: int, missed: int) -> None:
+        """Lower or raise the tick rate from the share of deadlines missed since the last check."""
+        share = missed / counted if counted else 0.0
+        rate = self.rate_now
+        if share > ADAPT_HIGH:
+            rate = max(min(self.rate, MIN_RATE_HZ), rate * ADAPT_DOWN)
+        elif share < ADAPT_LOW and rate < self.rate:
+            rate = min(self.rate, rate * ADAPT_UP)
+        if rate != self.rate_now:
+            log.info("engine: %.0f Hz (requested %.0f Hz, %.1f %% of deadlines missed)", rate, self.rate,
+                     share * 100)
+            self.rate_now = rate
+
     def _run(self) -> None:
         deadline = time.monotonic()
         wake = self._wake
+        adapt_at, counted, missed = deadline + STARTUP_GRACE_S + ADAPT_EVERY_S, 0, 0
         while not self._stop.is_set():
             wake.clear()  # a wake() from here on is seen by the wait below
             if self.tick() is None:
                 self._rehearse()
-            deadline += self.period
+            period = 1.0 / self.rate_now
+            deadline += period
             now = time.monotonic()
             if now >= self._grace_until:
                 with self._lock:
                     self._missed_flags.append(now > deadline)
+                counted += 1
+                missed += now > deadline
+                if now >= adapt_at:
+                    self._adapt(now, counted, missed)
+                    adapt_at, counted, missed = now + ADAPT_EVERY_S, 0, 0
             if now > deadline:
                 # the tick ended after its slot: count it; when more than a whole period
                 # late, restart the schedule from now instead of bursting to catch up
                 if now >= self._grace_until:
                     with self._lock:
                         self._missed += 1
-                if now > deadline + self.period:
+                if now > deadline + period:
                     deadline = now
                 time.sleep(0)  # still yield the GIL so viser's threads run
                 continue
@@ -511,7 +547,7 @@ class Engine:
                 return 0.0
             return float((np.median(x) if pct is None else np.percentile(x, pct)) * 1e6)
         return EngineStats(
-            rate_hz=rate, target_rate_hz=self.rate,
+            rate_hz=rate, target_rate_hz=self.rate, rate_now_hz=self.rate_now,
             step_median_us=us(times), step_p99_us=us(times, 99),
             solve_median_us=us(solves), solve_p99_us=us(solves, 99),
             tick_count=int(times.size), solve_count=int(solves.size), idle=idle,

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from . import kernels as K
-from .constraints import _EYE4, TARGET_CLIP_M, pack_loops, pack_targets, raise_bad_target, target_entry
+from .constraints import _EYE4, TARGET_CLIP_M, pack_loops, raise_bad_target, target_entry
 from .kernels import layout as L
 from .kernels.layout import TargetArrays
 from .tree import Kinematics
@@ -48,10 +48,14 @@ class SolverOptions:
     loop_tolerance: float = 1e-9  # m and rad: loop closure error counted as closed
     translation_error_clamp_m: float = 0.1  # m: a farther target is approached this much per step
     rotation_error_clamp_rad: float = 0.5  # rad
+    solve_translation_error_clamp_m: float = 1.0  # m: the same inside `solve` (fewer iterations)
+    solve_rotation_error_clamp_rad: float = 3.2  # rad (above pi: no rotation clamp)
     rank_tolerance: float = 1e-10  # singular values below are exact zeros (redundant rows)
     singular_threshold: float = 0.02  # damping starts below this singular value (m or rad per rad|m)
     max_damping: float = 0.05  # lambda at a singular value of zero (targets), in `step`
     solve_max_damping: float = 0.001  # the same inside `solve` (smaller: fast convergence)
+    error_damping: float = 0.0  # lambda^2 = this * |e|^2 (clamped target error) on every target singular value, in `step`
+    solve_error_damping: float = 0.0  # the same inside `solve` (Levenberg-Marquardt: 0.1 = Chan's k 0.2)
     loop_max_damping: float = 0.005  # lambda at a singular value of zero (loop closures)
     nullspace_gain: float = 0.05  # fraction of (home - q) taken per step in the null space
     solve_nullspace_gain: float = 0.0  # the same inside `solve`
@@ -76,8 +80,9 @@ class SolverOptions:
         o[L.O_TOL_M] = self.tolerance_m
         o[L.O_TOL_RAD] = self.tolerance_rad
         o[L.O_LOOP_TOL] = self.loop_tolerance
-        o[L.O_CLAMP_M] = self.translation_error_clamp_m
-        o[L.O_CLAMP_RAD] = self.rotation_error_clamp_rad
+        o[L.O_CLAMP_M] = self.solve_translation_error_clamp_m if for_solve else self.translation_error_clamp_m
+        o[L.O_CLAMP_RAD] = self.solve_rotation_error_clamp_rad if for_solve else self.rotation_error_clamp_rad
+        o[L.O_ERR_DAMP] = self.solve_error_damping if for_solve else self.error_damping
         o[L.O_RANK_TOL] = self.rank_tolerance
         o[L.O_DAMP_EPS] = self.singular_threshold
         o[L.O_DAMP_MAX] = self.solve_max_damping if for_solve else self.max_damping
@@ -163,7 +168,6 @@ class Solver:
         self._pack_lock = threading.Lock()
         self._pack_key: tuple | None = None
         self._pack: tuple[TargetArrays, L.Workspace] | None = None
-        self._solve_ws: tuple | None = None  # (row layout key, Workspace) kept between solves
         self._last_step: tuple | None = None  # (q, targets, locked) of the latest step, for rehearse()
 
     # ------------------------------------------------------------------ helpers
@@ -188,16 +192,6 @@ class Solver:
 
     def _workspace(self, targets: TargetArrays) -> L.Workspace:
         return L.make_workspace(len(self.kin.nodes), self.kin.n, self.loops, targets)
-
-    def _solve_workspace(self, tg: TargetArrays) -> L.Workspace:
-        """A workspace for `solve`: the previous one when the row layout is the same and no other
-        solve holds it (solves may run in several threads), else a new one."""
-        key = (tg.nt.tobytes(), tg.nr.tobytes())
-        kept = self._solve_ws
-        if kept is not None and kept[0] == key:
-            self._solve_ws = None  # taken: a concurrent solve builds its own
-            return kept[1]
-        return self._workspace(tg)
 
     def _pack_step(self, targets, reuse: bool) -> tuple[TargetArrays, L.Workspace]:
         """Target arrays and a workspace for `step`, validated by the kernel (`sanitize_targets`).
@@ -343,8 +337,23 @@ class Solver:
         / 0.1 m otherwise). secondary: use the null-space objective (default options.solve_secondary).
         """
         q, free = self._prepare_q(q0, locked)
-        tg = pack_targets(self.kin, targets)
-        ws = self._solve_workspace(tg)
+        # the step's packed targets and workspace when no step runs (the kernel validates the
+        # targets), else arrays of its own: solves may run in several threads
+        reuse = self._pack_lock.acquire(blocking=False)
+        try:
+            tg, ws = self._pack_step(targets, reuse=reuse)
+            return self._solve(q, free, tg, ws, targets, tolerance_m, tolerance_rad, max_iterations,
+                               max_step_rad, max_step_m, secondary, restarts, seed)
+        except ValueError:
+            if reuse:
+                self._pack_key = None  # refused input: the kept arrays are rebuilt next time
+            raise
+        finally:
+            if reuse:
+                self._pack_lock.release()
+
+    def _solve(self, q, free, tg, ws, targets, tolerance_m, tolerance_rad, max_iterations, max_step_rad,
+               max_step_m, secondary, restarts, seed) -> SolveResult:
         opts = self._options(True).copy()
         for index, value in ((L.O_TOL_M, tolerance_m), (L.O_TOL_RAD, tolerance_rad),
                              (L.O_MAX_ITERATIONS, max_iterations), (L.O_MAX_STEP_RAD, max_step_rad),
@@ -379,7 +388,6 @@ class Solver:
                 if int(best[1][L.I_STATUS]) == L.S_CONVERGED:
                     break
         best[1][L.I_ITER] = total_iter
-        self._solve_ws = ((tg.nt.tobytes(), tg.nr.tobytes()), ws)  # given back for the next solve
         return self._result(*best, restarts=tries)
 
     def _wrapped_seed(self, q, run) -> np.ndarray:

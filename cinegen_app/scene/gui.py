@@ -74,6 +74,10 @@ def stats_markdown(stats) -> str:
     head = (f"**Engine** {stats.rate_hz:.0f} / {stats.target_rate_hz:.0f} Hz"
             f" · tick median {stats.step_median_us:.0f} µs · p99 {stats.step_p99_us:.0f} µs"
             f" over the last {n_ticks} ticks")
+    rate_now = float(getattr(stats, "rate_now_hz", 0.0) or 0.0)
+    if 0.0 < rate_now < stats.target_rate_hz - 0.5:
+        head += (f"\n\n**cannot hold {stats.target_rate_hz:.0f} Hz on this machine: running at "
+                 f"{rate_now:.0f} Hz**")
     if n_steps:
         solve = (f"solver step median {stats.solve_median_us:.0f} µs · p99 "
                  f"{stats.solve_p99_us:.0f} µs over the last {n_steps} steps")

@@ -444,3 +444,34 @@ def test_missed_rate_is_missed_over_counted_ticks(monkeypatch):
     st = eng.stats
     assert st.missed >= 5 and st.missed_rate == pytest.approx(1.0)
     assert "missed deadlines 100.00 % of ticks" in stats_markdown(st)
+
+
+def test_an_engine_that_cannot_hold_its_rate_lowers_it_and_says_so(monkeypatch):
+    """Truth: the wall clock. Steps of 8 ms cannot hold 500 Hz (2 ms): the engine lowers its rate
+    to at most 1 / 8 ms = 125 Hz and the GUI line says so; at a slow requested rate (40 Hz) a
+    cheap solver holds, an engine started low climbs back to the requested rate."""
+    import cinegen_app.engine as engine_mod
+    from cinegen_app.scene.gui import stats_markdown
+    monkeypatch.setattr(engine_mod, "STARTUP_GRACE_S", 0.0)
+    monkeypatch.setattr(engine_mod, "ADAPT_EVERY_S", 0.1)
+    solver = SlowSolver()
+    solver.delay = 0.008
+    eng = Engine(PlanarKin(), solver, rate=500)
+    eng.start()
+    try:
+        time.sleep(2.0)
+        st = eng.stats
+    finally:
+        eng.stop()
+    assert engine_mod.MIN_RATE_HZ <= st.rate_now_hz <= 125.0
+    assert "cannot hold 500 Hz" in stats_markdown(st)
+    eng = Engine(PlanarKin(), SlowSolver(), rate=40)
+    eng.rate_now = 10.0
+    eng.start()
+    try:
+        time.sleep(3.0)
+        st = eng.stats
+    finally:
+        eng.stop()
+    assert st.rate_now_hz > 20.0  # climbed back (to 40 Hz unless the machine is very busy)
+    assert st.rate_now_hz < 40.0 or "cannot hold" not in stats_markdown(st)

@@ -138,7 +138,8 @@ O_MAX_ITERATIONS = 16
 O_STALL_WINDOW = 17
 O_TARGET_CLIP_M = 18
 O_LIMIT_GAIN = 19
-N_OPTS = 20
+O_ERR_DAMP = 20  # lambda^2 per unit of the squared (clamped) target error norm, see priority_solve
+N_OPTS = 21
 
 # ---- info vector layout (float64 array `info`) -----------------------------------------------
 I_STATUS = 0

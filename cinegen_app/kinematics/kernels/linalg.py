@@ -9,16 +9,19 @@ import numpy as np
 from .layout import kernel
 
 @kernel
-def _damped_inverse(s, rank_tol, eps, lam_max):
+def _damped_inverse(s, rank_tol, eps, lam_max, lam_err2=0.0):
     """Damped reciprocal of a singular value: s / (s^2 + lambda^2), lambda growing as s falls below
     eps (Maciejewski & Klein, applied per singular value so one singular direction does not damp
-    the others); 0 at or below the rank tolerance."""
+    the others), plus lam_err2 on every singular value (Levenberg-Marquardt damping on the error
+    norm, see `priority_solve`); 0 at or below the rank tolerance."""
     if s <= rank_tol:
         return 0.0
-    if s >= eps:
+    lam2 = lam_err2
+    if s < eps:
+        x = s / eps
+        lam2 += lam_max * lam_max * (1.0 - x * x)
+    if lam2 == 0.0:
         return 1.0 / s
-    x = s / eps
-    lam2 = lam_max * lam_max * (1.0 - x * x)
     return s / (s * s + lam2)
 
 
@@ -27,19 +30,21 @@ def _jacobi_columns(M, R, tol):
     """One-sided (Hestenes) Jacobi: rotate the columns of M (p x k) in place until mutually
     orthogonal, accumulating the rotations in R (k x k, starts as I): M_in R = M_out."""
     p, k = M.shape
+    d = np.empty(k)  # squared column norms, recomputed each sweep, updated by each rotation
     for sweep in range(60):
         off = 0.0
+        for i in range(k):
+            acc = 0.0
+            for r in range(p):
+                acc += M[r, i] * M[r, i]
+            d[i] = acc
         for i in range(k - 1):
             for j in range(i + 1, k):
-                a = 0.0
-                b = 0.0
+                a = d[i]
+                b = d[j]
                 g = 0.0
                 for r in range(p):
-                    x = M[r, i]
-                    y = M[r, j]
-                    a += x * x
-                    b += y * y
-                    g += x * y
+                    g += M[r, i] * M[r, j]
                 ab = a * b
                 if ab <= 1e-300 or abs(g) <= tol * math.sqrt(ab):
                     continue
@@ -48,6 +53,8 @@ def _jacobi_columns(M, R, tol):
                 t = math.copysign(1.0, zeta) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
                 c = 1.0 / math.sqrt(1.0 + t * t)
                 sn = c * t
+                d[i] = a - t * g  # the rotated columns' squared norms (g' = 0)
+                d[j] = b + t * g
                 for r in range(p):
                     x = M[r, i]
                     y = M[r, j]
@@ -233,8 +240,13 @@ def loop_block(A, v, rank_tol, eps, lam, dq, B):
 
 
 @kernel
-def priority_solve(J1, v1, J2, v2, freef, z, rank_tol, eps, lam1, lam2, dq, dqn, sv_out):
+def priority_solve(J1, v1, J2, v2, freef, z, rank_tol, eps, lam1, lam2, dq, dqn, sv_out, lam_err2=0.0):
     """Task-priority damped least squares.
+
+    lam_err2 adds a damping lambda^2 to every singular value of the target block (0: none): the
+    solve sets it in proportion to the squared error norm, as Levenberg-Marquardt in Chan and
+    Lawrence's form (lambda^2 = k E, E = |e|^2 / 2; roboticstoolbox `ik_LM` method "chan"), so far
+    targets take cautious steps and near ones Gauss-Newton ones.
 
     dq = J1f^+ v1 + (J2 P1)^+ (v2 - J2 dq1); dqn = P12 z (the secondary objective projected on
     the null space of both), where Jif = Ji with the columns of non-free joints zeroed.
@@ -282,7 +294,7 @@ def priority_solve(J1, v1, J2, v2, freef, z, rank_tol, eps, lam1, lam2, dq, dqn,
         for i in range(s2.shape[0]):
             sv_out[i] = s2[i]
             if s2[i] > rank_tol:
-                f = _damped_inverse(s2[i], rank_tol, eps, lam2)
+                f = _damped_inverse(s2[i], rank_tol, eps, lam2, lam_err2)
                 c = 0.0
                 for r in range(m2):
                     c += U2[r, i] * res[r]

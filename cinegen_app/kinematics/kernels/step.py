@@ -10,7 +10,7 @@ from .fk import sync_mimic
 from .layout import (E_LOOP, E_LOOP_M, E_LOOP_RAD, E_MERIT, E_TERR_M, E_TERR_RAD, E_WORST_LOOP,
                      I_ACCEPTED, I_BAD_Q, I_BAD_TARGET, I_ITER, I_LOOP_ERR, I_LOOP_ERR_M, I_LOOP_ERR_RAD,
                      I_MERIT, I_NSV, I_STATUS, I_STEP_FRAC, I_TERR_M, I_TERR_RAD, I_WORST_LOOP,
-                     O_CLAMP_M, O_DAMP_EPS, O_DAMP_MAX, O_LIMIT_GAIN, O_LIMIT_MARGIN, O_LOOP_DAMP_MAX,
+                     O_CLAMP_M, O_DAMP_EPS, O_DAMP_MAX, O_ERR_DAMP, O_LIMIT_GAIN, O_LIMIT_MARGIN, O_LOOP_DAMP_MAX,
                      O_LOOP_TOL, O_MAX_CORRECTIONS, O_MAX_HALVINGS, O_MAX_ITERATIONS, O_MAX_STEP_M,
                      O_MAX_STEP_RAD, O_NULL_GAIN, O_RANK_TOL, O_STALL_RATIO, O_STALL_WINDOW,
                      O_TARGET_CLIP_M, O_TOL_M, O_TOL_RAD, S_CONVERGED, S_DIVERGED, S_LIMITED,
@@ -96,6 +96,12 @@ def clamp_limits(rb, ws, q, free, opts):
         fixed_dq[j] = 0.0
     max_step_rad = opts[O_MAX_STEP_RAD]
     max_step_m = opts[O_MAX_STEP_M]
+    # Levenberg-Marquardt damping on the error the step aims at (the clamped target rows)
+    lam_err2 = 0.0
+    if opts[O_ERR_DAMP] > 0.0:
+        for i in range(m2):
+            lam_err2 += v2[i] * v2[i]
+        lam_err2 *= opts[O_ERR_DAMP]
     nsv = 0
     any_hit = False
     for it in range(n + 1):
@@ -110,7 +116,7 @@ def clamp_limits(rb, ws, q, free, opts):
                 acc -= J2[i, j] * fixed_dq[j]
             v2e[i] = acc
         nsv = priority_solve(J1, v1e, J2, v2e, freef, z, opts[O_RANK_TOL], opts[O_DAMP_EPS],
-                             opts[O_LOOP_DAMP_MAX], opts[O_DAMP_MAX], dq, dqn, ws.sv)
+                             opts[O_LOOP_DAMP_MAX], opts[O_DAMP_MAX], dq, dqn, ws.sv, lam_err2)
         for j in range(n):
             if freef[j] == 0.0 and free[j]:
                 dq[j] = fixed_dq[j]
