@@ -10,12 +10,19 @@ them while the mouse moves, for `DRAG_S`); "missed" is the rate the GUI's engine
 the end of the drag (share of the last 1000 engine ticks at 500 Hz that missed their deadline).
 
     .venv/bin/python benchmarks/startup_bench.py [--quick]
+    CINEGEN_BENCH_FRESH_CLONE=1 .venv/bin/python benchmarks/startup_bench.py   # + `make run` on a fresh clone
+
+With CINEGEN_BENCH_FRESH_CLONE=1 it also clones this checkout (HEAD) into a temporary directory
+and times `make run` there twice (a new .venv from the local package index / pip cache and a
+fresh kernel cache, then again): until "CINEGEN serving" is printed (a few minutes: opt-in).
 """
 
 from __future__ import annotations
 
 import os
 import re
+import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -108,6 +115,45 @@ def one_start(cache: str, drag_s: float) -> dict:
             "n": len(later), "missed": missed}
 
 
+def make_run(clone: Path, cache: str, port: int, timeout: float = 900.0) -> tuple[float, float]:
+    """`make run` in `clone` until it prints its URL line: (seconds, the solver preparation's)."""
+    env = dict(os.environ, CINEGEN_CACHE_DIR=cache)
+    env.pop("PYTHONPATH", None)
+    t0 = time.monotonic()
+    proc = subprocess.Popen(["make", "run", f"PORT={port}"], cwd=clone, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    ready = float("nan")
+    try:
+        for line in proc.stdout:
+            m = re.search(r"solver ready \(([0-9.]+) s\)", line)
+            if m:
+                ready = float(m.group(1))
+            if "CINEGEN serving" in line:
+                return time.monotonic() - t0, ready
+            if time.monotonic() - t0 > timeout:
+                break
+        raise RuntimeError(f"`make run` in {clone} printed no URL")
+    finally:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(20)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(5)
+
+
+def fresh_clone() -> list[str]:
+    out = []
+    with tempfile.TemporaryDirectory(prefix="cinegen-clone-") as tmp:
+        clone = Path(tmp) / "cinegen"
+        subprocess.run(["git", "clone", "-q", str(REPO), str(clone)], check=True)
+        cache = str(Path(tmp) / "cache")
+        for label in ("first (new .venv, cold cache)", "second"):
+            seconds, ready = make_run(clone, cache, 18000 + os.getpid() % 1000)
+            out.append(f"`make run` on a fresh clone, {label}: URL after {seconds:.1f} s (solver ready {ready:.1f} s)")
+    return out
+
+
 def run(quick: bool = False) -> str:
     drag_s = 2.5 if quick else DRAG_S
     out = ["start-up: `cinegen serve robots/minidelta.raff` (subprocess) to an interactive page; first gizmo "
@@ -120,6 +166,10 @@ def run(quick: bool = False) -> str:
             r = one_start(cache, drag_s)
             out.append(f"{label:<14} | {r['page']:>7.1f} {r['ready']:>14.1f} | {r['first'] * 1e3:>13.1f} "
                        f"{r['later'] * 1e3:>18.1f} {r['n']:>7} | {r['missed']:>7}")
+    if os.environ.get("CINEGEN_BENCH_FRESH_CLONE") == "1":
+        out += fresh_clone()
+    else:
+        out.append("(`make run` on a fresh clone: set CINEGEN_BENCH_FRESH_CLONE=1, a few minutes)")
     return "\n".join(out)
 
 

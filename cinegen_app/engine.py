@@ -289,7 +289,7 @@ class Engine:
         elif share < ADAPT_LOW and rate < self.rate:
             rate = min(self.rate, rate * ADAPT_UP)
         if rate != self.rate_now:
-            log.info("engine: %.0f Hz (requested %.0f Hz, %.1f %% of deadlines missed)", rate, self.rate,
+            log.debug("engine: %.0f Hz (requested %.0f Hz, %.1f %% of deadlines missed)", rate, self.rate,
                      share * 100)
             self.rate_now = rate
 
