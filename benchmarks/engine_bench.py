@@ -104,6 +104,44 @@ def hot_step(path: Path, node: int, tr: int, rot: int, n: int) -> np.ndarray:
     return ts
 
 
+def several(path: Path, gap: float, seconds: float) -> list:
+    """Every robot of one file (the four-arm cell), one engine each at 500 Hz, all dragged at
+    once (one gizmo pose per robot every `gap` s); engine.stats per robot."""
+    doc = load_raff(path)
+    engines, gizmos, homes = [], [], []
+    for robot in doc.robots.values():
+        node = robot.sensor_constraints[0].node
+        eng = Engine(Kinematics(robot))
+        g = GizmoSensor(1, 3, 3)
+        eng.attach(node, g, 3, 3)
+        homes.append(eng.poses()[node].copy())
+        eng.warmup()
+        engines.append(eng)
+        gizmos.append(g)
+    for eng in engines:
+        eng.start()
+    try:
+        i = 0
+        t_reset = time.monotonic() + 1.2
+        reset = False
+        t_end = t_reset + seconds
+        while time.monotonic() < t_end:
+            for eng, g, home in zip(engines, gizmos, homes):
+                T = circle(home, i)
+                g.push_pose(T[:3, 3], matrix_to_quat_wxyz(T[:3, :3]))
+                eng.wake()
+            i += 1
+            time.sleep(gap)
+            if not reset and time.monotonic() >= t_reset:
+                for eng in engines:
+                    eng.reset_stats()
+                reset = True
+        return [eng.stats for eng in engines]
+    finally:
+        for eng in engines:
+            eng.stop()
+
+
 class _Busy:
     """A solver that never converges (every tick runs a step) and costs nothing."""
 
@@ -122,7 +160,7 @@ class _Still:
         return {k: np.eye(4) for k in range(4)}
 
 
-def thread_rate(rate: float = 200.0, seconds: float = 0.5) -> str:
+def thread_rate(rate: float = 500.0, seconds: float = 2.0) -> str:
     """The engine thread alone: achieved tick rate and process CPU time over wall time (the
     thread sleeps between ticks: the share stays well below 1)."""
     eng = Engine(_Still(), _Busy(), rate=rate)
@@ -134,16 +172,19 @@ def thread_rate(rate: float = 200.0, seconds: float = 0.5) -> str:
     st = eng.stats
     return (f"engine thread at {rate:.0f} Hz for {seconds:.1f} s: {st.rate_hz:.1f} Hz achieved, "
             f"{st.ticks} ticks, tick median {st.step_median_us:.1f} us / p99 {st.step_p99_us:.1f} us, "
-            f"CPU {cpu / wall:.2f} of wall time")
+            f"CPU {cpu / wall:.2f} of wall time, missed deadlines {st.missed_rate * 100:.1f} % of ticks "
+            "(a solver that costs nothing: the machine's own scheduling delay)")
 
 
 def run(quick: bool = False) -> str:
     warmup()
     seconds = 1.5 if quick else 4.0
     out = ["engine during a scripted gizmo drag (engine thread 500 Hz, in-process, no viser): "
-           "engine.stats as the GUI shows them; hot = Solver.step back to back"]
+           "engine.stats as the GUI shows them (idle ticks rehearse the latest step); hot = Solver.step back "
+           "to back; ratio = engine step median / hot step median; missed = share of the last 1000 ticks"]
     out.append(f"{'robot':<10} {'updates':>8} {'record':>6} | {'rate Hz':>7} {'tick med us':>11} {'p99 us':>7} | "
-               f"{'step med us':>11} {'p99 us':>7} {'steps':>6} | {'hot step med us':>15} {'p99 us':>7}")
+               f"{'step med us':>11} {'p99 us':>7} {'steps':>6} {'rehearsed':>9} | {'hot step med us':>15} "
+               f"{'p99 us':>7} | {'ratio':>5} | {'missed':>6}")
     for fname, node, tr, rot in ROBOTS:
         path = REPO / "robots" / fname
         hot = hot_step(path, node, tr, rot, 300 if quick else 2000) * 1e6
@@ -153,7 +194,12 @@ def run(quick: bool = False) -> str:
             out.append(f"{fname.split('.')[0]:<10} {gap * 1e3:>5.0f} ms {'yes' if record else 'no':>6} | "
                        f"{st.rate_hz:>7.1f} {st.step_median_us:>11.1f} "
                        f"{st.step_p99_us:>7.1f} | {st.solve_median_us:>11.1f} {st.solve_p99_us:>7.1f} "
-                       f"{st.solve_count:>6} | {np.median(hot):>15.1f} {np.percentile(hot, 99):>7.1f}")
+                       f"{st.solve_count:>6} {st.rehearsals:>9} | {np.median(hot):>15.1f} {np.percentile(hot, 99):>7.1f} | "
+                       f"{st.solve_median_us / np.median(hot):>4.1f}x | {st.missed_rate * 100:>5.1f}%")
+    stats = several(REPO / "robots" / "fourarm.raff", 0.016, seconds)
+    out.append("four robots in one scene (robots/fourarm.raff, one engine each at 500 Hz, all dragged, 16 ms): "
+               + "; ".join(f"arm{k + 1} {st.rate_hz:.0f} Hz, step med {st.solve_median_us:.0f} us, missed "
+                           f"{st.missed_rate * 100:.1f}%" for k, st in enumerate(stats)))
     out.append(thread_rate())
     return "\n".join(out)
 

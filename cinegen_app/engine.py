@@ -9,6 +9,16 @@ Each tick (default 500 Hz):
 3. run one bounded `solver.step(q, targets, locked)`,
 4. store the new q (under a lock; the scene reads it at display rate).
 
+When the machine cannot hold the requested rate (more than ADAPT_HIGH of the deadlines missed
+over ADAPT_EVERY_S, e.g. several robots on two cores) the engine lowers its own rate step by step
+to one it can hold, and climbs back when the misses stop; `stats.rate_now_hz` is the rate in use
+and the GUI says so.
+
+A tick with nothing to solve during a live drag (a reading changed a target in the last
+REHEARSE_WINDOW_S) calls `solver.rehearse()` when the solver has one: the latest step repeated
+and discarded, outside the lock and outside the statistics, so the next real step finds its code
+and data in the CPU caches (a step after a 16 ms idle gap costs several times a warm one).
+
 The thread sleeps to its next deadline (waiting on an Event; a busy loop would starve viser's
 threads through the GIL); `wake()` (the scene calls it after pushing a gizmo pose) ends the
 wait early, so a new reading is solved at once instead of up to a period later. It never
@@ -46,6 +56,18 @@ STATS_WINDOW = 1000
 STARTUP_GRACE_S = 1.0
 #: The engine reports "idle" when no solver step ran for this long, s.
 IDLE_AFTER_S = 0.5
+#: A drag is live while a sensor reading changed a target this recently, s: the ticks without a
+#: solver step then rehearse the latest step (`Solver.rehearse`) to keep its caches warm.
+REHEARSE_WINDOW_S = 0.25
+#: Adaptive rate: every ADAPT_EVERY_S the share of missed deadlines since the last check decides:
+#: above ADAPT_HIGH the tick rate drops by ADAPT_DOWN (not below MIN_RATE_HZ), below ADAPT_LOW it
+#: climbs back by ADAPT_UP toward the requested rate.
+ADAPT_EVERY_S = 0.5
+ADAPT_HIGH = 0.05
+ADAPT_LOW = 0.005
+ADAPT_DOWN = 0.8
+ADAPT_UP = 1.1
+MIN_RATE_HZ = 50.0
 
 
 class KinematicsModel(Protocol):
@@ -101,6 +123,9 @@ class EngineStats:
     loop_error: float | None
     target_error: float | None
     running: bool
+    missed_rate: float = 0.0  # share of the last STATS_WINDOW thread ticks that missed their deadline
+    rate_now_hz: float = 0.0  # the adaptive tick rate in use (target_rate_hz when it holds)
+    rehearsals: int = 0  # rehearsed steps (not in the solve_* figures)
 
 
 def apply_delta(base_T_target: np.ndarray, delta: np.ndarray, frame: str,
@@ -170,6 +195,7 @@ class Engine:
         self.solver = solver
         self.rate = float(rate)
         self.period = 1.0 / self.rate
+        self.rate_now = self.rate  # the adaptive rate (see ADAPT_*)
         self.joints = list(kin.joints)
         self._index = {j: i for i, j in enumerate(self.joints)}
         self._home = np.array(kin.home(), dtype=float)
@@ -191,6 +217,10 @@ class Engine:
         self._ticks = 0
         self._steps = 0
         self._missed = 0
+        # per thread tick checked against its deadline (after the grace period): missed or not
+        self._missed_flags: collections.deque[bool] = collections.deque(maxlen=STATS_WINDOW)
+        self._rehearsals = 0
+        self._last_reading_at = -1e9  # monotonic time a reading last changed a target
         self._errors = 0
         self._last_error: str | None = None
         self._last_error_log = 0.0
@@ -250,6 +280,7 @@ class Engine:
             self._solve_times.clear()
             self._tick_stamps.clear()
             self._missed = 0
+            self._missed_flags.clear()
             self._last_step_at = None
 
     def warmup(self) -> StepResult | None:
@@ -259,21 +290,45 @@ class Engine:
         self.reset_stats()
         return result
 
+    def _adapt(self, now: float, counted: int, missed: int) -> None:
+        """Lower or raise the tick rate from the share of deadlines missed since the last check."""
+        share = missed / counted if counted else 0.0
+        rate = self.rate_now
+        if share > ADAPT_HIGH:
+            rate = max(min(self.rate, MIN_RATE_HZ), rate * ADAPT_DOWN)
+        elif share < ADAPT_LOW and rate < self.rate:
+            rate = min(self.rate, rate * ADAPT_UP)
+        if rate != self.rate_now:
+            log.debug("engine: %.0f Hz (requested %.0f Hz, %.1f %% of deadlines missed)", rate, self.rate,
+                     share * 100)
+            self.rate_now = rate
+
     def _run(self) -> None:
         deadline = time.monotonic()
         wake = self._wake
+        adapt_at, counted, missed = deadline + STARTUP_GRACE_S + ADAPT_EVERY_S, 0, 0
         while not self._stop.is_set():
             wake.clear()  # a wake() from here on is seen by the wait below
-            self.tick()
-            deadline += self.period
+            if self.tick() is None:
+                self._rehearse()
+            period = 1.0 / self.rate_now
+            deadline += period
             now = time.monotonic()
+            if now >= self._grace_until:
+                with self._lock:
+                    self._missed_flags.append(now > deadline)
+                counted += 1
+                missed += now > deadline
+                if now >= adapt_at:
+                    self._adapt(now, counted, missed)
+                    adapt_at, counted, missed = now + ADAPT_EVERY_S, 0, 0
             if now > deadline:
                 # the tick ended after its slot: count it; when more than a whole period
                 # late, restart the schedule from now instead of bursting to catch up
                 if now >= self._grace_until:
                     with self._lock:
                         self._missed += 1
-                if now > deadline + self.period:
+                if now > deadline + period:
                     deadline = now
                 time.sleep(0)  # still yield the GIL so viser's threads run
                 continue
@@ -281,6 +336,20 @@ class Engine:
             if wake.wait(delay):
                 # woken early (new reading): tick now, the next deadline a period after it
                 deadline = time.monotonic()
+
+    def _rehearse(self) -> None:
+        """A tick without a solver step during a live drag: rehearse the latest step (outside the
+        lock, not in the statistics; a solver without `rehearse` is left alone)."""
+        if time.monotonic() - self._last_reading_at > REHEARSE_WINDOW_S:
+            return
+        rehearse = getattr(self.solver, "rehearse", None)
+        if rehearse is None:
+            return
+        try:
+            if rehearse():
+                self._rehearsals += 1
+        except Exception as exc:  # the thread must never die
+            self._record_error(exc, "rehearse")
 
     # -- sensors and targets ----------------------------------------------------------------
     def attach(self, node: int, sensor: Sensor, translation: int = 3, rotation: int = 3) -> None:
@@ -476,6 +545,7 @@ class Engine:
             stamps = list(self._tick_stamps)
             res = self._last_result
             missed, errors, last_error = self._missed, self._errors, self._last_error
+            flags, rehearsals = list(self._missed_flags), self._rehearsals
             ticks, steps = self._ticks, self._steps
             last_step = self._last_step_at
         idle = last_step is None or time.monotonic() - last_step > IDLE_AFTER_S
@@ -487,13 +557,14 @@ class Engine:
                 return 0.0
             return float((np.median(x) if pct is None else np.percentile(x, pct)) * 1e6)
         return EngineStats(
-            rate_hz=rate, target_rate_hz=self.rate,
+            rate_hz=rate, target_rate_hz=self.rate, rate_now_hz=self.rate_now,
             step_median_us=us(times), step_p99_us=us(times, 99),
             solve_median_us=us(solves), solve_p99_us=us(solves, 99),
             tick_count=int(times.size), solve_count=int(solves.size), idle=idle,
             missed=missed, errors=errors, last_error=last_error, ticks=ticks, steps=steps,
             status=getattr(res, "status", None), loop_error=_float(getattr(res, "loop_error", None)),
-            target_error=_float(getattr(res, "target_error", None)), running=self.running)
+            target_error=_float(getattr(res, "target_error", None)), running=self.running,
+            missed_rate=sum(flags) / len(flags) if flags else 0.0, rehearsals=rehearsals)
 
     # -- one tick ---------------------------------------------------------------------------
     def tick(self) -> StepResult | None:
@@ -629,6 +700,7 @@ class Engine:
         if changed:
             att.passive = False
             self._dirty = True
+            self._last_reading_at = time.monotonic()
 
     def _record_error(self, exc: BaseException, where: str = "step") -> None:
         msg = f"{where}: {type(exc).__name__}: {exc}"

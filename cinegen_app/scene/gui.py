@@ -74,6 +74,10 @@ def stats_markdown(stats) -> str:
     head = (f"**Engine** {stats.rate_hz:.0f} / {stats.target_rate_hz:.0f} Hz"
             f" · tick median {stats.step_median_us:.0f} µs · p99 {stats.step_p99_us:.0f} µs"
             f" over the last {n_ticks} ticks")
+    rate_now = float(getattr(stats, "rate_now_hz", 0.0) or 0.0)
+    if 0.0 < rate_now < stats.target_rate_hz - 0.5:
+        head += (f"\n\n**cannot hold {stats.target_rate_hz:.0f} Hz on this machine: running at "
+                 f"{rate_now:.0f} Hz**")
     if n_steps:
         solve = (f"solver step median {stats.solve_median_us:.0f} µs · p99 "
                  f"{stats.solve_p99_us:.0f} µs over the last {n_steps} steps")
@@ -81,7 +85,9 @@ def stats_markdown(stats) -> str:
             solve += " · now idle (nothing to solve)"
     else:
         solve = "solver idle (no step since start)"
-    tail = f"missed deadlines {stats.missed} · errors {stats.errors}"
+    rate = float(getattr(stats, "missed_rate", 0.0) or 0.0)
+    tail = (f"missed deadlines {rate * 100:.2f} % of ticks (last {n_ticks}) · {stats.missed} since start"
+            f" · errors {stats.errors}")
     out = f"{head}\n\n{solve}\n\n{tail}"
     if stats.last_error:
         out += f"\n\nlast error: `{str(stats.last_error)[:200]}`"

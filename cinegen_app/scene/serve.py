@@ -14,6 +14,9 @@
 - `--record DIR [--record-format json|ros2]`: records the session from start to exit (the
   recording is finished cleanly on Ctrl-C / SIGTERM); a directory that cannot be written is
   an error (exit status 2). Without it the GUI's Record checkbox records into `recordings/`.
+- The solver kernels are compiled (or loaded from the user cache) in a background thread from
+  the start, shown as "preparing solver…" on stderr and in the page; the engines start, and the
+  URL line is printed, once they are ready (preparing.py).
 """
 
 from __future__ import annotations
@@ -149,8 +152,11 @@ def main(args) -> int:
         print(f"cinegen serve: {exc}", file=sys.stderr)
         return EXIT_BAD_FILE
 
+    from .preparing import Preparation
+    preparation = Preparation().start()  # in parallel with parsing and viser's start
+
     # 1. robots: explicit files must all load; the library skips bad files with a warning
-    sources = []
+    sources: list[Source] = []
     if args.files:
         for f in args.files:
             try:
@@ -216,6 +222,11 @@ def main(args) -> int:
     app = None
     record_dir = getattr(args, "record", None)
     try:
+        preparation.show_in(server)
+        while preparation.wait(0.1) is None and not stop:
+            pass
+        if stop:
+            return 0
         app = App(server, sources, rate=rate, record_dir=record_dir,
                   record_format=getattr(args, "record_format", "json"), record_on_start=bool(record_dir))
         if app.record_start_error is not None:
