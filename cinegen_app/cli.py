@@ -19,6 +19,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     s.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 = any free port)")
     s.add_argument("--rate", type=float, default=500.0, help="solver rate in Hz (default 500)")
+    from .robot.factory import add_driver_arguments
+    add_driver_arguments(s)  # --driver, --latency, --zenoh-*, --command-rate
+    s.add_argument("--deadman-button", default=None, metavar="KEY",
+                   help="with --driver: motion is enabled only while this key of the 6-dof device is held")
     _xacro_option(s)
 
     c = sub.add_parser("check", help="validate RAFF, URDF or xacro files and print their structure")

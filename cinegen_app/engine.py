@@ -192,15 +192,33 @@ class Engine:
         self._stop = threading.Event()
         self._wake = threading.Event()  # set by wake(): tick now instead of at the deadline
         self._listeners: list[threading.Event] = []
+        self._q_sinks: list = []  # callables given every new q (a robot link's set_target)
 
     def subscribe(self, event: threading.Event) -> None:
         """`event` is set whenever q changes (the scene's publisher waits on it)."""
         with self._lock:
             self._listeners.append(event)
 
+    def add_q_sink(self, sink) -> None:
+        """`sink(q)` is called with every new q (after each tick that moved it, and after
+        set_joint / set_q / reset / resync), with the engine lock held: it must be quick and
+        must not call back into the engine (a robot link's `set_target`)."""
+        with self._lock:
+            self._q_sinks.append(sink)
+
+    def remove_q_sink(self, sink) -> None:
+        with self._lock:
+            if sink in self._q_sinks:
+                self._q_sinks.remove(sink)
+
     def _notify(self) -> None:  # caller may hold the lock
         for ev in self._listeners:
             ev.set()
+        for sink in self._q_sinks:
+            try:
+                sink(self._q.copy())
+            except Exception as exc:  # a sink must not stop the engine
+                self._record_error(exc, "q sink")
 
     def wake(self) -> None:
         """A sensor has a new reading (or an input changed): run the next tick now instead of
@@ -403,6 +421,12 @@ class Engine:
                 poses = self._poses_locked()
                 for n, att in self._attachments.items():
                     att.target = np.array(poses[n], dtype=float)
+
+    def resync(self, q: np.ndarray) -> None:
+        """Start from a robot's measured joints (any thread): q = `q` (clamped), targets
+        re-snapped onto the links, locks kept; a step running meanwhile is discarded."""
+        self.set_q(q, rezero=True)
+        self._wake.set()
 
     def reset(self) -> None:
         """Back to the home configuration: q = home, targets at their home poses, locks released."""

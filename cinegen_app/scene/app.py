@@ -15,6 +15,11 @@ Scene tree (documented in docs/scene.md; the e2e client relies on it):
     /robots/<robot>                 frame: the robot's placement in the world (offset along y)
     /robots/<robot>/base, /links/<id>, ...   its RobotView
     /robots/<robot>/gizmos/<id>     its constraints' transform controls
+    /robots/<robot>/measured/...    the measured robot (with a robot link, ghost.py)
+
+With `links` ({RAFF robot name: RobotLink}, `cinegen serve --driver ...`) each of those
+robots gets a `Teleop` (teleop.py: engine q -> command, measured q -> engine), a `Ghost`
+(ghost.py) and a row in the Robot panel (robot_panel.py); without, nothing of that exists.
 """
 
 from __future__ import annotations
@@ -44,7 +49,7 @@ class App:
     """Everything on one viser server: sources, live robots, GUI, publisher, file watcher."""
 
     def __init__(self, server: viser.ViserServer, sources: list[Source], rate: float = 500.0,
-                 watch: bool = True):
+                 watch: bool = True, links: dict | None = None, deadman_button=None):
         if not sources:
             raise ValueError("no robot to show")
         self.server = server
@@ -64,12 +69,16 @@ class App:
         self.reload_error: str | None = None
         self._threads: list[threading.Thread] = []
         self._closed = False
+        self.links = dict(links or {})  # RAFF robot name -> RobotLink (started by the caller)
         for src in sources:
             src.stamp()
         self.camera = Camera(server, self._all_sensors)
         self.camera.setup()
         self.panels = Panels(self)
         self.panels.build()
+        if self.links:
+            from .robot_panel import RobotPanel
+            self.panels.robot = self.panels.add(RobotPanel(self, deadman_button))
         self.publisher = Publisher(server, self.changed, self.stop_event, self.build_lock,
                                    lambda: [r.publish for r in self.robots])
         self.select(sources[0])
@@ -81,6 +90,19 @@ class App:
         "device", "select", "reset", "free") on `node`; every client can, until operator roles
         say otherwise (override or replace this method)."""
         return True
+
+    def stop_all_robots(self) -> None:
+        """The Stop behaviour on every robot link (decelerate within the limits, Enable motion
+        off, latched); e.g. when the controlling operator changes."""
+        for link in list(self.links.values()):
+            link.stop()
+
+    def on_robot_event(self, robot: str, kind: str, detail: str) -> None:
+        """A robot-link event (link thread): to the session recording when one is attached
+        (`self.recording.event(kind, robot=..., detail=...)`)."""
+        rec = getattr(self, "recording", None)
+        if rec is not None and hasattr(rec, "event"):
+            rec.event(kind, robot=robot, detail=detail)
 
     def _all_sensors(self) -> Iterator:
         for r in list(self.robots):
@@ -142,6 +164,7 @@ class App:
                 self._wire(r)
                 r.build()
                 r.view.apply_visibility(self.show_frames, self.show_meshes, self.show_geom)
+                self._link_robot(r)
                 new.append(r)
         self.robots = new
         self.camera.resend()  # the new serial sensors get the latest camera
@@ -151,10 +174,23 @@ class App:
             # warm up (compiles the solver kernels on first use) before the thread starts
             r.engine.warmup()  # left out of the engine statistics
             r.singularity()
+            if r.teleop is not None:
+                r.teleop.bind()  # the commanded robot starts at the measured joints
             r.start()
         self.server.flush()
         if self.notes:
             self.show_error("\n".join(f"- {n}" for n in self.notes[:10]), title="Warnings")
+
+    def _link_robot(self, r: LiveRobot) -> None:
+        """Give a new live robot with a robot link its Teleop and Ghost (inside atomic())."""
+        link = self.links.get(r.robot.name)
+        if link is None:
+            return
+        from .ghost import Ghost
+        from .teleop import Teleop
+        r.teleop = Teleop(self, r, link)
+        r.ghost = Ghost(self, r, link)
+        r.ghost.build()
 
     def robot(self, robot_name: str) -> LiveRobot:
         for r in self.robots:
@@ -172,6 +208,8 @@ class App:
     def apply_visibility(self) -> None:
         for r in list(self.robots):
             r.view.apply_visibility(self.show_frames, self.show_meshes, self.show_geom)
+            if r.ghost is not None:
+                r.ghost.apply_visibility(self.show_meshes, self.show_geom)
 
     def reload(self, src: Source | None = None) -> bool:
         """Re-read a source; on error show it and keep the robot shown. True when rebuilt."""

@@ -56,6 +56,9 @@ class LiveRobot:
         self.sliders: dict[int, Any] = {}
         self.slider_touched: dict[int, float] = {}
         self.table_md: Any = None
+        # with a robot link (App._link_robot): the Teleop binding and the measured-robot Ghost
+        self.teleop: Any = None
+        self.ghost: Any = None
 
     # -- building -------------------------------------------------------------------------
     def build(self) -> None:
@@ -154,6 +157,10 @@ class LiveRobot:
         self.engine.start()
 
     def close(self) -> None:
+        if self.teleop is not None:
+            self.teleop.unbind()  # the link holds its last target
+        if self.ghost is not None:
+            self.ghost.close()
         self.engine.stop()
         for s in self.sensors.values():
             try:

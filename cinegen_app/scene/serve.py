@@ -7,6 +7,9 @@
 - A RAFF file with errors: the error (file:line:column) on stderr, exit status 2.
 - No file: the library in robots/ is offered in the "Robot" dropdown.
 - Ctrl-C (SIGINT) or SIGTERM: threads joined, sensors closed, exit status 0.
+- `--driver sim|zenoh` (robot/factory.py flags): a robot link per robot of the first file,
+  started before the app (a Zenoh session that cannot open: the error, exit status 1);
+  Ctrl-C is the Stop behaviour: each link decelerates to standstill, then closes.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ log = logging.getLogger("cinegen.serve")
 
 EXIT_BAD_FILE = 2
 EXIT_BUSY_PORT = 3
+EXIT_LINK = 1
 
 
 class PortBusy(OSError):
@@ -126,16 +130,28 @@ def main(args) -> int:
             sources.insert(0, sources.pop(i))
             break
 
-    # 2. the port
+    # 2. robot links (none without --driver)
+    links: dict = {}
+    if getattr(args, "driver", None):
+        from ..robot.drivers.zenoh_driver import ZenohLinkError
+        try:
+            links = make_links(args, sources[0].doc)
+        except (ZenohLinkError, ValueError) as exc:
+            print(f"cinegen serve: robot link: {exc}", file=sys.stderr)
+            return EXIT_LINK
+
+    # 3. the port
     if not is_loopback(host):
         print(f"warning: binding {host}: anyone who can reach this port can move the robot",
               file=sys.stderr)
     try:
         port = reserve_port(host, port)
     except PortBusy as exc:
+        close_links(links)
         print(f"cinegen serve: {exc}", file=sys.stderr)
         return EXIT_BUSY_PORT
     except OSError as exc:
+        close_links(links)
         print(f"cinegen serve: cannot bind {host}:{port}: {exc}", file=sys.stderr)
         return EXIT_BUSY_PORT
 
@@ -143,6 +159,7 @@ def main(args) -> int:
     server = viser.ViserServer(host=host, port=port, verbose=False)
     if server.get_port() != port:  # somebody took it between our check and viser's bind
         server.stop()
+        close_links(links)
         print(f"cinegen serve: port {port} is busy", file=sys.stderr)
         return EXIT_BUSY_PORT
 
@@ -159,12 +176,18 @@ def main(args) -> int:
         signal.signal(sig, on_signal)
     app = None
     try:
-        app = App(server, sources, rate=rate)
+        app = App(server, sources, rate=rate, links=links,
+                  deadman_button=deadman_key(getattr(args, "deadman_button", None)))
         print(f"CINEGEN serving {', '.join(s.label for s in sources)} at {url_of(host, port)}", flush=True)
         while not stop:
             time.sleep(0.1)
         print("cinegen serve: stopping", file=sys.stderr, flush=True)
     finally:
+        for link in links.values():  # Stop: decelerate within the limits before anything closes
+            try:
+                link.stop_and_close()
+            except Exception:
+                log.exception("robot link shutdown")
         if app is not None:
             app.close()
         server.stop()
@@ -173,3 +196,41 @@ def main(args) -> int:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
     return 0
+
+
+def make_links(args, doc) -> dict:
+    """A started RobotLink per robot of `doc` ({RAFF name: link}); raises ZenohLinkError."""
+    from .. import Kinematics
+    from ..robot import joint_limits, make_link
+    links: dict = {}
+    try:
+        for robot in doc.robots.values():
+            kin = Kinematics(robot)
+            joints = kin.actuated if robot.loops else None  # a parallel robot: its motors
+            limits = joint_limits(robot, kin, joints=joints)
+            home = kin.home()
+            initial = home if limits.index is None else home[limits.index]
+            link = make_link(args, robot.name, limits, initial=initial)
+            link.start()
+            links[robot.name] = link
+            print(f"robot link {robot.name}: driver {args.driver}, {limits.n} joints "
+                  f"({', '.join(limits.names)}), {link.command_rate:g} Hz", flush=True)
+    except BaseException:
+        close_links(links)
+        raise
+    return links
+
+
+def close_links(links: dict) -> None:
+    for link in links.values():
+        try:
+            link.close()
+        except Exception:
+            log.exception("robot link close")
+
+
+def deadman_key(value):
+    """A device key from the command line: 1..12 as numbers, names ("pick", "*") as they are."""
+    if value is None:
+        return None
+    return int(value) if str(value).strip().isdigit() else str(value)

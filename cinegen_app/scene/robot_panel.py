@@ -1,0 +1,198 @@
+"""The "Robot link" GUI folder (the Robot panel): per linked robot its link status, the "Enable motion" checkbox, "Stop" and a deadman.
+
+Shown only with `cinegen serve --driver ...`. Per robot that has a robot link:
+
+    status bar   green: link ok · yellow: waiting for the first measured state · red: lost
+    text         driver, link, command rate, measured age, tracking error now / worst (joint),
+                 gap commanded-measured (link), bad messages and the last one, other commanders
+    Enable motion  checkbox, off at start; `link.enable(value)`, set back off when refused and
+                 switched off by the link's disabled / stopped / link lost events
+    Stop         button: decelerate to standstill within the limits, latched (any client may stop)
+    events       the last few link events
+
+Deadman: `cinegen serve ... --deadman-button KEY` makes key KEY of the robot's serial 6-dof
+device a deadman: motion is enabled while it is held and disabled when it is released (a
+`cinegen-deadman` thread polls the held keys at 50 Hz).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .panels import Panel, _remove_all
+
+if TYPE_CHECKING:
+    from .live import LiveRobot
+
+log = logging.getLogger(__name__)
+
+#: Link status -> bar colour.
+LINK_COLORS = {"ok": "green", "waiting": "yellow", "lost": "red"}
+#: Link events shown in the panel.
+EVENTS_SHOWN = 5
+#: Deadman polls a second.
+DEADMAN_HZ = 50.0
+
+
+def _joint_value(limits, joint: str, value: float) -> str:
+    """A joint difference in the GUI units of `joint` (deg or mm)."""
+    try:
+        i = limits.names.index(joint)
+    except ValueError:
+        return f"{value:.4g}"
+    return f"{np.degrees(value):.2f} deg" if limits.revolute[i] else f"{value * 1000:.1f} mm"
+
+
+def status_markdown(st, limits, ghost=None) -> str:
+    """The text of one robot's link status (`st` a RobotStatus)."""
+    link = {"ok": "ok", "waiting": "waiting for the robot", "lost": "**LOST** 🔴"}.get(st.link, st.link)
+    age = "–" if st.measured_age is None else f"{st.measured_age * 1000:.0f} ms"
+    motion = "enabled" if st.enabled else ("stopped (latched)" if st.stopped else "off")
+    lines = [f"driver **{st.driver}** · link {link} · motion {motion}",
+             f"command rate {st.command_rate:.1f} Hz · measured age {age} · commands {st.commands_sent}"]
+    if st.worst_joint:
+        lines.append(f"tracking error {_joint_value(limits, st.worst_joint, st.tracking_error)} "
+                     f"({st.worst_joint}) · worst {_joint_value(limits, st.worst_joint, st.worst_tracking_error)}")
+    if ghost is not None and ghost.gap_node is not None:
+        warn = " ⚠" if ghost.lagging else ""
+        lines.append(f"gap commanded–measured {ghost.gap * 1000:.1f} mm (link {ghost.gap_node}){warn}")
+    if st.limit_joints:
+        lines.append(f"target clipped at the limits of {', '.join(st.limit_joints)}")
+    bad = f"bad messages {st.bad_messages}"
+    if st.bad_messages:
+        bad += f" (last: {st.last_bad})"
+    others = st.driver_info.get("other_commanders")
+    if others:
+        bad += f" · **{others} other app(s) command this robot**"
+    lines.append(bad)
+    return "\n\n".join(lines)
+
+
+def events_markdown(events) -> str:
+    rows = [f"{time.strftime('%H:%M:%S', time.localtime(e.time))} {e.kind}" + (f": {e.detail}" if e.detail else "")
+            for e in events]
+    return "\n\n".join(rows) or "no events yet"
+
+
+class RobotRow:
+    """The GUI elements of one linked robot."""
+
+    def __init__(self, panel: "RobotPanel", r: "LiveRobot"):
+        g = panel.gui
+        self.robot = r
+        self.link = r.teleop.link
+        p = r.prefix
+        self.bar = g.add_progress_bar(100.0, color=LINK_COLORS["waiting"])
+        self.md = g.add_markdown("")
+        self.enable = g.add_checkbox(f"{p}Enable motion", False,
+                                     hint="stream the commanded robot to the robot (within its limits)")
+        self.stop = g.add_button(f"{p}Stop", color="red", hint="decelerate to standstill and stay stopped")
+        self.events_md = g.add_markdown("")
+        self.handles = [self.bar, self.md, self.enable, self.stop, self.events_md]
+        self._callbacks(panel)
+        r.teleop.on_motion_off = self.motion_off
+
+    def _callbacks(self, panel: "RobotPanel") -> None:
+        app, link = panel.app, self.link
+
+        @self.enable.on_update
+        async def _(event) -> None:
+            if event.client_id is None:
+                return  # our own update
+            value = bool(event.target.value)
+            if value and not app.allow(event.client_id, "robot"):
+                self.enable.value = False
+                return
+            ok = link.enable(value)
+            if not ok:
+                self.enable.value = False
+            panel.refresh_row(self)
+
+        @self.stop.on_click
+        async def _(event) -> None:
+            link.stop()  # anyone may stop a robot
+            self.enable.value = False
+            panel.refresh_row(self)
+
+    def motion_off(self, kind: str) -> None:
+        """Link thread: the link disabled motion (disabled, stopped, link lost)."""
+        if not self.link.enabled:
+            self.enable.value = False
+
+    def remove(self) -> None:
+        _remove_all(self.handles)
+
+
+class RobotPanel(Panel):
+    """"Robot link": one row per robot with a robot link (see the module docstring)."""
+
+    def __init__(self, app, deadman_button=None):
+        super().__init__(app)
+        self.rows: list[RobotRow] = []
+        self.deadman_button = deadman_button
+        self._deadman_held: dict[str, bool] = {}
+        self._deadman_thread: threading.Thread | None = None
+
+    def build(self) -> None:
+        self.folder = self.gui.add_folder("Robot link")
+
+    def rebuild(self) -> None:
+        for row in self.rows:
+            row.remove()
+        self.rows = []
+        with self.folder:
+            for r in self.app.robots:
+                if getattr(r, "teleop", None) is not None:
+                    self.rows.append(RobotRow(self, r))
+        for row in self.rows:
+            row.enable.value = row.link.enabled
+            self.refresh_row(row)
+        if self.deadman_button is not None and self._deadman_thread is None:
+            self._deadman_thread = threading.Thread(target=self._deadman, name="cinegen-deadman", daemon=True)
+            self._deadman_thread.start()
+
+    def refresh(self, now: float) -> None:
+        for row in list(self.rows):
+            self.refresh_row(row)
+
+    def refresh_row(self, row: RobotRow) -> None:
+        st = row.link.status()
+        row.bar.color = LINK_COLORS.get(st.link, "gray")
+        row.md.content = status_markdown(st, row.link.limits, getattr(row.robot, "ghost", None))
+        row.events_md.content = events_markdown(list(row.link.events)[-EVENTS_SHOWN:])
+        if not st.enabled and row.enable.value:
+            row.enable.value = False
+
+    # -- deadman ----------------------------------------------------------------------------
+    def _deadman(self) -> None:
+        key = self.deadman_button
+        stop = self.app.stop_event
+        while not stop.wait(1.0 / DEADMAN_HZ):
+            for row in list(self.rows):
+                try:
+                    self._deadman_row(row, key)
+                except Exception:
+                    log.exception("deadman")
+
+    def _deadman_row(self, row: RobotRow, key: Any) -> None:
+        held = any(key in _held_keys(s) for s in list(row.robot.sensors.values()))
+        was = self._deadman_held.get(row.robot.name, False)
+        if held == was:
+            return
+        self._deadman_held[row.robot.name] = held
+        if held:
+            row.enable.value = bool(row.link.enable(True))
+        else:
+            row.link.disable("deadman released")
+            row.enable.value = False
+
+
+def _held_keys(sensor) -> frozenset:
+    """The keys held down on a serial 6-dof device (its mapping keeps the last pressed set)."""
+    mapping = getattr(sensor, "mapping", None)
+    return frozenset(getattr(mapping, "_pressed", frozenset()) or ())
