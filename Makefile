@@ -7,7 +7,7 @@ ROBOT ?= robots/minidelta.raff
 HOST ?= 127.0.0.1
 PORT ?= 8080
 
-.PHONY: run test test-install bench check clean demo-spaceball
+.PHONY: run test test-install bench check clean demo-spaceball demo-robot
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +24,14 @@ demo-spaceball: $(STAMP)
 	@$(VENV)/bin/cinegen fake-device spaceball --link /tmp/cinegen-spaceball & fake=$$!; \
 	trap 'kill $$fake 2>/dev/null; wait $$fake 2>/dev/null' EXIT; trap 'exit 130' INT TERM; \
 	$(VENV)/bin/cinegen serve robots/rv-m1-spaceball.raff --host $(HOST) --port $(PORT)
+
+# The simulated Panda as its own process on Zenoh (0.3 s latency each way) and the app driving it;
+# robot-sim is stopped when the server exits (Ctrl-C included: the robot is stopped first).
+demo-robot: $(STAMP)
+	@$(VENV)/bin/cinegen robot-sim robots/panda.raff --latency 0.3 --zenoh-listen tcp/127.0.0.1:7447 & sim=$$!; \
+	trap 'kill $$sim 2>/dev/null; wait $$sim 2>/dev/null' EXIT; trap 'exit 130' INT TERM; \
+	$(VENV)/bin/cinegen serve robots/panda.raff --host $(HOST) --port $(PORT) \
+	  --driver zenoh --zenoh-connect tcp/127.0.0.1:7447
 
 # Includes tests/test_install.py: a wheel built from this checkout, installed into a fresh
 # virtual environment, runs `cinegen check` and `cinegen serve` from another directory.
