@@ -2,10 +2,10 @@
 
 `Ghost(app, live_robot, link)` draws a second `RobotView` under `/robots/<robot>/measured`
 (nodes `/robots/<robot>/measured/links/<id>`, no click callback), placed with the robot.
-A `cinegen-ghost` thread polls `link.status().measured` at display rate and wakes the
-publisher when it changed; `publish()` (a publisher source, inside `server.atomic()`) moves
-the ghost to the forward kinematics of the measured joints and measures the **gap**: the
-largest distance between a commanded link origin and the same measured one. Above
+A `cinegen-ghost` thread polls `link.status().measured` at 30 Hz: when it changed, it computes
+the forward kinematics and wakes the publisher (`publish()`, a publisher source inside
+`server.atomic()`, moves the ghost); at every poll it measures the **gap**: the largest
+distance between a commanded link origin and the same measured one. Above
 `GAP_WARN` (5 mm) the ghost turns amber, below `GAP_OK` it is blue-grey again; the Robot
 panel shows the gap and its link.
 
@@ -59,6 +59,7 @@ class Ghost:
         self.lagging = False  # amber
         self._lock = threading.Lock()
         self._measured: np.ndarray | None = None  # latest measured joints (link order)
+        self._poses: dict | None = None  # their link poses (base frame)
         self._shown: np.ndarray | None = None  # the joints the ghost was last drawn at
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -89,19 +90,27 @@ class Ghost:
     def _poll(self) -> None:
         while not self._stop.wait(1.0 / POLL_HZ):
             try:
-                m = self.link.status().measured
+                self.poll_once()
             except Exception:
-                log.exception("ghost: link status")
-                continue
-            if m is None:
-                continue
-            with self._lock:
-                moved = self._measured is None or not np.array_equal(m, self._measured)
-                self._measured = m
-            if moved:
-                self.app.changed.set()
+                log.exception("ghost")
 
-    # -- per frame (publisher thread, inside server.atomic()) -------------------------------
+    def poll_once(self) -> None:
+        """Read the measured joints; when they changed, their poses and a publish; the gap."""
+        m = self.link.status().measured
+        if m is None:
+            return
+        with self._lock:
+            moved = self._measured is None or not np.array_equal(m, self._measured)
+        if moved:
+            poses = self.robot.kin.forward(self.full_q(m))
+            with self._lock:
+                self._measured, self._poses = m, poses
+            self.app.changed.set()
+        with self._lock:
+            poses = self._poses
+        if poses is not None:
+            self._measure_gap(self.robot.engine.poses(), poses)
+
     def full_q(self, measured: np.ndarray) -> np.ndarray:
         """The robot's whole q at the measured joints."""
         if self.index is None:
@@ -110,21 +119,18 @@ class Ghost:
         q[self.index] = measured
         return q
 
+    # -- per frame (publisher thread, inside server.atomic()) -------------------------------
     def publish(self) -> int:
-        """Move the ghost to the measured joints, update the gap and the colour; nodes set."""
+        """Move the ghost to the latest measured joints; returns how many nodes were set."""
         with self._lock:
-            m = self._measured
-        if m is None:
+            m, poses = self._measured, self._poses
+        if m is None or poses is None or m is self._shown:
             return 0
-        n = 0
-        poses = self.robot.kin.forward(self.full_q(m))
-        if self._shown is None or not np.array_equal(m, self._shown):
-            n = self.view.publish(poses)
-            if self._shown is None:
-                self.view.root_handle.visible = True
-                n += 1
-            self._shown = m
-        self._measure_gap(self.robot.engine.poses(), poses)
+        n = self.view.publish(poses)
+        if self._shown is None:
+            self.view.root_handle.visible = True
+            n += 1
+        self._shown = m
         return n
 
     def _measure_gap(self, commanded: dict, measured: dict) -> None:

@@ -109,8 +109,8 @@ class RobotRow:
                 self.enable.value = False
                 return
             ok = link.enable(value)
-            if not ok:
-                self.enable.value = False
+            if not ok or link.enabled != value:  # refused, or switched off meanwhile
+                self.enable.value = link.enabled
             panel.refresh_row(self)
 
         @self.stop.on_click
@@ -139,7 +139,12 @@ class RobotPanel(Panel):
         self._deadman_thread: threading.Thread | None = None
 
     def build(self) -> None:
-        self.folder = self.gui.add_folder("Robot link")
+        # right after the top controls ("free"), above Display: visible without scrolling
+        try:
+            order = float(self.app.panels.controls.free.order) + 0.5
+        except (AttributeError, TypeError, ValueError):
+            order = None
+        self.folder = self.gui.add_folder("Robot link", order=order)
 
     def rebuild(self) -> None:
         for row in self.rows:
@@ -165,8 +170,6 @@ class RobotPanel(Panel):
         row.bar.color = LINK_COLORS.get(st.link, "gray")
         row.md.content = status_markdown(st, row.link.limits, getattr(row.robot, "ghost", None))
         row.events_md.content = events_markdown(list(row.link.events)[-EVENTS_SHOWN:])
-        if not st.enabled and row.enable.value:
-            row.enable.value = False
 
     # -- deadman ----------------------------------------------------------------------------
     def _deadman(self) -> None:

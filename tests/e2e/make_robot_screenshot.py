@@ -1,0 +1,94 @@
+"""Make docs/robot-link.png: the Panda on a Zenoh robot link, posed away from the measured robot (ghost).
+
+    .venv/bin/python tests/e2e/make_robot_screenshot.py [--out docs/robot-link.png]
+
+Starts `cinegen robot-sim robots/panda.raff --latency 0.3` and `cinegen serve robots/panda.raff
+--driver zenoh` on free ports, opens the app in Debian's Chromium (software WebGL), drags the flange
+gizmo 220 mm with the headless client while Enable motion is off (a preview: the robot holds) and
+takes the screenshot: the measured robot stays behind, translucent and amber, the gap in the panel.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parents[1]
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(REPO))
+
+import browser_helpers as B  # noqa: E402
+
+from cinegen_app.client import Client  # noqa: E402
+from cinegen_app.testing import ServerProcess, free_port  # noqa: E402
+
+PANDA = REPO / "robots" / "panda.raff"
+GIZMO = "/robots/panda/gizmos/8"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=str(REPO / "docs" / "robot-link.png"))
+    ap.add_argument("--width", type=int, default=1400)
+    ap.add_argument("--height", type=int, default=850)
+    ap.add_argument("--wait", type=float, default=4.0, help="seconds after the drag started before the shot")
+    args = ap.parse_args(argv)
+    reason = B.chromium_missing_reason()
+    if reason:
+        print(reason, file=sys.stderr)
+        return 1
+    from playwright.sync_api import sync_playwright
+
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    env = dict(os.environ, PYTHONPATH=str(REPO), NUMBA_NUM_THREADS="1")
+    sim = subprocess.Popen([sys.executable, "-m", "cinegen_app.cli", "robot-sim", str(PANDA), "--latency", "0.3",
+                            "--zenoh-listen", ep], env=env, stdout=subprocess.DEVNULL)
+    try:
+        with ServerProcess([PANDA], cwd=REPO, extra_args=["--driver", "zenoh", "--zenoh-connect", ep]) as srv, \
+                Client.connect(srv.url) as c, sync_playwright() as p:
+            c.wait_for_scene()
+            c.wait_for(lambda: any("link ok" in t for t in c.gui_texts()), timeout=30)
+            browser = B.launch(p)
+            try:
+                page = browser.new_page(viewport={"width": args.width, "height": args.height})
+                B.open_app(page, srv.url)
+                time.sleep(1.0)
+                start = c.pose(GIZMO)
+
+                def drag() -> None:  # the headless client drags while the browser looks
+                    c.drag_start(GIZMO)
+                    for i in range(1, 41):
+                        t = start.copy()
+                        t[:3, 3] += np.array([0.0, 0.20, -0.10]) * i / 40
+                        c.drag_update(GIZMO, t)
+                        time.sleep(0.05)
+                    c.drag_end(GIZMO)
+
+                th = threading.Thread(target=drag)
+                th.start()
+                time.sleep(args.wait)
+                page.screenshot(path=args.out)
+                gap = np.linalg.norm(c.pose("/robots/panda/links/8")[:3, 3]
+                                     - c.pose("/robots/panda/measured/links/8")[:3, 3])
+                th.join()
+                c.press("Stop")
+                time.sleep(0.5)
+            finally:
+                browser.close()
+    finally:
+        sim.terminate()
+        sim.wait(timeout=10)
+    print(f"wrote {args.out} (gap commanded-measured {gap * 1e3:.0f} mm at the shot)")
+    return 0 if gap > 0.005 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
