@@ -317,3 +317,22 @@ def test_without_driver_nothing_changes(panda_server):
         assert not [n for n in c.nodes() if "/measured" in n]
         labels = c.gui_labels()
         assert "Enable motion" not in labels and "Stop" not in labels and "Robot link" not in labels
+
+
+def test_zenoh_session_that_cannot_open_is_an_error_at_start():
+    """A listen port somebody already listens on, and a malformed endpoint: exit status 1 with the
+    endpoint in the message, before any server starts."""
+    import socket
+
+    env = dict(os.environ, PYTHONPATH=str(REPO), NUMBA_NUM_THREADS="1")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        busy = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+        for endpoint, opt in ((busy, "--zenoh-listen"), ("tcp/127.0.0.1", "--zenoh-connect")):
+            p = subprocess.run([sys.executable, "-m", "cinegen_app.cli", "serve", str(PANDA), "--port", "0",
+                                "--driver", "zenoh", opt, endpoint], env=env, capture_output=True, text=True,
+                               timeout=120)
+            assert p.returncode == 1, (endpoint, p.stdout, p.stderr)
+            assert "robot link" in p.stderr and endpoint in p.stderr, p.stderr
+            assert "CINEGEN serving" not in p.stdout
