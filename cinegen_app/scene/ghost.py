@@ -144,11 +144,11 @@ class Ghost:
                 worst, node = d, nid
         self.gap, self.gap_node = worst, node
         if not self.lagging and worst > GAP_WARN:
-            self.lagging = True
             self._color(GAP_COLOR)
+            self.lagging = True  # after the colour: whoever reads it sees the ghost amber
         elif self.lagging and worst < GAP_OK:
-            self.lagging = False
             self._color(GHOST_COLOR)
+            self.lagging = False
 
     def _color(self, color) -> None:
         """Every drawn part of the ghost in one colour."""

@@ -1,4 +1,4 @@
-"""The "Robot link" GUI folder (the Robot panel): per linked robot its link status, the "Enable motion" checkbox, "Stop" and a deadman.
+"""The Robot panel ("Robot link" folder): per linked robot its link status, Enable motion, Stop and a deadman.
 
 Shown only with `cinegen serve --driver ...`. Per robot that has a robot link:
 

@@ -18,7 +18,6 @@ and stops it on Ctrl-C; a reload of the file re-binds the same link to the new l
 from __future__ import annotations
 
 import logging
-import threading
 from typing import TYPE_CHECKING, Callable
 
 import numpy as np
@@ -43,7 +42,6 @@ class Teleop:
         self.link = link
         self.index = link.limits.index  # columns of q the link commands (None: all)
         self.on_motion_off: Callable[[str], None] | None = None  # the Robot panel's checkbox
-        self._lock = threading.Lock()
         self._bound = False
 
     # -- binding ----------------------------------------------------------------------------

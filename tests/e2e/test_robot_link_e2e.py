@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cinegen_app.client import Client, ClientError
+from cinegen_app.client import Client
 from cinegen_app.kinematics import Kinematics
 from cinegen_app.raff.parser import load_raff
 from cinegen_app.robot.drivers.zenoh_driver import open_session
