@@ -12,7 +12,8 @@
   disabled, stopped or the link was lost, and goes to `App.on_robot_event` (the recording).
 
 The link itself (thread, driver) belongs to `cinegen serve`, which starts it before the app
-and stops it on Ctrl-C; a reload of the file re-binds the same link to the new live robot.
+and stops it on Ctrl-C; a reload of the file stops a moving robot and re-binds the same link
+to the new live robot, which starts again from the measured joints.
 """
 
 from __future__ import annotations
@@ -59,8 +60,12 @@ class Teleop:
             self._on_q(self.robot.engine.q)
 
     def unbind(self) -> None:
-        """The live robot goes away (reload): stop feeding the link (it holds its last target)."""
+        """The live robot goes away (reload, another file shown): the Stop behaviour when motion
+        was enabled, and the engine no longer feeds the link (it holds its last target)."""
         if self._bound:
+            self.on_motion_off = None  # the panel row goes away with the robot
+            if self.link.enabled:
+                self.link.stop()
             self.robot.engine.remove_q_sink(self._on_q)
             self._bound = False
 

@@ -234,8 +234,8 @@ def test_enable_motion_moves_the_robot_to_the_target_within_limits(rig):
 
 def test_stop_mid_motion_decelerates_within_limits_and_latches(rig):
     """Enabled, a 200 mm drag starts the robot moving; Stop: the command reaches standstill within the
-    limits (no faster than vmax/amax allows, within that time plus 0.5 s), Enable motion switches
-    off, and the command stays put afterwards."""
+    limits, from its fastest point in the braking time |v| / amax (5 % + one tick), Enable motion
+    switches off, and the command stays put afterwards."""
     c, rec = rig["c"], rig["rec"]
     _, limits = panda_limits()
     assert c.gui_value("Enable motion") is True
@@ -255,8 +255,12 @@ def test_stop_mid_motion_decelerates_within_limits_and_latches(rig):
     stamps = np.array([m["stamp"] for m in after])
     at_rest = np.flatnonzero(np.abs(v).max(axis=1) == 0.0)
     assert at_rest.size, "the command never came to a standstill"
-    t_rest = stamps[at_rest[0]] - stamps[0]
-    assert t_rest <= float((np.abs(v[0]) / limits.amax).max()) + 0.5
+    # from the fastest command after the press, braking at amax takes |v| / amax; the press itself
+    # reaches the server some time after it was sent (1 s allowed on a loaded machine)
+    peak = int(np.argmax((np.abs(v) / limits.amax).max(axis=1)))
+    t_rest = stamps[at_rest[0]] - stamps[peak]
+    assert 0.0 <= t_rest <= float((np.abs(v[peak]) / limits.amax).max()) * 1.05 + 0.05, (t_rest, v[peak])
+    assert stamps[peak] - stamps[0] <= 1.0, "Stop took effect more than 1 s after it was pressed"
     pos = np.array([m["position"] for m in after[at_rest[0]:]])
     assert np.abs(pos - pos[0]).max() < 1e-9, "latched: the command stays at standstill"
 
