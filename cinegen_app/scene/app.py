@@ -87,7 +87,7 @@ class App:
     # -- hooks ------------------------------------------------------------------------------
     def allow(self, client_id: int | None, action: str, node: int | None = None) -> bool:
         """Whether client `client_id` may do `action` ("gizmo", "click", "joint", "constraint",
-        "device", "select", "reset", "free") on `node`; every client can, until operator roles
+        "device", "select", "reset", "free", "robot" = Enable motion on) on `node`; every client can, until operator roles
         say otherwise (override or replace this method)."""
         return True
 
