@@ -87,8 +87,9 @@ class App:
     # -- hooks ------------------------------------------------------------------------------
     def allow(self, client_id: int | None, action: str, node: int | None = None) -> bool:
         """Whether client `client_id` may do `action` ("gizmo", "click", "joint", "constraint",
-        "device", "select", "reset", "free", "robot" = Enable motion on) on `node`; every client can, until operator roles
-        say otherwise (override or replace this method)."""
+        "device", "select", "reset", "free", "robot" = Enable motion on) on `node`; every client
+        can, until operator roles say otherwise (override or replace this method). Stop is
+        never asked: anyone may stop a robot."""
         return True
 
     def stop_all_robots(self) -> None:
