@@ -24,6 +24,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="record the session from start to exit into DIR (one MCAP file)")
     s.add_argument("--record-format", choices=["json", "ros2"], default="json",
                    help="recording format: json (MCAP with JSON channels, default) or ros2 (rosbag2, CDR)")
+    from .robot.factory import add_driver_arguments
+    add_driver_arguments(s)  # --driver, --latency, --zenoh-*, --command-rate
+    s.add_argument("--deadman-button", default=None, metavar="KEY",
+                   help="with --driver: motion is enabled only while this key of the 6-dof device is held")
     _xacro_option(s)
     # roles (docs/sharing.md): operator token; --share shows viser's share button
     s.add_argument("--token", default=None, help="operator token (a non-loopback --host generates one)")

@@ -17,6 +17,9 @@
 - The solver kernels are compiled (or loaded from the user cache) in a background thread from
   the start, shown as "preparing solver…" on stderr and in the page; the engines start, and the
   URL line is printed, once they are ready (preparing.py).
+- `--driver sim|zenoh` (robot/factory.py flags): a robot link per robot of the first file,
+  started before the app (a Zenoh session that cannot open: the error, exit status 1);
+  Ctrl-C is the Stop behaviour: each link decelerates to standstill, then closes.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ log = logging.getLogger("cinegen.serve")
 
 EXIT_BAD_FILE = 2
 EXIT_BUSY_PORT = 3
+EXIT_LINK = 1
 
 
 class PortBusy(OSError):
@@ -190,13 +194,25 @@ def main(args) -> int:
         print(f"cinegen serve: {exc}", file=sys.stderr)
         return EXIT_BAD_FILE
 
-    # 2. the port
+    # 2. robot links (none without --driver)
+    links: dict = {}
+    if getattr(args, "driver", None):
+        from ..robot.drivers.zenoh_driver import ZenohLinkError
+        try:
+            links = make_links(args, sources[0].doc)
+        except (ZenohLinkError, ValueError) as exc:
+            print(f"cinegen serve: robot link: {exc}", file=sys.stderr)
+            return EXIT_LINK
+
+    # 3. the port
     try:
         port = reserve_port(host, port)
     except PortBusy as exc:
+        close_links(links)
         print(f"cinegen serve: {exc}", file=sys.stderr)
         return EXIT_BUSY_PORT
     except OSError as exc:
+        close_links(links)
         print(f"cinegen serve: cannot bind {host}:{port}: {exc}", file=sys.stderr)
         return EXIT_BUSY_PORT
 
@@ -204,6 +220,7 @@ def main(args) -> int:
     server = viser.ViserServer(host=host, port=port, verbose=False)
     if server.get_port() != port:  # somebody took it between our check and viser's bind
         server.stop()
+        close_links(links)
         print(f"cinegen serve: port {port} is busy", file=sys.stderr)
         return EXIT_BUSY_PORT
     roles = install_roles(server, token, share=bool(getattr(args, "share", False)))
@@ -228,7 +245,11 @@ def main(args) -> int:
         if stop:
             return 0
         app = App(server, sources, rate=rate, record_dir=record_dir,
-                  record_format=getattr(args, "record_format", "json"), record_on_start=bool(record_dir))
+                  record_format=getattr(args, "record_format", "json"), record_on_start=bool(record_dir),
+                  links=links, deadman_button=deadman_key(getattr(args, "deadman_button", None)))
+        if links:  # a change of controller while robot commands are enabled stops the robots first
+            roles.roles.set_robot_stop(app.stop_all_robots,
+                                       lambda: any(link.enabled for link in links.values()))
         if app.record_start_error is not None:
             print(f"cinegen serve: --record: {app.record_start_error}", file=sys.stderr)
             return EXIT_BAD_FILE
@@ -240,6 +261,11 @@ def main(args) -> int:
             time.sleep(0.1)
         print("cinegen serve: stopping", file=sys.stderr, flush=True)
     finally:
+        for link in links.values():  # Stop: decelerate within the limits before anything closes
+            try:
+                link.stop_and_close()
+            except Exception:
+                log.exception("robot link shutdown")
         if app is not None:
             app.close()
         roles.close()
@@ -249,3 +275,41 @@ def main(args) -> int:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
     return 0
+
+
+def make_links(args, doc) -> dict:
+    """A started RobotLink per robot of `doc` ({RAFF name: link}); raises ZenohLinkError."""
+    from .. import Kinematics
+    from ..robot import joint_limits, make_link
+    links: dict = {}
+    try:
+        for robot in doc.robots.values():
+            kin = Kinematics(robot)
+            joints = kin.actuated if robot.loops else None  # a parallel robot: its motors
+            limits = joint_limits(robot, kin, joints=joints)
+            home = kin.home()
+            initial = home if limits.index is None else home[limits.index]
+            link = make_link(args, robot.name, limits, initial=initial)
+            link.start()
+            links[robot.name] = link
+            print(f"robot link {robot.name}: driver {args.driver}, {limits.n} joints "
+                  f"({', '.join(limits.names)}), {link.command_rate:g} Hz", flush=True)
+    except BaseException:
+        close_links(links)
+        raise
+    return links
+
+
+def close_links(links: dict) -> None:
+    for link in links.values():
+        try:
+            link.close()
+        except Exception:
+            log.exception("robot link close")
+
+
+def deadman_key(value):
+    """A device key from the command line: 1..12 as numbers, names ("pick", "*") as they are."""
+    if value is None:
+        return None
+    return int(value) if str(value).strip().isdigit() else str(value)
