@@ -262,7 +262,10 @@ def test_stop_mid_motion_decelerates_within_limits_and_latches(rig):
     assert 0.0 <= t_rest <= float((np.abs(v[peak]) / limits.amax).max()) * 1.05 + 0.05, (t_rest, v[peak])
     assert stamps[peak] - stamps[0] <= 1.0, "Stop took effect more than 1 s after it was pressed"
     pos = np.array([m["position"] for m in after[at_rest[0]:]])
-    assert np.abs(pos - pos[0]).max() < 1e-9, "latched: the command stays at standstill"
+    # latched: the command stays at standstill; the only change allowed is the hold's re-sync onto
+    # the measured robot once both stand still, never more than one tick of braking (amax dt^2)
+    dt = 1.0 / 100.0
+    assert (np.abs(pos - pos[0]) <= limits.amax * dt * dt + 1e-12).all(), "latched: the command stays at standstill"
 
 
 def test_killing_robot_sim_shows_link_lost_and_app_lives(rig):
