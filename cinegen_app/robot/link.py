@@ -71,6 +71,7 @@ class RobotLink:
                  timeout: float = 0.5, tracking_threshold=None, disable_on_lost: bool = True,
                  on_event: Callable[[str, str], None] | None = None,
                  on_connect: Callable[[np.ndarray], None] | None = None,
+                 on_measured: Callable[[object], None] | None = None,
                  clock: Callable[[], float] = time.time, max_events: int = 1000):
         if not command_rate > 0:
             raise ValueError(f"command_rate must be > 0 Hz, not {command_rate}")
@@ -88,6 +89,9 @@ class RobotLink:
         self.disable_on_lost = disable_on_lost
         self.on_event = on_event
         self.on_connect = on_connect
+        #: called (command thread, outside the lock) with each new measured JointState: the recorder
+        self.on_measured = on_measured
+        self._last_measured = None
         self._clock = clock
         self.shaper = Shaper(limits.vmax, limits.amax, limits.lower, limits.upper)
         self.events: collections.deque[RobotEvent] = collections.deque(maxlen=max_events)
@@ -219,6 +223,15 @@ class RobotLink:
                 sent = self._tick_locked(now)
         finally:
             self._flush()
+        sink = self.on_measured
+        if sink is not None:
+            m = self.driver.measured()
+            if m is not None and m is not self._last_measured:
+                self._last_measured = m
+                try:
+                    sink(m)
+                except Exception:  # a listener (the recorder) must not stop the command stream
+                    log.exception("robot on_measured callback failed")
         return sent
 
     def _tick_locked(self, now: float) -> bool:

@@ -51,6 +51,7 @@ class Teleop:
         link = self.link
         link.on_event = self._on_event
         link.on_connect = self._on_connect
+        link.on_measured = self._on_measured
         self.robot.engine.add_q_sink(self._on_q)
         self._bound = True
         q = link.initial_q() if link.link == "ok" else None
@@ -67,9 +68,16 @@ class Teleop:
             if self.link.enabled:
                 self.link.stop()
             self.robot.engine.remove_q_sink(self._on_q)
+            self.link.on_measured = None
             self._bound = False
 
     # -- callbacks --------------------------------------------------------------------------
+    def _on_measured(self, state) -> None:
+        """Link thread: each new measured state goes to the recording (`/<robot>/joints/measured`)."""
+        rec = getattr(self.app, "recording", None)
+        if rec is not None and rec.recording:
+            rec.on_measured(self.robot.robot.name, list(state.name), state.position, state.velocity,
+                            stamp=state.stamp)
     def _on_q(self, q: np.ndarray) -> None:
         """Engine thread (engine lock held): the commanded robot moved."""
         target = q if self.index is None else q[self.index]

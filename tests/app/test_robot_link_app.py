@@ -115,3 +115,28 @@ def test_deadman_key_enables_while_held(session):
     panel._deadman_row(types.SimpleNamespace(robot=types.SimpleNamespace(name=r.name, sensors={1: device}),
                                              link=link, enable=row.enable), 5)
     assert not link.enabled and row.enable.value is False
+
+
+def test_measured_states_are_recorded(session, tmp_path):
+    """While recording, every new measured state of the link lands on `/<robot>/joints/measured`
+    with the link's joint names; the samples equal what the sim driver reported (its own state)."""
+    from cinegen_app.record.reader import open_recording
+
+    app, r, link, _ = session
+    app.recording.directory = str(tmp_path)
+    app.recording.start()
+    seen = []
+    polling.wait_until(lambda: (seen.append(link.driver.measured()) or len({id(s) for s in seen}) > 20), 10,
+                       "measured states")
+    path = app.recording.stop()
+    rec = open_recording(path)
+    series = rec.series("panda", "measured")
+    assert list(series.names) == list(link.limits.names)
+    assert len(series.t) >= 10 and np.all(np.diff(series.t) >= 0)
+    # the states the test saw the driver report while recording are in the file, value for value
+    by_stamp = {round(float(t), 6): p for t, p in zip(series.t, series.position)}
+    matched = [st for st in {id(x): x for x in seen if x is not None}.values()
+               if round(float(st.stamp), 6) in by_stamp]
+    assert len(matched) >= 10
+    for st in matched:
+        np.testing.assert_allclose(by_stamp[round(float(st.stamp), 6)], st.position, atol=1e-12)
