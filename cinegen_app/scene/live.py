@@ -109,13 +109,6 @@ class LiveRobot:
         sensor.on_event = on_event
         sensor.push = observed
 
-    def record_measured(self, position, velocity=None, stamp: float | None = None) -> None:
-        """A robot driver's feedback sample (rad / m, in `self.joints` order) for the recording."""
-        rec = self.recorder
-        if rec is not None and rec.recording:
-            names = [self.robot.node(j).joint_name for j in self.joints]
-            rec.on_measured(self.robot.name, names, position, velocity, stamp)
-
     def node_name(self, nid: int) -> str:
         return self.view.node_name(nid)
 
