@@ -1,6 +1,6 @@
 """Meshes: generated Kleinfinger geometry, graphics-file loading and colours.
 
-Truths: the hand-written file's extent (mm) and trimesh's box; the link dimensions
+Truths: trimesh's box (mm) for graphics-file loading; the link dimensions
 (d, epsilon, r) and the capsule radius for the generated geometry's bounding boxes."""
 
 from __future__ import annotations
@@ -12,38 +12,10 @@ import trimesh
 from cinegen_app.model import Frame, Link, Robot
 from cinegen_app.scene import meshes as M
 
-#: The Haines NFF file of tests/app/test_nff.py (a 2 x 2 x 1 mm extent).
-HAINES = """\
-# a unit square and a triangle, Haines NFF
-v
-from 0 0 10
-at 0 0 0
-up 0 1 0
-angle 30
-hither 1
-resolution 64 64
-b 0 0 0
-l 1 1 1
-f 1 0 0 0.8 0.2 10 0 1
-p 4
-0 0 0
-1 0 0
-1 1 0
-0 1 0
-f 0 0 1 0.8 0.2 10 0 1
-p 3
-0 0 1
-2 0 1
-0 2 1
-"""
 
-
-def test_load_mesh_scales_nff_and_stl(tmp_path):
-    """Truth: mm files scaled by 0.001 -> bounds in metres; an STL written by trimesh loads back."""
-    p = tmp_path / "sq.nff"
-    p.write_text(HAINES)
-    m = M.load_mesh(p, 0.001)
-    np.testing.assert_allclose(m.bounds, [[0, 0, 0], [0.002, 0.002, 0.001]], atol=1e-12)
+def test_load_mesh_scales_stl(tmp_path):
+    """Truth: trimesh's 10 x 20 x 30 mm box, written as STL and loaded with scale 0.001, has
+    extents in metres (the NFF case is in test_nff.py)."""
     box = trimesh.creation.box(extents=[10, 20, 30])
     stl = tmp_path / "box.stl"
     box.export(stl)

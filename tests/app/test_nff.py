@@ -64,6 +64,15 @@ def test_haines_nff_polygons_and_colours():
     assert tuple(cols[2]) == (0, 0, 255)
 
 
+def test_load_mesh_scales_nff_to_metres(tmp_path):
+    """Truth: the hand-written Haines file spans 2 x 2 x 1 mm; loaded with scale 0.001 its
+    bounds are in metres."""
+    p = tmp_path / "sq.nff"
+    p.write_text(HAINES)
+    m = M.load_mesh(p, 0.001)
+    np.testing.assert_allclose(m.bounds, [[0, 0, 0], [0.002, 0.002, 0.001]], atol=1e-12)
+
+
 def test_haines_nff_sphere_and_cone():
     """Truth: a sphere of radius 2 has its bounds at centre ± 2; a cylinder from (0,0,0) r=1
     to (0,0,3) r=1 spans z 0..3 and radius 1 in x, y."""
