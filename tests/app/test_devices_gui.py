@@ -9,76 +9,16 @@ a vanished port -> disconnected, reconnect when it returns) and docs/scene.md fo
 from __future__ import annotations
 
 import math
-import os
-import select
-import threading
-import time
-import tty
 
 import numpy as np
 import viser
 
 import polling
+from ptyline import FakeLine  # tests/sensors/ptyline.py
 
 from cinegen_app import parse_raff
 from cinegen_app.client import Client
 from cinegen_app.scene.app import App, Source
-
-
-class MagellanLine:
-    """A pty (behind a symlink the test controls) answering like a Magellan 5.49."""
-
-    VERSION = b"v MAGELLAN Version 5.49 by LOGITECH INC. 10/22/96\r"
-
-    def __init__(self, link: str):
-        self.link = link
-        self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)
-        if os.path.lexists(link):
-            os.unlink(link)
-        os.symlink(os.ttyname(self.slave), link)
-        self._stop = threading.Event()
-        self._buf = bytearray()
-        self._t = threading.Thread(target=self._run, daemon=True)
-        self._t.start()
-
-    def _answer(self, cmd: bytes) -> bytes:
-        if cmd == b"vQ":
-            return self.VERSION
-        if cmd == b"mQ":
-            return b"m3\r"
-        if cmd[:1] in (b"b", b"f"):
-            return cmd[:1] + b"\r"
-        return cmd + b"\r"
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            r, _, _ = select.select([self.master], [], [], 0.02)
-            if not r:
-                continue
-            try:
-                data = os.read(self.master, 1024)
-            except OSError:
-                time.sleep(0.02)
-                continue
-            for c in data:
-                if c != 0x0D:
-                    self._buf.append(c)
-                    continue
-                cmd, self._buf = bytes(self._buf), bytearray()
-                if cmd:
-                    try:
-                        os.write(self.master, self._answer(cmd))
-                    except OSError:
-                        pass
-
-    def unplug(self) -> None:
-        self._stop.set()
-        self._t.join(1.0)
-        os.close(self.master)
-        os.close(self.slave)
-        if os.path.lexists(self.link):
-            os.unlink(self.link)
 
 
 DOC = """RAFF Serial
@@ -105,7 +45,7 @@ def test_device_status_in_the_gui_follows_connect_unplug_and_replug(tmp_path):
     documented labels; the frame dropdown and the gain sliders set the sensor's mapping
     (full-scale speed / full-scale counts: 400 counts for a Magellan)."""
     link = str(tmp_path / "magellan")
-    line = MagellanLine(link)
+    line = FakeLine(link, "magellan")
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = App(server, [Source("serial", None, parse_raff(DOC.format(port=link)))], rate=200, watch=False)
     try:
@@ -136,7 +76,7 @@ def test_device_status_in_the_gui_follows_connect_unplug_and_replug(tmp_path):
         line.unplug()
         wait_until(lambda: "**disconnected**" in md.content, what="GUI shows disconnected")
         assert "last error" in md.content
-        line = MagellanLine(link)
+        line = FakeLine(link, "magellan")
         wait_until(lambda: "**ok**" in md.content, timeout=15.0, what="GUI shows ok again")
         assert sen.connects >= 2
     finally:

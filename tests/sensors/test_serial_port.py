@@ -9,8 +9,6 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
-import select
-import threading
 import time
 import tty
 
@@ -22,77 +20,11 @@ from cinegen_app.sensors.protocols import DeviceOptions
 from cinegen_app.sensors.serial_port import SerialDeviceSensor, Timing, is_pty
 
 import encoders as enc  # tests/sensors/encoders.py (on sys.path: pyproject.toml pythonpath)
+from ptyline import FakeLine  # tests/sensors/ptyline.py
 
 FAST_TIMING = Timing(retry_initial=0.05, retry_max=0.2, reply_timeout=0.2, reset_timeout=0.5,
                      heartbeat_interval=0.3, heartbeat_timeout=0.3)
 FAST = dict(timing=FAST_TIMING, options=DeviceOptions(beep=False))
-
-
-class FakeLine:
-    """A pty whose master side answers like a device (Spaceball 2003B or Magellan)."""
-
-    def __init__(self, link, device):
-        self.link, self.device = str(link), device
-        self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)
-        if os.path.islink(self.link):
-            os.unlink(self.link)
-        os.symlink(os.ttyname(self.slave), self.link)
-        self.commands: list[bytes] = []
-        self.silent = False
-        self._stop = threading.Event()
-        self._buf = bytearray()
-        self._t = threading.Thread(target=self._run, daemon=True)
-        self._t.start()
-
-    def _answer(self, cmd: bytes) -> bytes:
-        if self.device == "spaceball":
-            if cmd == b"@":
-                return enc.sb_reset("software", "2.13")
-            if cmd == b"hm":
-                return b"Hm2003B\r"
-            if cmd == b"Z":
-                return b"Z" + bytes(12) + b"\r"
-            return cmd + b"\r"  # echoes: CB, MSSV, %ping, ...
-        if cmd == b"vQ":
-            return b"v MAGELLAN Version 5.49 by LOGITECH INC. 10/22/96\r"
-        if cmd == b"mQ":
-            return b"m3\r"
-        if cmd[:1] in (b"b", b"f"):
-            return cmd[:1] + b"\r"
-        return cmd + b"\r"
-
-    def _run(self):
-        while not self._stop.is_set():
-            r, _, _ = select.select([self.master], [], [], 0.02)
-            if not r:
-                continue
-            try:
-                data = os.read(self.master, 1024)
-            except OSError:
-                time.sleep(0.02)  # no slave open at the moment
-                continue
-            for c in data:
-                if c != 0x0D:
-                    self._buf.append(c)
-                    continue
-                cmd, self._buf = bytes(self._buf), bytearray()
-                if not cmd:
-                    continue
-                self.commands.append(cmd)
-                if not self.silent:
-                    self.write(self._answer(cmd))
-
-    def write(self, data: bytes) -> None:
-        os.write(self.master, data)
-
-    def unplug(self) -> None:
-        self._stop.set()
-        self._t.join(1.0)
-        os.close(self.master)
-        os.close(self.slave)
-        if os.path.islink(self.link):
-            os.unlink(self.link)
 
 
 def wait_for(pred, timeout=3.0):
