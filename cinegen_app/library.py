@@ -1,4 +1,4 @@
-"""Where the shipped data is: the robot library (RAFF, URDF and xacro files with their meshes) and the web assets.
+"""Where the shipped data is: the robot library (RAFF, URDF, xacro files, meshes) and the web assets.
 
 The library lives in the repository's top-level `robots/` folder, the web assets of `cinegen
 publish` (the page template, the demo recording) in `static/`. A wheel ships both as package

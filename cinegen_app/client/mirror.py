@@ -1,5 +1,6 @@
-"""The client's mirror of the server's scene and GUI: node and component records, pose helpers,
-and how each server message updates them."""
+"""The client's mirror of the server's scene and GUI: node and component records, updated per message.
+
+Also the pose helpers (quaternion, position <-> 4 x 4 matrix) the client and its readers use."""
 
 from __future__ import annotations
 

@@ -1,4 +1,6 @@
-"""The solver's preparation at server start: kernels compiled or loaded in a background thread, progress on stderr and in the page."""
+"""The solver's preparation at server start: kernels compiled or loaded in the background, with progress.
+
+The progress shows on stderr and in the page ("preparing solver…")."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The app's recording: the "Recording" panel (Record checkbox, status line) and the hooks feeding the `SessionRecorder`.
+"""The app's recording: the "Recording" panel and the hooks feeding the `SessionRecorder`.
 
     Recording     [x] Record · status line (file, seconds, messages, dropped, error) · directory
 

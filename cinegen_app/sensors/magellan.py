@@ -1,5 +1,6 @@
-"""Incremental decoder for the serial Magellan / SpaceMouse protocol (also the serial
-Spaceball 5000 and the CadMan), standard and compressed `d` packets.
+"""Incremental decoder for the serial Magellan / SpaceMouse protocol, standard and compressed `d` packets.
+
+The same protocol is spoken by the serial Spaceball 5000 and the CadMan.
 
 Facts from docs/serial-devices-protocol.md §3 and §5:
 
