@@ -1,11 +1,12 @@
-"""Shared by test_browser.py and make_screenshot.py: launch Debian's Chromium through Playwright, open the
-app with a known camera, project scene points to pixels, drag a gizmo with the real mouse."""
+"""Browser test helpers: launch Debian's Chromium through Playwright, open the app, project points, drag."""
 
 from __future__ import annotations
 
 import io
 import os
+import sys
 import time
+import warnings
 from dataclasses import dataclass
 from urllib.parse import urlencode
 
@@ -29,8 +30,35 @@ def chromium_missing_reason() -> str | None:
     return f"{CHROMIUM} is missing (install Debian's chromium: apt-get install -y chromium); browser tests NOT run"
 
 
-def launch(playwright):
-    return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+def launch(playwright, extra_args: tuple[str, ...] = ()):
+    return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS + list(extra_args))
+
+
+def require_chromium() -> None:
+    """Skip the calling test when Debian's Chromium is missing, with a loud warning; under CI=true fail."""
+    import pytest
+
+    reason = chromium_missing_reason()
+    if reason:
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(f"CI=true and {reason}")
+        warnings.warn(reason)
+        print(f"\n*** WARNING: {reason} ***\n", file=sys.stderr)
+        pytest.skip(reason)
+
+
+def browser_session(extra_args: tuple[str, ...] = ()):
+    """Generator for a module-scoped `browser` fixture: one launched Chromium, closed at the end
+    (`yield from browser_session()`); skips as `require_chromium` does."""
+    require_chromium()
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = launch(p, extra_args)
+        try:
+            yield b
+        finally:
+            b.close()
 
 
 @dataclass
@@ -148,6 +176,7 @@ def zoom(page, camera: "ViewerCamera", point, clicks: int = 6, delta: float = -2
 
 
 def screenshot_array(page, path=None) -> np.ndarray:
+    """The page (or a locator, e.g. a canvas) as an RGB integer array; optionally saved to `path`."""
     from PIL import Image
 
     png = page.screenshot(path=str(path) if path else None)
@@ -178,13 +207,16 @@ def gizmo_arrow_grip(pose: np.ndarray, scale: float, axis: int = 0, at: float = 
 
 __all__ = [
     "CHROMIUM",
+    "CHROMIUM_ARGS",
     "Camera",
     "ViewerCamera",
+    "browser_session",
     "chromium_missing_reason",
     "gizmo_arrow_grip",
     "launch",
     "mouse_drag",
     "open_app",
+    "require_chromium",
     "zoom",
     "screenshot_array",
 ]

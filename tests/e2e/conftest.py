@@ -7,12 +7,13 @@ with robots; teardown sends SIGINT (Ctrl-C must stop the app cleanly) and kills 
 
 from __future__ import annotations
 
-import signal
 from pathlib import Path
 
 import pytest
 
 import truth
+import urdf_helpers
+from e2e_helpers import serving
 
 from cinegen_app.testing import ServerProcess
 
@@ -27,13 +28,7 @@ def serve(name: str):
     path = ROBOTS / f"{name}.raff"
     if not path.exists():
         pytest.fail(f"robot file {path} is missing from the robot library")
-    srv = ServerProcess([path], cwd=REPO)
-    try:
-        yield srv
-    finally:
-        code = srv.stop()
-        if code not in (0, -signal.SIGINT):
-            print(f"warning: `cinegen serve {name}.raff` exited with {code} on SIGINT:\n{srv.output}")
+    yield from serving(ServerProcess([path], cwd=REPO), f"cinegen serve {name}.raff")
 
 
 @pytest.fixture(scope="module")
@@ -49,6 +44,18 @@ def minidelta_server():
 @pytest.fixture(scope="module")
 def twoarm_server():
     yield from serve("twoarm")
+
+
+@pytest.fixture(scope="module")
+def panda_urdf():
+    """(URDF path, server) of `cinegen serve panda-urdf` (example-robot-data's Panda)."""
+    yield from urdf_helpers.serve("panda")
+
+
+@pytest.fixture(scope="module")
+def ur5_urdf():
+    """(URDF path, server) of `cinegen serve ur5-urdf` (example-robot-data's UR5)."""
+    yield from urdf_helpers.serve("ur5")
 
 
 @pytest.fixture(scope="session")

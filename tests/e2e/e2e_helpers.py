@@ -1,11 +1,22 @@
-"""Shared by the headless-client e2e tests (test_panda.py, test_minidelta.py); tests/e2e is on
-sys.path through the `pythonpath` setting in pyproject.toml."""
+"""End-to-end test helpers: a served `cinegen serve` stopped with a warning, waiting for a node to settle."""
 
 from __future__ import annotations
 
+import signal
 import time
 
 import numpy as np
+
+
+def serving(srv, what: str):
+    """Generator for a server fixture: yield the started `ServerProcess`, then stop it (SIGINT) and
+    print a warning with its output when it did not exit cleanly; `what` names it in the warning."""
+    try:
+        yield srv
+    finally:
+        code = srv.stop()
+        if code not in (0, -signal.SIGINT):
+            print(f"warning: `{what}` exited with {code} on SIGINT:\n{srv.output}")
 
 
 def settled(c, name: str, quiet: float = 0.3, timeout: float = 5.0) -> np.ndarray:

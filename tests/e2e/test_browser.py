@@ -10,10 +10,7 @@ broadcasts the gizmo and moves the robot), and the DOM text of the GUI panel.
 
 from __future__ import annotations
 
-import os
-import sys
 import time
-import warnings
 
 import numpy as np
 import pytest
@@ -32,21 +29,7 @@ W, H = 1280, 800
 
 @pytest.fixture(scope="module")
 def browser():
-    reason = B.chromium_missing_reason()
-    if reason:
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(f"CI=true and {reason}")
-        warnings.warn(reason)
-        print(f"\n*** WARNING: {reason} ***\n", file=sys.stderr)
-        pytest.skip(reason)
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = B.launch(p)
-        try:
-            yield b
-        finally:
-            b.close()
+    yield from B.browser_session()
 
 
 @pytest.fixture(scope="module")

@@ -8,14 +8,13 @@ slider values, and the target poses we send.
 
 from __future__ import annotations
 
-import signal
 import time
 
 import numpy as np
 import pytest
 from pathlib import Path
 
-from e2e_helpers import settled
+from e2e_helpers import serving, settled
 
 from cinegen_app.client import Client, ClientError
 from cinegen_app.library import robots_dir
@@ -34,12 +33,7 @@ FLANGE = f"{ROOT}/links/8"
 @pytest.fixture(scope="module")
 def roles_server():
     srv = ServerProcess([ROBOTS / "panda.raff"], cwd=REPO, extra_args=["--token", TOKEN])
-    try:
-        yield srv
-    finally:
-        code = srv.stop()
-        if code not in (0, -signal.SIGINT):
-            print(f"warning: cinegen serve exited with {code}:\n{srv.output}")
+    yield from serving(srv, "cinegen serve panda.raff --token")
 
 
 def _state(c: Client, robot, joints_from_poses):
@@ -214,18 +208,7 @@ DELTA_PLATFORM = f"{DELTA}/links/30"
 def browser():
     import browser_helpers as B
 
-    reason = B.chromium_missing_reason()
-    if reason:
-        pytest.skip(reason)
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=B.CHROMIUM,
-                              args=B.CHROMIUM_ARGS + ["--disable-gpu"])
-        try:
-            yield b
-        finally:
-            b.close()
+    yield from B.browser_session(("--disable-gpu",))
 
 
 @pytest.fixture(scope="module")

@@ -10,17 +10,13 @@ Regenerate the picture: `pytest tests/e2e/test_urdf_browser.py` (it is rewritten
 
 from __future__ import annotations
 
-import os
-import sys
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import browser_helpers as B
-from urdf_helpers import serve
 
 from cinegen_app.client import Client
 
@@ -34,26 +30,7 @@ PANEL = 360  # px: viser's control panel on the right
 
 @pytest.fixture(scope="module")
 def browser():
-    reason = B.chromium_missing_reason()
-    if reason:
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(f"CI=true and {reason}")
-        warnings.warn(reason)
-        print(f"\n*** WARNING: {reason} ***\n", file=sys.stderr)
-        pytest.skip(reason)
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = B.launch(p)
-        try:
-            yield b
-        finally:
-            b.close()
-
-
-@pytest.fixture(scope="module")
-def panda():
-    yield from serve("panda")
+    yield from B.browser_session()
 
 
 def _settle(page, seconds: float = 2.0):
@@ -61,8 +38,8 @@ def _settle(page, seconds: float = 2.0):
     return B.screenshot_array(page)
 
 
-def test_panda_urdf_renders_with_its_meshes(browser, panda):
-    _, srv = panda
+def test_panda_urdf_renders_with_its_meshes(browser, panda_urdf):
+    _, srv = panda_urdf
     page = browser.new_page(viewport={"width": W, "height": H})
     try:
         B.open_app(page, srv.url)

@@ -18,19 +18,8 @@ import pytest
 from e2e_helpers import settled
 
 from cinegen_app.client import Client, ClientError
-from urdf_helpers import serve
 
 pytestmark = pytest.mark.e2e
-
-
-@pytest.fixture(scope="module")
-def panda():
-    yield from serve("panda")
-
-
-@pytest.fixture(scope="module")
-def ur5():
-    yield from serve("ur5")
 
 
 def visual_links(path) -> list[str]:
@@ -101,9 +90,9 @@ def drag_tool(c: Client, robot: str, tool_node: int, dx: float = 0.050) -> None:
     c.press("Reset to home")
 
 
-def test_panda_urdf_meshes_are_in_the_scene(panda):
+def test_panda_urdf_meshes_are_in_the_scene(panda_urdf):
     """Every Panda link with a <visual> has its mesh under its node; generated geometry is hidden there."""
-    path, srv = panda
+    path, srv = panda_urdf
     with Client.connect(srv.url) as c:
         c.wait_for_scene()
         assert c.robots() == ["panda"]
@@ -111,18 +100,18 @@ def test_panda_urdf_meshes_are_in_the_scene(panda):
         assert c.gizmos("panda") == [str(node_ids(path)["panda_hand_tcp"])]
 
 
-def test_panda_urdf_hand_follows_a_50mm_drag(panda):
-    path, srv = panda
+def test_panda_urdf_hand_follows_a_50mm_drag(panda_urdf):
+    path, srv = panda_urdf
     with Client.connect(srv.url) as c:
         c.wait_for_scene()
         drag_tool(c, "panda", node_ids(path)["panda_hand_tcp"])
 
 
-def test_panda_urdf_fingers_move_together(panda):
+def test_panda_urdf_fingers_move_together(panda_urdf):
     """Moving finger joint 1 to 20 mm (its slider) moves both fingers: each finger's pose relative to the
     hand equals yourdfpy's at finger_joint1 = 0.02 m (finger_joint2 mimics it), to 0.1 mm."""
     yourdfpy = pytest.importorskip("yourdfpy")
-    path, srv = panda
+    path, srv = panda_urdf
     ids = node_ids(path)
     model = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=True)
     model.update_cfg({"panda_finger_joint1": 0.02})
@@ -150,8 +139,8 @@ def test_panda_urdf_fingers_move_together(panda):
             f"{n} {v * 1e3:.2f}" for n, v in e.items())
 
 
-def test_ur5_urdf_meshes_and_tool_drag(ur5):
-    path, srv = ur5
+def test_ur5_urdf_meshes_and_tool_drag(ur5_urdf):
+    path, srv = ur5_urdf
     with Client.connect(srv.url) as c:
         c.wait_for_scene()
         assert c.robots() == ["ur5"]

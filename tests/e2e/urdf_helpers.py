@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import os
-import signal
 import sys
 import warnings
 
 import pytest
+
+from e2e_helpers import serving
 
 from cinegen_app.testing import ServerProcess
 
@@ -28,10 +29,6 @@ def library_urdf(name: str):
 
 def serve(name: str):
     path = library_urdf(name)
-    srv = ServerProcess([f"{name}-urdf"], startup=240)
-    try:
+    """Generator for a fixture: (URDF path, `cinegen serve NAME-urdf` running); stopped at the end."""
+    for srv in serving(ServerProcess([f"{name}-urdf"], startup=240), f"cinegen serve {name}-urdf"):
         yield path, srv
-    finally:
-        code = srv.stop()
-        if code not in (0, -signal.SIGINT):
-            print(f"warning: `cinegen serve {name}-urdf` exited with {code} on SIGINT:\n{srv.output}")

@@ -2,21 +2,18 @@
 
 from __future__ import annotations
 
-import io
-import os
 import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+import browser_helpers as B
+
 from cinegen_app.record.demo import record_demo
 from cinegen_app.record.publish import publish, viser_client_build
-
-CHROMIUM = "/usr/bin/chromium"
 
 
 @pytest.fixture(scope="module")
@@ -51,11 +48,7 @@ def _free_port() -> int:
 
 @pytest.mark.browser
 def test_static_page_plays_in_chromium(published):
-    if not Path(CHROMIUM).exists():
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"{CHROMIUM} is missing")
-        pytest.skip(f"{CHROMIUM} is not installed")
-    from PIL import Image
+    B.require_chromium()
     from playwright.sync_api import sync_playwright
 
     _, index = published
@@ -64,8 +57,7 @@ def test_static_page_plays_in_chromium(published):
                             "-d", str(index.parent)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, args=[
-                "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"])
+            browser = B.launch(p)
             page = browser.new_page(viewport={"width": 900, "height": 640})
             logs: list[str] = []
             page.on("console", lambda m: logs.append(m.text))
@@ -83,9 +75,9 @@ def test_static_page_plays_in_chromium(published):
                 time.sleep(0.2)
             assert any("File loaded" in m for m in logs), logs
             time.sleep(1.5)
-            a = np.asarray(Image.open(io.BytesIO(canvas.screenshot())).convert("RGB"), dtype=float)
+            a = B.screenshot_array(canvas)
             time.sleep(0.8)
-            b = np.asarray(Image.open(io.BytesIO(canvas.screenshot())).convert("RGB"), dtype=float)
+            b = B.screenshot_array(canvas)
             browser.close()
     finally:
         srv.terminate()

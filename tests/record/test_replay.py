@@ -2,22 +2,20 @@
 
 from __future__ import annotations
 
-import io
 import os
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
+
+import browser_helpers as B
 
 from cinegen_app.record.demo import record_demo
 from cinegen_app.record.reader import open_recording
 
 from .conftest import ROOT
-
-CHROMIUM = "/usr/bin/chromium"
 
 
 @pytest.fixture(scope="module")
@@ -54,11 +52,7 @@ def test_poses_follow_the_recording(demo):
 
 @pytest.mark.browser
 def test_replay_timeline_in_chromium(demo):
-    if not Path(CHROMIUM).exists():
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"{CHROMIUM} is missing")
-        pytest.skip(f"{CHROMIUM} is not installed")
-    from PIL import Image
+    B.require_chromium()
     from playwright.sync_api import sync_playwright
 
     env = dict(os.environ, PYTHONPATH=str(ROOT), NUMBA_NUM_THREADS="1")
@@ -72,8 +66,7 @@ def test_replay_timeline_in_chromium(demo):
                 break
         assert url, "cinegen replay printed no URL"
         with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, args=[
-                "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"])
+            browser = B.launch(p)
             page = browser.new_page(viewport={"width": 900, "height": 640})
             page.goto(url)
             play = page.get_by_role("button", name="Play")
@@ -82,10 +75,10 @@ def test_replay_timeline_in_chromium(demo):
             assert page.get_by_text("Speed (x)").count() == 1 and page.get_by_text("Time (s)").count() == 1
             canvas = page.locator("canvas").first
             time.sleep(2.0)
-            a = np.asarray(Image.open(io.BytesIO(canvas.screenshot())).convert("RGB"), dtype=float)
+            a = B.screenshot_array(canvas)
             play.click()
             time.sleep(1.0)
-            b = np.asarray(Image.open(io.BytesIO(canvas.screenshot())).convert("RGB"), dtype=float)
+            b = B.screenshot_array(canvas)
             browser.close()
     finally:
         srv.terminate()
