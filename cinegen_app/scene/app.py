@@ -34,8 +34,12 @@ import viser
 
 from ..engine import Engine
 from ..sensors.gizmo import GizmoSensor, matrix_to_quat_wxyz
+from . import goals
 from . import gui as G
 from . import meshes as M
+from . import plates as PL
+from . import plots as PLOTS
+from .progress import progress
 
 log = logging.getLogger(__name__)
 
@@ -153,8 +157,14 @@ class RobotView:
         poses = self.engine.poses()
         nodes = [0] + sorted(list(self.robot.links) + list(self.robot.frames))
         self._pts: list[np.ndarray] = []
-        for k, nid in enumerate(nodes):
-            self._build_node(nid, k, poses.get(nid, np.eye(4)))
+        n_files = sum(len(getattr(self.robot.node(n), "filenames", []) or []) for n in nodes)
+        with progress(self.server, f"Loading meshes of {self.robot.name}", total=n_files) as prog:
+            done = 0
+            for k, nid in enumerate(nodes):
+                self._build_node(nid, k, poses.get(nid, np.eye(4)))
+                done += len(getattr(self.robot.node(nid), "filenames", []) or [])
+                prog.update(done, text=f"node {nid}")
+        self._build_plates(poses)
         pts = np.vstack(self._pts) if self._pts else np.zeros((1, 3))
         self.bounds = (pts.min(axis=0), pts.max(axis=0))
         self.hull = M.hull_points(pts)  # what the initial camera must see
@@ -168,6 +178,33 @@ class RobotView:
         self._build_sensors()
         self._build_constraints()
         self.apply_visibility()
+
+    def _build_plates(self, poses: dict) -> None:
+        """Plates of the platforms and the base, Delta forearms as parallelograms (plates.py)."""
+        sc = self.server.scene
+        for p in PL.robot_plates(self.robot, self.kin, thickness=1.2 * self.radius):
+            g = sc.add_mesh_simple(f"{self.node_name(p.node)}/geom/plate", p.mesh.vertices, p.mesh.faces,
+                                   color=p.color)
+            self._clickable(g, p.node)
+            self.geom_nodes.setdefault(p.node, []).append(g)
+        self.bars = []
+        found = PL.parallelograms(self.robot, 0.7 * self.radius)
+        if found:
+            sc.add_frame(f"{self.root}/bars", show_axes=False)
+        for b in found:
+            body = self.body_meshes.get(b.node)
+            if body is not None:
+                body[0].visible = False  # the two bars replace the forearm
+                self.geom_nodes[b.node] = [h for h in self.geom_nodes.get(b.node, []) if h is not body[0]]
+            color = body[1] if body is not None else M.BASE_COLOR
+            hs = []
+            for k, T in enumerate(b.poses(poses)):
+                hs.append(sc.add_mesh_simple(f"{self.root}/bars/{b.node}/{k}", b.mesh.vertices, b.mesh.faces,
+                                             color=color, position=tuple(T[:3, 3]),
+                                             wxyz=tuple(matrix_to_quat_wxyz(T[:3, :3]))))
+                self._clickable(hs[-1], b.node)
+            self.geom_nodes.setdefault(b.node, []).extend(hs)
+            self.bars.append((b, hs))
 
     def node_name(self, nid: int) -> str:
         return f"{self.root}/base" if nid == 0 else f"{self.root}/links/{nid}"
@@ -301,7 +338,7 @@ class RobotView:
             if gizmo_specs:
                 t, r, gid = gizmo_specs[0].translation, gizmo_specs[0].rotation, gizmo_specs[0].id
             else:
-                t, r, gid = 3, (0 if self.has_loops else 3), 0
+                (t, r), gid = goals.CLICK_DOF, 0
             if t == 0 and r == 0:
                 t = 3
             options = ["gizmo"]
@@ -448,6 +485,10 @@ class RobotView:
         the part of the pose that moved); their children (axes, meshes, geometry) follow."""
         poses = self.engine.poses()
         n = self._publish_nodes(poses)
+        if n:  # parallelogram bars follow their links (not counted: they move only when links do)
+            for b, hs in getattr(self, "bars", ()):
+                for k, T in enumerate(b.poses(poses)):
+                    self._set_pose(f"{self.root}/bars/{b.node}/{k}", hs[k], T)
         with self.lock:
             cons = list(self.constraints.values())
         for c in cons:
@@ -629,6 +670,13 @@ class RobotView:
                 log.exception("closing sensor %s", getattr(s, "name", "?"))
         self.sensors.clear()
 
+    def plot_source(self) -> PLOTS.EngineSource:
+        """What the Plots panel reads of this robot (σ_min: the singularity panel's task)."""
+        def sigma():
+            smin, _, _ = self.singularity()
+            return smin, G.AMBER_FRACTION * self.sigma_now
+        return PLOTS.EngineSource(self.engine, self.robot, sigma=sigma)
+
     def remove_nodes(self) -> None:
         try:
             self.server.scene.remove_by_name(self.root)
@@ -771,8 +819,10 @@ class App:
                     pass
         self._setup_scene()
         self._setup_gui()
-        self.select(sources[0])
+        with progress(self.server, f"Loading {sources[0].label}"):
+            self.select(sources[0])
         self._start_threads()
+        self.plots.start()
 
     # -- setup ------------------------------------------------------------------------------
     def _setup_scene(self) -> None:
@@ -868,7 +918,7 @@ class App:
                 if self.current is not None:
                     event.target.value = self.current.label
             elif src is not self.current:
-                threading.Thread(target=self.select, args=(src,), daemon=True).start()
+                threading.Thread(target=self._select_with_progress, args=(src,), daemon=True).start()
 
         self.gui_error = g.add_markdown("", visible=False)
         self.gui_reset = g.add_button("Reset to home")
@@ -908,14 +958,17 @@ class App:
             self.show_geom = bool(event.target.value)
             self._visibility()
 
-        with g.add_folder("Singularity"):
-            self.gui_sing_bar = g.add_progress_bar(0.0, color="green")
-            self.gui_sing_md = g.add_markdown("")
-        self.gui_status_md = g.add_markdown("")
-        self.gui_stats_md = g.add_markdown("")
         self.robot_folder = g.add_folder("Joints")
         self.constraint_folder = g.add_folder("Constraints")
         self.device_folder = g.add_folder("Devices", visible=False)
+        self.plots = PLOTS.Plots(self.server, folder=g.add_folder("Plots"))
+        diag = PLOTS.diagnostics_folder(self.server)
+        with diag:
+            with g.add_folder("Singularity"):
+                self.gui_sing_bar = g.add_progress_bar(0.0, color="green")
+                self.gui_sing_md = g.add_markdown("")
+            self.gui_status_md = g.add_markdown("")
+            self.gui_stats_md = g.add_markdown("")
         self.device_gui: list[Any] = []
         self.device_md: dict[tuple[str, int], Any] = {}  # (robot, sensor id) -> status markdown
         self._last_device_update = 0.0
@@ -959,6 +1012,10 @@ class App:
             self.current = src
             if self.gui_picker.value != src.label:
                 self.gui_picker.value = src.label
+
+    def _select_with_progress(self, src: Source) -> None:
+        with progress(self.server, f"Loading {src.label}"):
+            self.select(src)
 
     def _rebuild(self, doc) -> None:
         """Replace the shown robots by those of `doc`. Raises (with the old robots still
@@ -1008,12 +1065,15 @@ class App:
         self._frame_views()
         self._build_joint_gui()
         self._build_device_gui()
-        for v in views:
-            self.rebuild_constraint_gui(v)
-            # warm up (compiles the solver kernels on first use) before the thread starts
-            v.engine.warmup()  # left out of the engine statistics
-            v.singularity()
-            v.start()
+        with progress(self.server, "Preparing the solver", total=len(views)) as prog:
+            for k, v in enumerate(views):
+                self.rebuild_constraint_gui(v)
+                # warm up (compiles the solver kernels on first use) before the thread starts
+                prog.update(k, text=v.robot.name)
+                v.engine.warmup()  # left out of the engine statistics
+                v.singularity()
+                v.start()
+        self.plots.set_sources({v.robot.name: v.plot_source() for v in views})
         self.server.flush()
         if self.notes:
             self.show_error("\n".join(f"- {n}" for n in self.notes[:10]), title="Warnings")
@@ -1184,6 +1244,11 @@ class App:
                     c.gui = [dd, rb]
                     v._stale_gui += [dd, rb]
                     self._constraint_cbs(v, node, dd, rb)
+                    if c.runtime:  # a clicked gizmo: position goal unless turned into a full pose
+                        fp = g.add_checkbox(v.prefix + goals.FULL_POSE_LABEL.format(node=node), c.rotation == 3,
+                                            hint="also hold the link's orientation (rotation rings)")
+                        v._stale_gui.append(fp)
+                        self._full_pose_cb(v, node, fp)
 
     def _constraint_cbs(self, v: RobotView, node: int, dd, rb) -> None:
         @dd.on_update
@@ -1200,6 +1265,14 @@ class App:
         @rb.on_click
         async def _(event) -> None:
             threading.Thread(target=v.remove_constraint, args=(node,), daemon=True).start()
+
+    def _full_pose_cb(self, v: RobotView, node: int, fp) -> None:
+        @fp.on_update
+        async def _(event) -> None:
+            if event.client_id is None:
+                return
+            goals.set_full_pose(v, node, bool(event.target.value))
+            self.changed.set()
 
     def sync_constraint_gui(self, v: RobotView, c: Constraint) -> None:
         if c.gui:
@@ -1329,7 +1402,8 @@ class App:
                 continue
             if mtime == src.mtime:
                 continue
-            self.reload(src)
+            with progress(self.server, f"Reloading {src.label}"):
+                self.reload(src)
 
     def reload(self, src: Source | None = None) -> bool:
         """Re-read a source; on error show it and keep the robot shown. True when rebuilt."""
@@ -1363,6 +1437,7 @@ class App:
         self._closed = True
         self.stop_event.set()
         self.changed.set()
+        self.plots.close()
         for t in self._threads:
             t.join(timeout=3.0)
         for v in self.views:
