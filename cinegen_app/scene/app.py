@@ -182,7 +182,7 @@ class RobotView:
     def _build_plates(self, poses: dict) -> None:
         """Plates of the platforms and the base, Delta forearms as parallelograms (plates.py)."""
         sc = self.server.scene
-        for p in PL.robot_plates(self.robot, self.kin, thickness=1.2 * self.radius):
+        for p in PL.robot_plates(self.robot, self.kin, thickness=1.2 * self.radius, margin=2.5 * self.radius):
             g = sc.add_mesh_simple(f"{self.node_name(p.node)}/geom/plate", p.mesh.vertices, p.mesh.faces,
                                    color=p.color)
             self._clickable(g, p.node)

@@ -43,13 +43,15 @@ _LEN_TOL = 1e-9  # m
 @dataclass
 class Plate:
     """One plate: `mesh` in the frame of `node`; `points` (k, 3) the attachment points in that
-    frame, `nodes` the nodes they are the origins of, `normal` the plate's unit normal."""
+    frame, `nodes` the nodes they are the origins of, `margin` how far the outline reaches
+    beyond them, `normal` the plate's unit normal."""
 
     node: int
     kind: str  # "platform" | "base"
     mesh: trimesh.Trimesh
     points: np.ndarray
     nodes: list[int]
+    margin: float
     normal: np.ndarray | None  # None for a non-planar hull
     thickness: float
     color: tuple[int, int, int]
@@ -95,10 +97,13 @@ def _inv(T: np.ndarray) -> np.ndarray:
     return out
 
 
-def plate_mesh(points: np.ndarray, thickness: float) -> tuple[trimesh.Trimesh, np.ndarray | None] | None:
+def plate_mesh(points: np.ndarray, thickness: float, margin: float = 0.0,
+               sections: int = 16) -> tuple[trimesh.Trimesh, np.ndarray | None] | None:
     """(convex hull mesh, unit normal or None) through `points` (k, 3); None when they are
     collinear or fewer than three. Coplanar points give a slab of `thickness` centred on their
-    plane: its vertices are the points shifted by ±thickness/2 along the normal."""
+    plane: its vertices are the points shifted by ±thickness/2 along the normal; with a
+    `margin` > 0 the outline is rounded `margin` beyond each point (a circle of `sections`
+    vertices around each, in the plane), so the plate shows past the joints drawn there."""
     P = np.unique(np.round(np.asarray(points, dtype=float), 12), axis=0)
     if len(P) < 3:
         return None
@@ -110,6 +115,11 @@ def plate_mesh(points: np.ndarray, thickness: float) -> tuple[trimesh.Trimesh, n
     normal = vt[2] / np.linalg.norm(vt[2])
     if len(s) < 3 or s[2] <= 1e-6 * size:
         h = 0.5 * float(thickness) * normal
+        if margin > 0:
+            u, w = vt[0] / np.linalg.norm(vt[0]), np.cross(normal, vt[0] / np.linalg.norm(vt[0]))
+            a = np.linspace(0.0, 2 * np.pi, int(sections), endpoint=False)
+            ring = margin * (np.cos(a)[:, None] * u + np.sin(a)[:, None] * w)
+            P = (P[:, None, :] + ring[None, :, :]).reshape(-1, 3)
         hull = trimesh.convex.convex_hull(np.vstack([P + h, P - h]))
         return hull, normal
     return trimesh.convex.convex_hull(P), None
@@ -122,7 +132,7 @@ def _platform_color(robot, body: int) -> tuple[int, int, int]:
     return PLATE_COLOR
 
 
-def robot_plates(robot, kin, thickness: float) -> list[Plate]:
+def robot_plates(robot, kin, thickness: float, margin: float = 0.0) -> list[Plate]:
     """The platform and base plates of `robot` (see the module docstring), meshes in their
     node's frame, from the kinematics' poses at home."""
     if not robot.loops:
@@ -142,18 +152,18 @@ def robot_plates(robot, kin, thickness: float) -> list[Plate]:
         nodes = ([body] if body not in nodes else []) + nodes
         inv = _inv(np.asarray(poses[body], dtype=float))
         pts = np.array([(inv @ np.asarray(poses[n], dtype=float))[:3, 3] for n in nodes])
-        made = plate_mesh(pts, thickness)
+        made = plate_mesh(pts, thickness, margin)
         if made is None:
             continue
-        plates.append(Plate(body, "platform", made[0], pts, nodes, made[1], float(thickness),
+        plates.append(Plate(body, "platform", made[0], pts, nodes, float(margin), made[1], float(thickness),
                             _platform_color(robot, body)))
     legs = [c for c in robot.children(0) if c in robot.links and robot.links[c].movable]
     if len(legs) >= 3:
         pts = np.array([np.asarray(poses[n], dtype=float)[:3, 3] for n in legs])
-        made = plate_mesh(pts, thickness)
+        made = plate_mesh(pts, thickness, margin)
         if made is not None:
             color = tuple(robot.base.color) if robot.base.color is not None else M.BASE_COLOR
-            plates.append(Plate(0, "base", made[0], pts, legs, made[1], float(thickness), color))
+            plates.append(Plate(0, "base", made[0], pts, legs, float(margin), made[1], float(thickness), color))
     return plates
 
 

@@ -80,6 +80,18 @@ def test_no_plate_without_a_platform(name):
     assert PL.parallelograms(robot, 0.003) == []
 
 
+def test_plate_margin_rounds_the_outline_around_the_points():
+    """Truth: geometry: with a margin m every vertex lies half the thickness off the points'
+    plane and exactly m from the nearest point in it; every point is inside the outline."""
+    tri = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0]], dtype=float)
+    mesh, normal = PL.plate_mesh(tri, H, margin=0.01)
+    v = np.asarray(mesh.vertices)
+    assert np.allclose(np.abs(v @ normal), H / 2)
+    d = np.linalg.norm(v[:, None, :2] - tri[None, :, :2], axis=2).min(axis=1)
+    assert np.allclose(d, 0.01)
+    assert mesh.is_watertight and np.all(mesh.contains(tri))
+
+
 def test_plate_mesh_rejects_collinear_points_and_hulls_a_solid():
     """Truth: geometry: three collinear points span no plate; a tetrahedron's hull keeps its
     four corners."""
@@ -135,12 +147,17 @@ def test_plate_moves_with_the_platform_in_the_client():
             attach = np.array([(T @ poses[n])[:3, 3] for n in (5, 32, 33)])
             plate = next(p for p in PL.robot_plates(v.robot, v.kin, 1.0) if p.kind == "platform")
             n_world = poses[5][:3, :3] @ plate.normal
+            h, margin = 1.2 * v.radius, 2.5 * v.radius  # what the robot view draws
 
             def drawn_matches():
                 verts = np.asarray(cl.node(name).props["vertices"], dtype=float).reshape(-1, 3)
                 world = (cl.pose(name) @ np.c_[verts, np.ones(len(verts))].T).T[:, :3]
-                h = 1.2 * v.radius
-                return same_sets(world, slab_points(attach, n_world, h), tol=1e-5)  # float32 on the wire
+                # every vertex: half the thickness off the wrists' plane, `margin` from a wrist in it
+                off = (world - attach[0]) @ n_world
+                inplane = world - np.outer(off, n_world)
+                d = np.linalg.norm(inplane[:, None, :] - attach[None, :, :], axis=2).min(axis=1)
+                return (np.allclose(np.abs(off), h / 2, atol=1e-5)  # float32 on the wire
+                        and np.allclose(d, margin, atol=1e-5))
             polling.wait_until(drawn_matches, 10, "the drawn plate through the moved wrists")
             assert np.linalg.norm(attach.mean(axis=0) - (start[:3, 3])) > 0.015  # it really moved
     finally:
