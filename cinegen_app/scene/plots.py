@@ -344,7 +344,7 @@ class Plots:
     def _add(self, name: str, series: list, channels: list[int], constants: list[float], axes=None) -> None:
         data = tuple(np.zeros(1) for _ in series)
         h = self.server.gui.add_uplot(data=data, series=tuple(series), title=CHART_TITLES[name], aspect=1.6,
-                                      axes=axes, visible=self.enabled[name],
+                                      axes=axes, visible=self.enabled[name], legend={"live": False},
                                       scales={"x": {"time": False}})
         self._charts[name] = _Chart(name, h, channels, constants)
 
