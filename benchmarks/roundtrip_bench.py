@@ -11,7 +11,10 @@ frame arrives):
 
 Prints median and p95 of both (target: first <= 5 ms). Output, not an assertion.
 
-    .venv/bin/python benchmarks/roundtrip_bench.py [robots/panda.raff] [--n 200] [--json]
+    .venv/bin/python benchmarks/roundtrip_bench.py [robots/panda.raff] [--n 200] [--json] [--plots all|off]
+
+--plots all turns every chart of the Plots panel on ("Plot joints" ... "Plot engine"), --plots off
+turns them all off (the default leaves the app's default charts on).
 """
 
 from __future__ import annotations
@@ -30,11 +33,23 @@ sys.path.insert(0, str(REPO))
 from cinegen_app.client import Client, ClientError, ServerProcess  # noqa: E402
 
 
+PLOT_CHECKBOXES = ("Plot joints", "Plot velocities", "Plot errors", "Plot σ_min", "Plot engine")
+
+
+def set_plots(c: Client, mode: str | None) -> None:
+    """All charts on ("all") or off ("off"); None leaves the app's defaults."""
+    if mode is None:
+        return
+    for label in PLOT_CHECKBOXES:
+        c.set_value(label, mode == "all")
+
+
 def measure(url: str, n: int = 200, robot: str | None = None, gizmo: str | None = None, step: float = 0.001,
-            gap: float = 0.005) -> dict:
+            gap: float = 0.005, plots: str | None = None) -> dict:
     """Time `n` updates sent `gap` s (plus jitter) after the previous one settled."""
     with Client.connect(url) as c:
         c.wait_for_scene()
+        set_plots(c, plots)
         robot = robot or c.robots()[0]
         gid = gizmo or c.gizmos(robot)[-1]
         gname = f"/robots/{robot}/gizmos/{gid}"
@@ -76,6 +91,7 @@ def measure(url: str, n: int = 200, robot: str | None = None, gizmo: str | None 
         "robot": robot,
         "gizmo": gname,
         "gap_ms": gap * 1e3,
+        "plots": plots or "default",
         "samples": int(f.size),
         "misses": misses,
         "first_median_ms": float(np.median(f)) if f.size else float("nan"),
@@ -91,14 +107,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n", type=int, default=200, help="timed updates (default 200)")
     ap.add_argument("--url", default=None, help="measure a server that is already running instead")
     ap.add_argument("--json", action="store_true", help="print one JSON line per cadence")
+    ap.add_argument("--plots", choices=("all", "off"), default=None, help="every chart on, or every chart off")
     args = ap.parse_args(argv)
     # two cadences: updates back to back (a script), and the browser's (it throttles gizmo updates to 50 ms)
     cadences = [(0.005, args.n), (0.050, max(20, args.n // 2))]
     if args.url:
-        results = [measure(args.url, n, gap=gap) for gap, n in cadences]
+        results = [measure(args.url, n, gap=gap, plots=args.plots) for gap, n in cadences]
     else:
         with ServerProcess([args.robot], cwd=REPO) as srv:
-            results = [measure(srv.url, n, gap=gap) for gap, n in cadences]
+            results = [measure(srv.url, n, gap=gap, plots=args.plots) for gap, n in cadences]
     for res in results:
         report(res, args.json)
     return 0
@@ -117,7 +134,7 @@ def run(quick: bool = False) -> str:
 
 def format_result(res: dict) -> str:
     return (f"round trip gizmo update -> published pose ({res['robot']}, {res['gizmo']}, updates ~{res['gap_ms']:.0f} ms "
-            f"apart, {res['samples']} samples, {res['misses']} missed)\n"
+            f"apart, {res['samples']} samples, {res['misses']} missed, plots {res.get('plots', 'default')})\n"
             f"  first pose that reflects it: median {res['first_median_ms']:.2f} ms, p95 {res['first_p95_ms']:.2f} ms "
             f"(target <= 5 ms)\n"
             f"  pose within 0.1 mm of target: median {res['settle_median_ms']:.2f} ms, p95 {res['settle_p95_ms']:.2f} ms")

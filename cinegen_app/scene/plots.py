@@ -436,7 +436,7 @@ class Plots:
                     continue
                 now = time.monotonic()
                 self.sample(now)
-                if now - last_push >= 1.0 / self.push_hz:
+                if now - last_push >= 1.0 / self.push_hz - 0.5 * period:
                     last_push = now
                     self.push(now)
             except Exception:  # the charts must never stop the app
