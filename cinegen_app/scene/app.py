@@ -962,11 +962,11 @@ class App:
         self.constraint_folder = g.add_folder("Constraints")
         self.device_folder = g.add_folder("Devices", visible=False)
         self.plots = PLOTS.Plots(self.server, folder=g.add_folder("Plots"))
+        with g.add_folder("Singularity"):  # a gauge a user watches: stays in view
+            self.gui_sing_bar = g.add_progress_bar(0.0, color="green")
+            self.gui_sing_md = g.add_markdown("")
         diag = PLOTS.diagnostics_folder(self.server)
         with diag:
-            with g.add_folder("Singularity"):
-                self.gui_sing_bar = g.add_progress_bar(0.0, color="green")
-                self.gui_sing_md = g.add_markdown("")
             self.gui_status_md = g.add_markdown("")
             self.gui_stats_md = g.add_markdown("")
         self.device_gui: list[Any] = []

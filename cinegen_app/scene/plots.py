@@ -211,6 +211,7 @@ class Plots:
         self._ring: Ring | None = None
         self._charts: dict[str, _Chart] = {}
         self._prev: tuple[float, np.ndarray] | None = None
+        self._pushed: np.ndarray | None = None  # enabled channels of the last sample pushed
         self._t0 = time.monotonic()
         self.pushes = 0  # chart updates sent (for tests and benchmarks)
         self._const_buf: dict[str, np.ndarray] = {}  # limit lines, one row per constant series
@@ -258,6 +259,7 @@ class Plots:
             ch = self._charts.get(name)
             if ch is not None:
                 ch.handle.visible = bool(on)
+            self._pushed = None  # the next push sends the charts now shown
             cb = self.gui_enable[name]
             if cb.value != bool(on):
                 cb.value = bool(on)
@@ -283,6 +285,7 @@ class Plots:
             self._charts = {}
             self._ring = None
             self._prev = None
+            self._pushed = None
             self._const_buf = {}
             self._selected = name
             src = self._sources.get(name) if name is not None else None
@@ -381,12 +384,22 @@ class Plots:
                 row[cols["rate"]] = _num(st.get("rate_hz"))
             ring.push(now - self._t0, row)
 
-    def push(self, now: float | None = None) -> int:
-        """Send the enabled charts' windows to the browsers; returns how many were sent."""
+    def push(self, now: float | None = None, force: bool = False) -> int:
+        """Send the enabled charts' windows to the browsers; returns how many were sent.
+
+        Nothing is sent while every enabled series stays where it was at the last push (a robot
+        at rest): the charts stop scrolling instead of redrawing the same lines 4 times a
+        second in every browser; `force` sends anyway."""
         with self._lock:
             ring = self._ring
             if ring is None or ring.n == 0:
                 return 0
+            cols = [c for name, ch in self._charts.items() if self.enabled[name] for c in ch.channels]
+            latest = ring.last()[cols]
+            if not force and self._pushed is not None and self._pushed.shape == latest.shape \
+                    and np.array_equal(self._pushed, latest):
+                return 0
+            self._pushed = latest.copy()
             now = (time.monotonic() if now is None else now) - self._t0
             t, y = ring.ordered(now - self.window_s)
             if t.size == 0:

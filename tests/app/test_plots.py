@@ -111,13 +111,35 @@ def test_checkbox_hides_a_chart_and_stops_its_updates(panda_plots):
     time.sleep(0.4)
     frozen = np.asarray(uplots(cl)[t_err].props["data"][0]).copy()
     joint_before = np.asarray(uplots(cl)[t_joint].props["data"][0]).copy()
-    time.sleep(1.0)
+    j1 = s.eng.joints[1]
+    for k in range(5):  # keep the robot moving: the joint chart updates, the hidden one does not
+        s.eng.set_joint(j1, 0.05 * k)
+        time.sleep(0.2)
     assert np.array_equal(np.asarray(uplots(cl)[t_err].props["data"][0]), frozen)
     assert not np.array_equal(np.asarray(uplots(cl)[t_joint].props["data"][0]), joint_before)
     cl.set_value("Plot errors", True)
     polling.wait_until(lambda: uplots(cl)[t_err].props.get("visible") is True
                        and not np.array_equal(np.asarray(uplots(cl)[t_err].props["data"][0]), frozen),
                        5, "errors chart updating again")
+
+
+def test_charts_stop_scrolling_while_the_robot_rests(panda_plots):
+    """Truth: the client's view and the server's push counter: with the robot at rest (and
+    the engine chart, whose rate always varies, off) nothing is sent; a joint move sends again."""
+    s = panda_plots
+    title = CHART_TITLES["joints"]
+    s.plots.set_enabled("engine", False)
+    try:
+        time.sleep(1.0)  # at rest now
+        n0 = s.plots.pushes
+        x0 = np.asarray(uplots(s.cl)[title].props["data"][0]).copy()
+        time.sleep(1.0)
+        assert s.plots.pushes == n0
+        assert np.array_equal(np.asarray(uplots(s.cl)[title].props["data"][0]), x0)
+        s.eng.set_joint(s.eng.joints[2], s.eng.q[2] + 0.1)
+        polling.wait_until(lambda: s.plots.pushes > n0, 5, "a push after the move")
+    finally:
+        s.plots.set_enabled("engine", True)
 
 
 def test_engine_chart_shows_the_engine_statistics(panda_plots):
