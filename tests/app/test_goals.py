@@ -120,7 +120,8 @@ def test_a_position_goal_lets_the_elbow_swing_where_a_full_pose_locks_it(panda):
     settle(v)
     v.remove_constraint(ELBOW)
     click_link(cl, ELBOW)
-    polling.wait_until(lambda: ELBOW in v.engine.attachments(), 10, "elbow gizmo again")
+    polling.wait_until(lambda: ELBOW in v.engine.attachments() and f"full pose {ELBOW}" in cl.gui_labels(),
+                       10, "elbow gizmo again")
     e_pos, h_pos = elbow_drag(v, cl, False, [0.0, 0.05, 0.0])
     print(f"full pose: elbow {1000 * e_full:.1f} mm, hand {1000 * h_full:.1f} mm; "
           f"position: elbow {1000 * e_pos:.1f} mm, hand {1000 * h_pos:.1f} mm")
