@@ -85,8 +85,11 @@ def main(args) -> int:
     if not args.csv:
         print("cinegen export: a recording exports with --csv OUT.csv", file=sys.stderr)
         return 2
+    from ..scene.progress import progress
+
     try:
-        rows = export_csv(args.file, args.csv)
+        with progress(None, f"Exporting {args.file}"):  # the terminal shows a long export
+            rows = export_csv(args.file, args.csv)
     except (RecordingError, ValueError, OSError) as exc:
         print(f"cinegen export: {exc}", file=sys.stderr)
         return 2

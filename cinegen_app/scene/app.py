@@ -5,7 +5,8 @@
 - `LiveRobot` (live.py): per robot its kinematics, engine, sensors, `RobotView` (robot_view.py)
   and `ConstraintSet` (constraints.py); warning levels and singularity in status.py;
 - `Camera` (camera.py): grid, initial camera, base_R_camera for camera-frame sensors;
-- `Panels` (panels.py, device_panel.py): the GUI, refreshed by the GUI thread;
+- `Panels` (panels.py, device_panel.py, plots_panel.py): the GUI, refreshed by the GUI thread;
+  long operations (loading, solver warm-up, reload) show their progress (progress.py);
 - `Publisher` (publisher.py): the display-rate pose thread (fast setters in viser_private.py);
 - `FileWatcher` (reload.py): live reload of the shown file; placement.py places its robots.
 
@@ -33,6 +34,8 @@ from .constraints import Constraint
 from .live import LiveRobot
 from .panels import GUI_RATE_HZ, Panels
 from .placement import place
+from .plots_panel import PlotsPanel
+from .progress import progress
 from .publisher import Publisher
 from .recording_panel import RecordingPanel, attach_robot
 from .reload import FileWatcher, Source
@@ -74,6 +77,8 @@ class App:
         self.camera.setup()
         self.panels = Panels(self)
         self.panels.build()
+        self.plots_panel = self.panels.add(PlotsPanel(self))  # "Plots", after "Devices"
+        self.plots = self.plots_panel.plots
         # the session recorder (recording_panel.py): the "Recording" panel, hooks per robot
         self.recording = SessionRecorder(record_dir or DEFAULT_DIRECTORY, record_format,
                                          on_error=self._record_error)
@@ -86,6 +91,7 @@ class App:
                                    lambda: [r.publish for r in self.robots])
         self.select(sources[0])
         self._start_threads()
+        self.plots_panel.start()
 
     # -- hooks ------------------------------------------------------------------------------
     def allow(self, client_id: int | None, action: str, node: int | None = None) -> bool:
@@ -121,7 +127,7 @@ class App:
     # -- robots -----------------------------------------------------------------------------
     def select(self, src: Source) -> None:
         """Show the robots of `src` (parse it if needed); on error keep what is shown."""
-        with self.build_lock:
+        with self.build_lock, progress(self.server, f"Loading {src.label}"):
             try:
                 doc = src.doc if src.doc is not None else (src.parse() if src.path is not None else None)
             except Exception as exc:
@@ -175,11 +181,13 @@ class App:
                 self.start_recording()
             except RecordError as exc:
                 self.record_start_error = exc
-        for r in new:
-            # warm up (compiles the solver kernels on first use) before the thread starts
-            r.engine.warmup()  # left out of the engine statistics
-            r.singularity()
-            r.start()
+        with progress(self.server, "Preparing the solver", total=len(new)) as prog:
+            for k, r in enumerate(new):
+                prog.update(k, text=r.robot.name)
+                # warm up (compiles the solver kernels on first use) before the thread starts
+                r.engine.warmup()  # left out of the engine statistics
+                r.singularity()
+                r.start()
         self.server.flush()
         if self.notes:
             self.show_error("\n".join(f"- {n}" for n in self.notes[:10]), title="Warnings")
@@ -208,7 +216,7 @@ class App:
         src = src or self.current
         if src is None or src.path is None:
             return False
-        with self.build_lock:
+        with self.build_lock, progress(self.server, f"Reloading {src.label}"):
             try:
                 src.mtime = src.path.stat().st_mtime
                 doc = src.load()
@@ -261,6 +269,7 @@ class App:
         self._closed = True
         self.stop_event.set()
         self.changed.set()
+        self.plots_panel.close()
         for t in self._threads:
             t.join(timeout=3.0)
         for r in self.robots:

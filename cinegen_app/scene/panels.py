@@ -9,9 +9,10 @@ roles goes).
     Robot (dropdown) · error text · "Reset to home" · "free"
     Display       Show frames / Show meshes / Show generated geometry
     Singularity   bar + sigma_min and manipulability of the dragged task
-    status        solver and engine lines, rejected client poses
+    Diagnostics   (collapsed) solver and engine lines, rejected client poses
     Joints        per robot its joint table and one slider per joint
-    Constraints   per constraint its sensor dropdown and a remove button
+    Constraints   per constraint its sensor dropdown and a remove button (a clicked gizmo:
+                  also its "full pose <id>" checkbox, goals.py)
     Devices       per serial sensor its status, motion frame and gains (shown when there is one)
 """
 
@@ -23,7 +24,9 @@ import threading
 import time
 from typing import TYPE_CHECKING, Any
 
+from . import goals
 from . import gui as G
+from .plots import diagnostics_folder
 
 if TYPE_CHECKING:
     from .app import App
@@ -173,11 +176,12 @@ class SingularityPanel(Panel):
 
 
 class StatusPanel(Panel):
-    """The solver and engine lines of every robot, its sensors, the rejected client poses."""
+    """"Diagnostics" (collapsed): the solver and engine lines of every robot, its sensors, the rejected client poses."""
 
     def build(self) -> None:
-        self.status_md = self.gui.add_markdown("")
-        self.stats_md = self.gui.add_markdown("")
+        with diagnostics_folder(self.app.server):  # collapsed: text a user opens when needed
+            self.status_md = self.gui.add_markdown("")
+            self.stats_md = self.gui.add_markdown("")
 
     def refresh(self, now: float) -> None:
         lines = []
@@ -293,6 +297,11 @@ class ConstraintsPanel(Panel):
                     c.gui = [dd, rb]
                     self.handles[r.name] += [dd, rb]
                     self._on_row(r, node, dd, rb)
+                    if c.runtime:  # a clicked gizmo: position goal unless turned into a full pose
+                        fp = g.add_checkbox(r.prefix + goals.FULL_POSE_LABEL.format(node=node), c.rotation == 3,
+                                            hint="also hold the link's orientation (rotation rings)")
+                        self.handles[r.name].append(fp)
+                        self._on_full_pose(r, node, fp)
 
     def _on_row(self, r: "LiveRobot", node: int, dd, rb) -> None:
         @dd.on_update
@@ -311,6 +320,19 @@ class ConstraintsPanel(Panel):
         async def _(event) -> None:
             if self.app.allow(event.client_id, "constraint"):
                 threading.Thread(target=r.remove_constraint, args=(node,), daemon=True).start()
+
+    def _on_full_pose(self, r: "LiveRobot", node: int, fp) -> None:
+        @fp.on_update
+        async def _(event) -> None:
+            if event.client_id is None:
+                return
+            if self.app.allow(event.client_id, "constraint"):
+                goals.set_full_pose(r, node, bool(event.target.value))
+            else:  # not allowed: show what the gizmo is
+                c = r.constraints.get(node)
+                if c is not None:
+                    event.target.value = c.rotation == 3
+            self.app.changed.set()
 
     @staticmethod
     def show_choice(c: "Constraint") -> None:

@@ -12,6 +12,8 @@ second, translucent copy (a measured-robot ghost) is another `RobotView` under
         .../mesh/<k>        graphics file k ("Show meshes")
         .../visual/<k>      part k of the node's model Visuals (URDF meshes and primitives, "Show meshes")
         .../geom/joint|body|rail|axes   generated Kleinfinger geometry ("Show generated geometry")
+        .../geom/plate      the plate of a platform (of the base) several loops close on (plates.py)
+    <root>/bars/<id>/0|1    a Delta forearm drawn as two parallelogram bars (link <id>'s body hidden)
 """
 
 from __future__ import annotations
@@ -25,6 +27,9 @@ import viser
 
 from ..rotations import matrix_to_quat_wxyz
 from . import meshes as M
+from . import plates as PL
+from . import viser_private as fastpose
+from .progress import progress
 from .publisher import NodePoses
 from .visuals import DISPLAY_TRIANGLES, visual_parts
 
@@ -78,6 +83,7 @@ class RobotView:
         self.hull = np.zeros((1, 3))  # convex-hull vertices of that geometry, base frame
         self.poses = NodePoses()  # what was last published of the link nodes
         self._pts: list[np.ndarray] = []
+        self.bars: list[tuple[Any, list[Any]]] = []  # (plates.Parallelogram, its two bar handles)
         self._files = 0  # mesh files of the model Visuals, read so far (progress in the log)
         self._read = 0
 
@@ -94,13 +100,48 @@ class RobotView:
         self._files = sum(1 for nid in nodes for v in getattr(self.robot.node(nid), "visuals", ())
                           if v.kind == "mesh")
         self._read = 0
-        for k, nid in enumerate(nodes):
-            self._build_node(nid, k, built[nid])
+        n_files = self._files + sum(len(getattr(self.robot.node(nid), "filenames", []) or []) for nid in nodes)
+        with progress(self.server, f"Loading meshes of {self.robot.name}", total=n_files) as prog:
+            done = 0
+            for k, nid in enumerate(nodes):
+                self._build_node(nid, k, built[nid])
+                node = self.robot.node(nid)
+                done += len(getattr(node, "filenames", []) or []) + sum(
+                    1 for v in getattr(node, "visuals", ()) or () if v.kind == "mesh")
+                prog.update(done, text=f"node {nid}")
+        self._build_plates(built)
         pts = np.vstack(self._pts) if self._pts else np.zeros((1, 3))
         self.bounds = (pts.min(axis=0), pts.max(axis=0))
         self.hull = M.hull_points(pts)  # what the initial camera must see
         self._pts = []
         self.poses.track({nid: (self.node_name(nid), h) for nid, h in self.node_handles.items()}, built)
+
+    def _build_plates(self, poses: dict[int, np.ndarray]) -> None:
+        """Plates of the platforms and the base, Delta forearms as parallelograms (plates.py):
+        a plate is generated geometry of its node; a forearm's body is hidden for its two bars."""
+        sc = self.server.scene
+        kw = {} if self.opacity >= 1.0 else {"opacity": self.opacity}
+        for p in PL.robot_plates_at(self.robot, poses, thickness=1.2 * self.radius, margin=2.5 * self.radius):
+            g = self._mesh(f"{self.node_name(p.node)}/geom/plate", p.mesh.vertices, p.mesh.faces, p.color, p.node)
+            self.geom_nodes.setdefault(p.node, []).append(g)
+        self.bars = []
+        found = PL.parallelograms(self.robot, 0.7 * self.radius)
+        if found:
+            sc.add_frame(f"{self.root}/bars", show_axes=False)
+        for b in found:
+            body = self.body_meshes.get(b.node)
+            if body is not None:
+                body[0].visible = False  # the two bars replace the forearm
+                self.geom_nodes[b.node] = [h for h in self.geom_nodes.get(b.node, []) if h is not body[0]]
+            color = body[1] if body is not None else M.BASE_COLOR
+            hs = []
+            for k, T in enumerate(b.poses(poses)):
+                hs.append(sc.add_mesh_simple(f"{self.root}/bars/{b.node}/{k}", b.mesh.vertices, b.mesh.faces,
+                                             color=color, position=tuple(T[:3, 3]),
+                                             wxyz=tuple(matrix_to_quat_wxyz(T[:3, :3])), **kw))
+                self._clickable(hs[-1], b.node)
+            self.geom_nodes.setdefault(b.node, []).extend(hs)
+            self.bars.append((b, hs))
 
     def move_root(self, position) -> None:
         """Move the root frame (the live robot's placement)."""
@@ -256,7 +297,13 @@ class RobotView:
 
     def publish(self, poses: dict[int, np.ndarray]) -> int:
         """Queue the link nodes that moved (inside `server.atomic()`); returns how many were set."""
-        return self.poses.publish(poses)
+        n = self.poses.publish(poses)
+        if n:  # parallelogram bars follow their links (not counted: they move only when links do)
+            for b, hs in self.bars:
+                for h, T in zip(hs, b.poses(poses)):
+                    fastpose.set_position(h, tuple(float(x) for x in T[:3, 3]))
+                    fastpose.set_wxyz(h, tuple(float(x) for x in matrix_to_quat_wxyz(T[:3, :3])))
+        return n
 
     def remove(self) -> None:
         """Take every node of this view out of the scene."""
