@@ -27,7 +27,8 @@ sys.path.insert(0, str(REPO))
 
 import browser_helpers as B  # noqa: E402
 
-from cinegen_app.client import Client, ServerProcess  # noqa: E402
+from cinegen_app.client import Client  # noqa: E402
+from cinegen_app.testing import ServerProcess  # noqa: E402
 from cinegen_app.scene.plots import CHART_TITLES  # noqa: E402
 
 
