@@ -85,8 +85,9 @@ def main(args) -> int:
     if not args.csv:
         print("cinegen export: a recording exports with --csv OUT.csv", file=sys.stderr)
         return 2
-    from ..scene.progress import progress
+    from ..scene.progress import progress, show_in_terminal
 
+    show_in_terminal()
     try:
         with progress(None, f"Exporting {args.file}"):  # the terminal shows a long export
             rows = export_csv(args.file, args.csv)

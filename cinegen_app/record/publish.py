@@ -119,7 +119,10 @@ def publish(mcap_path: str | os.PathLike, out_dir: str | os.PathLike, fps: float
 
 def main(args) -> int:
     """The CLI entry: `cinegen publish FILE.mcap --out DIR`."""
+    from ..scene.progress import show_in_terminal
     from .reader import RecordingError
+
+    show_in_terminal()
 
     try:
         index = publish(args.file, args.out)

@@ -169,6 +169,17 @@ def progress(server, label: str, total: int | float | None = None,
         p.close()
 
 
+def show_in_terminal() -> None:
+    """Print the progress lines on stderr when nothing set logging up (a command line such as
+    `cinegen export` or `cinegen publish`; `cinegen serve` configures logging itself)."""
+    if log.handlers or logging.getLogger().handlers:
+        return
+    handler = logging.StreamHandler()
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
+
+
 class _NoServer:
     """A server without a page: every display call fails quietly (terminal only)."""
 

@@ -6,7 +6,11 @@ disappear when the block ends, also on an exception), the log records (rate-limi
 from __future__ import annotations
 
 import logging
+import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
 import viser
@@ -94,3 +98,20 @@ def test_terminal_lines_are_rate_limited(caplog):
     middle = msgs[1:-1]
     assert 1 <= len(middle) <= elapsed / P.LOG_PERIOD_S + 1
     assert all(" of 1000" in m for m in middle)
+
+
+def test_a_command_line_without_logging_prints_its_progress():
+    """Truth: the stderr of a fresh interpreter (no logging set up, as `cinegen export`): after
+    `show_in_terminal()` an operation prints its start and its end with the duration; without it
+    Python's last-resort handler prints nothing below WARNING."""
+    code = ("from cinegen_app.scene.progress import progress, show_in_terminal\n"
+            "{setup}\n"
+            "with progress(None, 'Exporting x.mcap'):\n    pass\n")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    shown = subprocess.run([sys.executable, "-c", code.format(setup="show_in_terminal()")],
+                           capture_output=True, text=True, env=env, timeout=60)
+    silent = subprocess.run([sys.executable, "-c", code.format(setup="pass")],
+                            capture_output=True, text=True, env=env, timeout=60)
+    assert shown.returncode == 0 and silent.returncode == 0, shown.stderr + silent.stderr
+    assert "Exporting x.mcap ..." in shown.stderr and "Exporting x.mcap done in" in shown.stderr
+    assert "Exporting" not in silent.stderr
