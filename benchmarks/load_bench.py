@@ -30,7 +30,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from cinegen_app.client import Client, ClientError, ServerProcess  # noqa: E402
+from cinegen_app.client import Client, ClientError  # noqa: E402
+from cinegen_app.testing import ServerProcess  # noqa: E402
 
 TOKEN = "load-bench-operator-token"
 VIEWERS = 10

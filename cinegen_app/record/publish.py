@@ -51,6 +51,7 @@ def record_scene(rec, fps: float = FPS, max_seconds: float | None = None) -> tup
     """The session as .viser bytes and the (camera position, look-at) that frames it."""
     import viser
 
+    from ..scene.progress import progress
     from ..scene.replay import build_scene, show_at
 
     import contextlib
@@ -65,9 +66,13 @@ def record_scene(rec, fps: float = FPS, max_seconds: float | None = None) -> tup
         serializer = server.get_scene_serializer()
         end = rec.end if max_seconds is None else min(rec.end, rec.start + max_seconds)
         dt = 1.0 / float(fps)
-        for t in np.arange(rec.start, end + 0.5 * dt, dt):
-            show_at(rec, drawings, float(t))
-            serializer.insert_sleep(dt)
+        times = np.arange(rec.start, end + 0.5 * dt, dt)
+        n_frames = len(times)
+        with progress(None, "Publishing the recording", total=n_frames) as p:  # in the terminal
+            for k, t in enumerate(times):
+                show_at(rec, drawings, float(t))
+                serializer.insert_sleep(dt)
+                p.update(k + 1, total=n_frames)
         data = serializer.serialize()
     finally:
         with contextlib.redirect_stdout(quiet):
@@ -114,7 +119,10 @@ def publish(mcap_path: str | os.PathLike, out_dir: str | os.PathLike, fps: float
 
 def main(args) -> int:
     """The CLI entry: `cinegen publish FILE.mcap --out DIR`."""
+    from ..scene.progress import show_in_terminal
     from .reader import RecordingError
+
+    show_in_terminal()
 
     try:
         index = publish(args.file, args.out)

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..rotations import matrix_to_quat_wxyz
 from ..sensors.gizmo import GizmoSensor, validate_pose
+from . import goals
 from . import meshes as M
 from .publisher import PoseMemo
 from .status import STATUS_COLORS
@@ -114,7 +115,7 @@ class ConstraintSet(Mapping):
             if gizmo_specs:
                 t, r, gid = gizmo_specs[0].translation, gizmo_specs[0].rotation, gizmo_specs[0].id
             else:
-                t, r, gid = 3, (0 if self.robot.has_loops else 3), 0
+                (t, r), gid = goals.CLICK_DOF, 0  # a clicked link: a position goal
             if t == 0 and r == 0:
                 t = 3
             options = [GIZMO]
