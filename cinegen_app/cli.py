@@ -73,6 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("file")
     r.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     r.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 = any free port)")
+    from .robot.factory import add_driver_arguments
+    add_driver_arguments(r)  # replay onto a robot: --driver sim|zenoh, --latency, --zenoh-*, --command-rate
 
     pub = sub.add_parser("publish", help="write a recorded session as a static web page")
     pub.add_argument("file")

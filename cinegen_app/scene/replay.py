@@ -4,6 +4,8 @@ The robots are rebuilt from the texts and graphics files attached to the recordi
 what is on disk now). The commanded robot is drawn solid, the measured one (when recorded)
 as a translucent ghost, the targets as small spheres; the GUI has Play / Pause, a speed
 slider (0.1x to 10x), a time slider to scrub and the events up to the current time.
+With `--driver sim|zenoh` the replayed commanded joints also go to a robot through the robot
+link (`replay_robot.py`: Enable motion, Stop, the measured robot as a ghost).
 
 `RobotDrawing` (also used by `cinegen publish`) draws one robot with the scene's geometry
 functions (`meshes.py`) under a root node and moves its links for a joint vector.
@@ -180,9 +182,11 @@ def show_at(rec, drawings, time_s: float, targets: dict | None = None) -> None:
 class Replay:
     """The timeline GUI and its playback thread."""
 
-    def __init__(self, server, rec):
+    def __init__(self, server, rec, args=None):
         self.server, self.rec = server, rec
         self.drawings, _ = build_scene(server, rec)
+        self.robots: list = []  # ReplayRobot per recorded robot with --driver
+        self.panel = None
         self.t0, self.t1 = rec.start, max(rec.end, rec.start + 1e-3)
         self.now = self.t0
         self.playing = False
@@ -197,6 +201,8 @@ class Replay:
                                         initial_value=0.0)
         self.events_md = g.add_markdown("")
         self._setting = False
+        if args is not None and getattr(args, "driver", None):
+            self._robot_links(args)
 
         @self.play.on_click
         def _(_e) -> None:
@@ -215,15 +221,42 @@ class Replay:
         @self.time_slider.on_update
         def _(_e) -> None:
             if not self._setting:  # the operator scrubbed
-                self.now = self.t0 + float(self.time_slider.value)
-                self.show()
+                self.seek(float(self.time_slider.value))
 
         self.show()
         self.thread = threading.Thread(target=self._loop, name="cinegen-replay", daemon=True)
         self.thread.start()
 
+    def _robot_links(self, args) -> None:
+        """A robot link per recorded robot and the Robot panel (raises ReplayError on a joint mismatch)."""
+        from .replay_robot import ReplayRobot, ReplayRobotPanel
+
+        def on_event(robot, kind, detail):
+            if self.panel is not None:
+                self.panel.on_event(robot, kind, detail)
+
+        for name, cmd, _ghost in self.drawings:
+            self.robots.append(ReplayRobot(self.server, name, cmd, self.rec.series(name, "commanded"), args,
+                                           on_event=on_event))
+        self.panel = ReplayRobotPanel(self.server, self.robots, on_stop=self.pause_playback)
+
+    def start_robots(self) -> None:
+        """Start the drivers and command threads (ZenohLinkError when a session cannot open)."""
+        for r in self.robots:
+            r.start()
+
+    def pause_playback(self) -> None:
+        self.playing = False
+
+    def seek(self, time_s: float) -> None:
+        """Jump the timeline to `time_s` s from the start (what the Time slider does)."""
+        self.now = float(np.clip(self.t0 + time_s, self.t0, self.t1))
+        self.show()
+
     def show(self) -> None:
         show_at(self.rec, self.drawings, self.now, self.target_handles)
+        for r in self.robots:
+            r.follow(self.now)
         ev = [m for t, m in self.rec.events if t <= self.now][-8:]
         self.events_md.content = "**Events**\n\n" + ("\n".join(
             f"- {e['header']['stamp']['sec'] + e['header']['stamp']['nsec'] * 1e-9 - self.t0:.2f} s "
@@ -235,6 +268,11 @@ class Replay:
         while not self._stop.wait(period):
             now = time.monotonic()
             dt, last = now - last, now
+            if self.panel is not None:
+                try:
+                    self.panel.refresh()
+                except Exception:
+                    log.exception("replay robot panel")
             if not self.playing:
                 continue
             try:
@@ -251,6 +289,13 @@ class Replay:
                 log.exception("replay step")
 
     def close(self) -> None:
+        """End playback; robot links Stop (decelerate to standstill within the limits), then close."""
+        self.playing = False
+        for r in self.robots:
+            try:
+                r.stop_and_close()
+            except Exception:
+                log.exception("closing the robot link of %s", r.name)
         self._stop.set()
         self.thread.join(2.0)
 
@@ -284,11 +329,20 @@ def main(args) -> int:
     stop: list = []
     replay = None
     try:
+        from .replay_robot import ReplayError
         try:
-            replay = Replay(server, rec)
+            replay = Replay(server, rec, args)
+        except ReplayError as exc:
+            print(f"cinegen replay: {args.file}: {exc}", file=sys.stderr)
+            return EXIT_BAD_FILE
         except Exception as exc:  # the attached robot text does not parse or assemble
             print(f"cinegen replay: {args.file}: cannot rebuild the recorded robot: {exc}", file=sys.stderr)
             return EXIT_BAD_FILE
+        try:
+            replay.start_robots()
+        except Exception as exc:  # ZenohLinkError: bad endpoint, port busy
+            print(f"cinegen replay: cannot start the robot link: {exc}", file=sys.stderr)
+            return 1
         # a plain flag, polled (a handler must not take locks); Ctrl-C or SIGTERM: status 0
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda s, f: stop.append(s))
