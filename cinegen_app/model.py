@@ -93,6 +93,7 @@ class Base:
     mesh_scale: float = DEFAULT_MESH_SCALE  # metres per mesh-file unit
     name: str | None = None  # e.g. the URDF root link's name
     visuals: list[Visual] = field(default_factory=list)
+    draw_generated: bool = True  # False: no generated geometry (a URDF link without <visual>)
     collision: list[CollisionShape] = field(default_factory=list)
 
 
@@ -120,6 +121,7 @@ class Link:
     acceleration: float | None = None  # joint acceleration limit, rad/s^2 or m/s^2
     mimic: Mimic | None = None  # this joint follows another one (not a free variable)
     visuals: list[Visual] = field(default_factory=list)
+    draw_generated: bool = True  # False: no generated geometry (a URDF link without <visual>)
     collision: list[CollisionShape] = field(default_factory=list)
     line: int = field(default=0, compare=False, repr=False)  # where the file defines it
 
@@ -150,6 +152,7 @@ class Frame:
     mesh_scale: float = DEFAULT_MESH_SCALE
     name: str | None = None  # the node's name (a URDF link name)
     visuals: list[Visual] = field(default_factory=list)
+    draw_generated: bool = True  # False: no generated geometry (a URDF link without <visual>)
     collision: list[CollisionShape] = field(default_factory=list)
     line: int = field(default=0, compare=False, repr=False)
 

@@ -150,8 +150,11 @@ class RobotView:
         meshes += self._build_visuals(nid, node, name, color, pose)
         self.mesh_nodes[nid] = meshes
 
-        # generated geometry
-        geom = M.generated_geometry(self.robot, nid, self.radius)
+        # generated geometry (none for a node marked so: a URDF link without <visual>)
+        if getattr(node, "draw_generated", True):
+            geom = M.generated_geometry(self.robot, nid, self.radius)
+        else:
+            geom = {"joint": None, "body": None, "rail": None}
         if not meshes:  # what is drawn at home (a node with a file shows the file)
             for part in ("joint", "body", "rail"):
                 if geom[part] is not None:
@@ -169,7 +172,7 @@ class RobotView:
         if geom["rail"] is not None:
             gh.append(self._mesh(f"{name}/geom/rail", geom["rail"].vertices, geom["rail"].faces,
                                  RAIL_COLOR, nid))
-        if nid in self.robot.frames:  # frames as small axes, part of the generated geometry
+        if nid in self.robot.frames and getattr(node, "draw_generated", True):  # small axes, generated
             gh.append(sc.add_frame(f"{name}/geom/axes", axes_length=4 * self.radius,
                                    axes_radius=0.25 * self.radius))
         self.geom_nodes[nid] = gh

@@ -138,6 +138,14 @@ class _Builder:
             node = self.robot.node(nid)
             node.visuals = convert_visuals(m, name, self.warnings)
             node.collision = convert_collisions(m, name, self.warnings)
+        # a node whose URDF link has no <visual> (a flange, a tool frame, the frames between a joint
+        # and its child link) is drawn with nothing generated; a <visual> whose mesh is missing still
+        # gets generated geometry (with a warning). A URDF without any <visual> keeps generated
+        # geometry everywhere, or nothing would be drawn.
+        if any(link.visuals for link in m.links.values()):
+            with_visual = {link_node[n] for n, link in m.links.items() if link.visuals and n in link_node}
+            for nid in [0, *self.robot.links, *self.robot.frames]:
+                self.robot.node(nid).draw_generated = nid in with_visual
         self.mimic()
         self.actuation()
 
