@@ -22,6 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from . import meshes as M
+from .robot_view import display_budget
+from .visuals import node_parts
 
 log = logging.getLogger(__name__)
 
@@ -53,7 +55,10 @@ class RobotDrawing:
         sc = server.scene
         self.root_handle = sc.add_frame(root, show_axes=False, position=tuple(float(x) for x in offset))
         self.handles: dict[int, object] = {}
+        self.drawn: dict[int, list] = {}  # the mesh handles of each node (files, visuals, generated)
         pts = []
+        files = sum(1 for nid in self.kin.nodes for v in getattr(robot.node(nid), "visuals", ()) if v.kind == "mesh")
+        budget = display_budget(files)
         for k, nid in enumerate(self.kin.nodes):
             node = robot.node(nid)
             T = poses[nid]
@@ -68,16 +73,26 @@ class RobotDrawing:
                 except Exception as exc:
                     log.warning("%s node %s: cannot load %s: %s", robot.name, nid, fn, exc)
                     continue
-                sc.add_mesh_simple(f"{name}/mesh/{i}", mesh.vertices, mesh.faces, color=color, **extra)
+                self.drawn.setdefault(nid, []).append(
+                    sc.add_mesh_simple(f"{name}/mesh/{i}", mesh.vertices, mesh.faces, color=color, **extra))
                 pts.append(M.transform_points(T, mesh.vertices))
                 drawn = True
-            if not drawn:
+            for i, part in enumerate(node_parts(node, budget)):  # URDF <visual> meshes and primitives
+                pc = part.color if part.color is not None else color
+                op = part.opacity * (1.0 if opacity is None else float(opacity))
+                self.drawn.setdefault(nid, []).append(sc.add_mesh_simple(
+                    f"{name}/visual/{i}", part.mesh.vertices, part.mesh.faces, color=pc,
+                    **({} if op >= 1.0 else {"opacity": op})))
+                pts.append(M.transform_points(T, part.mesh.vertices))
+                drawn = True
+            if not drawn and getattr(node, "draw_generated", True):  # not for a URDF link without <visual>
                 geom = M.generated_geometry(robot, nid, radius)
                 for part, col in (("joint", M.darker(color, 0.55) if nid else color), ("body", color),
                                   ("rail", (170, 175, 185))):
                     g = geom[part]
                     if g is not None:
-                        sc.add_mesh_simple(f"{name}/geom/{part}", g.vertices, g.faces, color=col, **extra)
+                        self.drawn.setdefault(nid, []).append(
+                            sc.add_mesh_simple(f"{name}/geom/{part}", g.vertices, g.faces, color=col, **extra))
                         pts.append(M.transform_points(T, g.vertices))
         P = np.vstack(pts) if pts else np.zeros((1, 3))
         self.bounds = (P.min(axis=0), P.max(axis=0))

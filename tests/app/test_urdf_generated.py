@@ -93,3 +93,17 @@ def test_urdf_without_any_visual_and_raff_keep_generated_geometry(tmp_path, serv
     _, raff, rview = build(server, robots_dir() / "panda.raff", "/robots/panda")
     assert all(raff.node(n).draw_generated for n in [0, *raff.links, *raff.frames])
     assert all(rview.geom_nodes[n] for n in raff.links)
+
+
+def test_replay_drawing_draws_urdf_visuals_and_no_generated_geometry_without_them(tmp_path, server):
+    from cinegen_app.scene.replay import RobotDrawing
+
+    (tmp_path / "arm.urdf").write_text(ARM)
+    (robot,) = load_robot(tmp_path / "arm.urdf").robots.values()
+    d = RobotDrawing(server, robot, "/replay/arm")
+    ids = node_names(robot)
+    names = {link: [h.name for h in d.drawn.get(ids[link], [])] for link in ids}
+    assert names["base"] == ["/replay/arm/base/visual/0"]
+    assert names["upper"] == [f"/replay/arm/links/{ids['upper']}/visual/0"]
+    assert names["fore"] and all("/geom/" in n for n in names["fore"])  # the missing mesh
+    assert names["flange"] == [] and names["tool"] == []
