@@ -238,3 +238,16 @@ def test_ctrl_c_stops_the_link_and_exits(panda_recording, tmp_path):
             if p.poll() is None:
                 p.kill()
                 p.wait()
+
+
+def test_lost_link_unticks_enable_and_refuses_it(replay):
+    rp, robot, sent = replay
+    assert rp.panel.set_enabled(True)
+    robot.link.driver.kill()  # the simulated controller dies: no more measured states
+    wait_for(lambda: robot.link.link == "lost", what="link lost")
+    wait_for(lambda: rp.panel.enable_box.value is False, what="Enable motion unticked")
+    n = len(sent)
+    time.sleep(0.2)
+    assert len(sent) == n  # nothing is streamed while the link is lost
+    assert rp.panel.set_enabled(True) is False and rp.panel.enable_box.value is False
+    assert "link **lost**" in robot.status_line() and "link lost" in rp.panel.message
