@@ -115,7 +115,7 @@ def run(quick: bool = False) -> str:
     dist = np.zeros(Pn)
     wit = np.zeros((Pn, 9))
     active = np.zeros(Pn, dtype=np.int64)
-    a = (T, kin._parent, kin._jtype, kin._qidx, arrays.snode, arrays.sp, arrays.srad, arrays.okind,
+    a = (T, kin.arrays.parent, kin.arrays.jtype, kin.arrays.qidx, arrays.snode, arrays.sp, arrays.srad, arrays.okind,
          arrays.opose, arrays.osize, arrays.pa, arrays.pb, arrays.ptype, 0.05, 0.01, 0.02)
     m_all = collision_rows(*a, np.inf, A, b, dist, wit, active)
     t_rows_all = _median(lambda i: collision_rows(*a, np.inf, A, b, dist, wit, active), n_step)

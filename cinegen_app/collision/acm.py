@@ -107,7 +107,7 @@ def _samples(kin, count: int, rng) -> np.ndarray:
     solver = Solver(kin)
     closed = []
     for q in Q:
-        res = solver.solve(q, {}, max_iterations=50)
+        res = solver.solve(q, {}, max_iterations=50, avoid=False)
         if res.status == "converged":
             closed.append(res.q)
     return np.array(closed).reshape(-1, kin.n)

@@ -209,7 +209,7 @@ def evaluate(kin, arrays: CollisionArrays, q, d_influence: float, d_safety: floa
     dist = np.zeros(P)
     wit = np.zeros((P, 9))
     active = np.zeros(P, dtype=np.int64)
-    m = collision_rows(T, kin._parent, kin._jtype, kin._qidx, arrays.snode, arrays.sp, arrays.srad,
+    m = collision_rows(T, kin.arrays.parent, kin.arrays.jtype, kin.arrays.qidx, arrays.snode, arrays.sp, arrays.srad,
                        arrays.okind, arrays.opose, arrays.osize, arrays.pa, arrays.pb, arrays.ptype,
                        d_influence, d_safety, xi, d_cutoff, A, b, dist, wit, active)
     return RowsResult(A[:m], b[:m], active[:m], dist, wit)

@@ -40,7 +40,7 @@ def avoid_step(solver, arrays: CollisionArrays, q, targets=None, locked=None,
     status: active constraints, or -1 when the safety net scaled the step)."""
     kin = solver.kin
     q = kin.clip(np.asarray(q, dtype=float))
-    res = solver.step(q, targets, locked)
+    res = solver.step(q, targets, locked, avoid=False)
     dq = res.q - q
     rows: RowsResult = evaluate(kin, arrays, q, d_influence, d_safety, xi, d_cutoff)
     free = np.ones(kin.n)
@@ -63,5 +63,5 @@ def avoid_step(solver, arrays: CollisionArrays, q, targets=None, locked=None,
         q_new = q.copy()
     if kin.loops and not np.array_equal(out, dq):
         fixed = {j: q_new[kin.joint_index[j]] for j in (locked or {})}
-        q_new = solver.solve(q_new, {}, fixed, max_iterations=5).q
+        q_new = solver.solve(q_new, {}, fixed, max_iterations=5, avoid=False).q
     return q_new, res, rows, status

@@ -64,6 +64,12 @@ class SolverOptions:
     max_iterations: int = 200  # solve: iteration limit
     secondary: bool = True  # `step` uses the null-space objective (redundant robots)
     solve_secondary: bool = False  # `solve` too (off: minimum-norm steps, nearest solution)
+    # collision avoidance (`avoid=`; cinegen_app.collision, docs/collision.md)
+    avoid_collisions: bool = True  # avoid=None: on when the robot declares shapes or has obstacles
+    collision_margin_m: float = 0.01  # m: safety margin d_s no pair may come closer than
+    collision_influence_m: float = 0.05  # m: influence distance d_i where the damper starts
+    collision_xi_m: float = 0.02  # m per step: largest approach per step at d_i (<= d_i - d_s)
+    collision_cutoff_m: float = 0.1  # m: rows for pairs closer than this (>= d_i; farther culled)
 
     def __setattr__(self, name, value):
         object.__setattr__(self, name, value)
@@ -123,6 +129,7 @@ class SolveResult:
     limited_joints: list[int] = field(default_factory=list)
     worst_loop: object = None  # the LoopConstraint furthest from closing (None without loops)
     restarts: int = 0
+    collision: object = None  # a collision.avoid.CollisionReport when the step avoided collisions
 
     @property
     def converged(self) -> bool:
@@ -165,6 +172,7 @@ class Solver:
         self._pack: tuple[TargetArrays, L.Workspace] | None = None
         self._solve_ws: tuple | None = None  # (row layout key, Workspace) kept between solves
         self._last_step: tuple | None = None  # (q, targets, locked) of the latest step, for rehearse()
+        self._collision = None  # the CollisionModel, built on first use (collision_model())
 
     # ------------------------------------------------------------------ helpers
     def _options(self, for_solve: bool) -> np.ndarray:
@@ -293,8 +301,46 @@ class Solver:
         _raise_bad_input(ws.info, targets)
         return ws.q_out.copy(), ws.info.copy(), ws.sv, ws.hit.copy()
 
+    # ------------------------------------------------------------------ collision avoidance
+    def collision_model(self):
+        """The robot's `collision.avoid.CollisionModel` (shapes, allowed-collision matrix,
+        obstacles), built once on first use; `set_obstacles` on it adds document / GUI ones."""
+        if self._collision is None:
+            from ..collision.avoid import CollisionModel
+            self._collision = CollisionModel(self.kin)
+        return self._collision
+
+    def _avoiding(self, avoid) -> bool:
+        if avoid is None:
+            if not self.options.avoid_collisions:
+                return False
+            if self._collision is None:
+                from ..collision.avoid import wants_avoidance
+                if not wants_avoidance(self.kin):  # cheap: no model is built for nothing
+                    return False
+            return self.collision_model().active_by_default
+        return bool(avoid)
+
     # ------------------------------------------------------------------ public
-    def step(self, q, targets=None, locked=None) -> SolveResult:
+    def step(self, q, targets=None, locked=None, *, avoid: bool | None = None) -> SolveResult:
+        """One real-time tick from q (`_plain_step`); with avoid, no checked pair of collision
+        shapes or shape and obstacle comes closer than options.collision_margin_m (the step is
+        projected onto the collision rows: `collision.avoid`). avoid None: on when
+        options.avoid_collisions and the robot declares collision shapes or has obstacles.
+        The result's `collision` reports the closest pair."""
+        if not self._avoiding(avoid):
+            return self._plain_step(q, targets, locked)
+        q0, free = self._prepare_q(q, locked)
+        q0 = self.kin.clip(q0)
+        res = self._plain_step(q0, targets, locked)
+        q_new, report = self.collision_model().avoid(self, q0, free.astype(float), locked, res.q - q0)
+        res.q = q_new
+        res.collision = report
+        if report.changed and res.status == "converged":
+            res.status = "max_iterations"  # held off by a collision row: not at the target
+        return res
+
+    def _plain_step(self, q, targets=None, locked=None) -> SolveResult:
         """One real-time tick from q: bounded joint motion (max_step_rad / max_step_m), loop error
         then target error never grow, limits never exceeded."""
         self._last_step = (q, targets, locked)
@@ -326,7 +372,7 @@ class Solver:
         if last is None or self._pack_lock.locked():
             return False
         try:
-            self.step(*last)
+            self._plain_step(*last)
         except Exception:  # the real step reports the error
             return False
         return True
@@ -334,14 +380,20 @@ class Solver:
     def solve(self, q0, targets=None, locked=None, *, tolerance_m: float | None = None,
               tolerance_rad: float | None = None, max_iterations: int | None = None,
               max_step_rad: float | None = None, max_step_m: float | None = None,
-              secondary: bool | None = None, restarts: int = 0, seed=None) -> SolveResult:
+              secondary: bool | None = None, restarts: int = 0, seed=None,
+              avoid: bool | None = None) -> SolveResult:
         """Iterate steps from q0 until converged or stuck.
+
+        avoid (None: as `step`): the iterations are avoiding `step`s from q0 (the whole path
+        keeps every pair outside its margin), until converged, stuck or max_iterations.
 
         restarts: when a solve is not converged, retry this many times, keeping the best result:
         first from the solution found without revolute limits wrapped by 2 pi into the limits,
         then from random configurations (uniform in the central 70 % of finite limits, home +- pi
         / 0.1 m otherwise). secondary: use the null-space objective (default options.solve_secondary).
         """
+        if self._avoiding(avoid):
+            return self._avoid_solve(q0, targets, locked, max_iterations)
         q, free = self._prepare_q(q0, locked)
         tg = pack_targets(self.kin, targets)
         ws = self._solve_workspace(tg)
@@ -381,6 +433,21 @@ class Solver:
         best[1][L.I_ITER] = total_iter
         self._solve_ws = ((tg.nt.tobytes(), tg.nr.tobytes()), ws)  # given back for the next solve
         return self._result(*best, restarts=tries)
+
+    def _avoid_solve(self, q0, targets, locked, max_iterations) -> SolveResult:
+        """`solve` with avoid: avoiding steps until converged or no joint moves."""
+        q = np.array(q0, dtype=float)
+        res = None
+        for it in range(int(max_iterations or self.options.max_iterations)):
+            res = self.step(q, targets, locked, avoid=True)
+            moved = float(np.max(np.abs(res.q - q))) if q.size else 0.0
+            q = res.q
+            if res.status == "converged" or moved < 1e-12:
+                break
+        res.iterations = it + 1
+        if res.status == "max_iterations" and moved < 1e-12:
+            res.status = "stalled"
+        return res
 
     def _wrapped_seed(self, q, run) -> np.ndarray:
         """A seed from the solve without revolute limits, angles wrapped by 2 pi into their

@@ -1,0 +1,222 @@
+"""The solver's collision model: shapes, allowed-collision matrix and obstacles of one robot, and the avoiding step.
+
+    model = CollisionModel(kin)                 # shapes and matrix: once per robot build
+    model.set_obstacles(doc.obstacles)          # document / GUI obstacles (repacks the arrays)
+    q_new, report = model.avoid(solver, q0, free, locked, dq)
+
+`Solver.step(..., avoid=True)` runs its plain compiled step, then `avoid`: the collision rows at
+q0 (compiled `rows.collision_rows`), the least-change projection of the step onto them inside
+the loop null space with the joint limits as bounds (compiled `projection.project_step`), the
+second-order check (the step is halved while a pair would end closer than both its margin and
+where it started) and, with loops, a few loop-closing iterations. It is `step.avoid_step` (the
+readable reference) with every buffer allocated once and the compiled entry points bound once
+(`kinematics.kernels.bind`); the rows computed by the check at the new q serve the next step
+when it starts from there (a drag), so a step evaluates the rows about once.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..kinematics import kernels as K
+from .acm import CollisionMatrix, allowed_collision_matrix
+from .bundle import CollisionArrays, pack
+from .projection import project_step
+from .rows import check_parameters, collision_rows
+from .shapes import node_shapes
+from .step import loop_row_basis
+
+__all__ = ["CollisionModel", "CollisionReport", "ACM_SAMPLES", "ACM_SAMPLES_LOOPS", "declares_shapes",
+           "wants_avoidance"]
+
+#: Random samples of the allowed-collision matrix (serial and tree robots).
+ACM_SAMPLES = 1000
+#: The same for closed-loop robots (each sample is first closed by the solver).
+ACM_SAMPLES_LOOPS = 100
+
+
+_building = threading.local()  # set while a model is built (its matrix samples solve the robot)
+
+
+def wants_avoidance(kin) -> bool:
+    """Default of `Solver.step(avoid=None)` before any model exists: the robot declares shapes
+    or has obstacles of its own (never while a model is being built)."""
+    if getattr(_building, "active", False):
+        return False
+    robot = kin.robot
+    return declares_shapes(robot) or bool(robot.obstacles)
+
+
+def declares_shapes(robot) -> bool:
+    """Whether the robot's file (RAFF `collision`, URDF `<collision>`) gives collision shapes."""
+    nodes = [robot.base, *robot.links.values(), *robot.frames.values()]
+    return any(getattr(n, "collision", None) for n in nodes)
+
+
+@dataclass(frozen=True)
+class CollisionReport:
+    """The collision side of a step (`SolveResult.collision`), at the returned q.
+
+    distance: the closest checked pair's surface distance, m (inf without pairs; for pairs
+    farther than the cutoff a lower bound); pair: its node ids (b = -1 for an obstacle);
+    obstacle: the obstacle's id (None for a self-collision pair); witness_a / witness_b: the
+    closest points in the base frame (zeros beyond the cutoff); rows: inequality rows at the
+    start of the step; active: constraints active in the projection (-1: the safety net scaled
+    the step); halvings: second-order halvings; changed: the rows changed the step."""
+
+    distance: float
+    pair: tuple[int, int] | None
+    obstacle: int | None
+    witness_a: np.ndarray
+    witness_b: np.ndarray
+    rows: int = 0
+    active: int = 0
+    halvings: int = 0
+    changed: bool = False
+
+
+class _Rows:
+    """Row buffers of one packed arrays bundle, and the q they were last evaluated at."""
+
+    def __init__(self, kin, arrays: CollisionArrays):
+        P, n = arrays.n_pairs, kin.n
+        self.arrays = arrays
+        self.T = np.zeros((len(kin.nodes), 3, 4))
+        self.A = np.zeros((P, n))
+        self.b = np.zeros(P)
+        self.dist = np.zeros(P)
+        self.wit = np.zeros((P, 9))
+        self.active = np.zeros(P, dtype=np.int64)
+        self.m = 0
+        self.q: np.ndarray | None = None
+        self.key: tuple | None = None  # (d_influence, d_safety, xi, cutoff) of the rows
+
+
+class CollisionModel:
+    """One robot's collision model for its solver (thread-safe obstacle changes)."""
+
+    def __init__(self, kin, obstacles=(), samples: int | None = None, seed: int = 0):
+        self.kin = kin
+        robot = kin.robot
+        self.declared = declares_shapes(robot)
+        if samples is None:
+            samples = ACM_SAMPLES_LOOPS if kin.loops else ACM_SAMPLES
+        nested = getattr(_building, "active", False)
+        _building.active = True
+        try:
+            self.shapes = node_shapes(robot)
+            self.matrix: CollisionMatrix = allowed_collision_matrix(kin, self.shapes, samples, seed)
+        finally:
+            _building.active = nested
+        self._lock = threading.Lock()  # serialises repacking; steps read `self._cur` once
+        self._extra: list = []
+        self._cur: _Rows | None = None
+        self._entries: dict = {}
+        self.set_obstacles(obstacles)
+
+    # -- obstacles ----------------------------------------------------------------------------
+    @property
+    def obstacles(self) -> list:
+        """The robot's own obstacles, then those given by `set_obstacles` (document, GUI)."""
+        return list(self.kin.robot.obstacles) + list(self._extra)
+
+    @property
+    def arrays(self) -> CollisionArrays:
+        return self._cur.arrays
+
+    def set_obstacles(self, obstacles) -> None:
+        """Replace the extra obstacles (the robot's own stay) and repack the arrays; a step
+        running meanwhile finishes with the old ones, the next uses the new ones."""
+        with self._lock:
+            extra = list(obstacles)
+            arrays = pack(self.kin, self.shapes, list(self.kin.robot.obstacles) + extra, self.matrix.checked)
+            self._extra = extra
+            self._cur = _Rows(self.kin, arrays)  # one reference assignment: atomic for readers
+
+    @property
+    def active_by_default(self) -> bool:
+        """Avoidance is on by default when the file declares shapes or there are obstacles."""
+        return self.declared or bool(self.obstacles)
+
+    # -- compiled pieces ----------------------------------------------------------------------
+    def _call(self, kernel, *args):
+        """kernel(*args) through its entry point bound on the first call (`kernels.bind`)."""
+        entry = self._entries.get(kernel)
+        if entry is None:
+            entry = self._entries[kernel] = K.bind(kernel, *args)
+        return entry(*args)
+
+    def _evaluate(self, R: _Rows, q: np.ndarray, key: tuple) -> None:
+        kin, a = self.kin, R.arrays
+        self._call(K.fk, kin.arrays, q, R.T)
+        R.m = int(self._call(collision_rows, R.T, kin.arrays.parent, kin.arrays.jtype, kin.arrays.qidx, a.snode, a.sp, a.srad,
+                             a.okind, a.opose, a.osize, a.pa, a.pb, a.ptype, key[0], key[1], key[2], key[3],
+                             R.A, R.b, R.dist, R.wit, R.active))
+        R.q = q.copy()
+        R.key = key
+
+    def rows_at(self, q, d_influence: float, d_safety: float, xi: float, cutoff: float) -> _Rows:
+        """The rows at q (reused when the last evaluation was at exactly this q and options)."""
+        R = self._cur
+        key = (float(d_influence), float(d_safety), float(xi), max(float(cutoff), float(d_influence)))
+        if R.q is None or R.key != key or not np.array_equal(R.q, q):
+            check_parameters(key[0], key[1], key[2])
+            self._evaluate(R, np.ascontiguousarray(q, dtype=float), key)
+        return R
+
+    def report(self, R: _Rows, rows: int = 0, active: int = 0, halvings: int = 0,
+               changed: bool = False) -> CollisionReport:
+        a = R.arrays
+        if a.n_pairs == 0:
+            z = np.zeros(3)
+            return CollisionReport(float("inf"), None, None, z, z, rows, active, halvings, changed)
+        k = int(np.argmin(R.dist))
+        na, nb = (int(x) for x in a.pnode[k])
+        obstacle = a.obstacle_ids[int(a.pb[k])] if a.ptype[k] == 1 else None
+        return CollisionReport(float(R.dist[k]), (na, nb), obstacle, R.wit[k, 0:3].copy(), R.wit[k, 3:6].copy(),
+                               rows, active, halvings, changed)
+
+    # -- the avoiding step --------------------------------------------------------------------
+    def avoid(self, solver, q0: np.ndarray, free: np.ndarray, locked, dq: np.ndarray
+              ) -> tuple[np.ndarray, CollisionReport]:
+        """(q after the projected step dq from q0, the report at that q). free: 1.0 / 0.0 per
+        joint (locked and mimic joints 0); dq: the plain step (solver result - q0)."""
+        kin, o = self.kin, solver.options
+        key = (o.collision_influence_m, o.collision_margin_m, o.collision_xi_m, o.collision_cutoff_m)
+        R = self.rows_at(q0, *key)
+        key = R.key
+        n = kin.n
+        dq = np.ascontiguousarray(dq * free)
+        out = np.zeros(n)
+        active = 0
+        if R.m:  # (without rows the plain step stands; the second-order check below still runs)
+            Bn = loop_row_basis(kin, q0, free) if kin.loops else np.zeros((0, n))
+            lo = np.ascontiguousarray(kin.limits[:, 0] - q0)
+            hi = np.ascontiguousarray(kin.limits[:, 1] - q0)
+            active = int(self._call(project_step, R.A, R.b, R.m, dq, Bn, Bn.shape[0], free, lo, hi, out))
+        else:
+            out[:] = dq
+        rows = R.m
+        floor = np.minimum(R.dist, key[1]) - 1e-4
+        halvings = 0
+        max_halvings = int(o.max_halvings)
+        while True:
+            q_new = np.ascontiguousarray(kin.clip(q0 + out))
+            R = self.rows_at(q_new, *key)
+            if np.all(R.dist >= floor):
+                break
+            if halvings >= max_halvings:
+                q_new = q0.copy()
+                R = self.rows_at(q_new, *key)
+                break
+            out *= 0.5
+            halvings += 1
+        changed = not np.array_equal(out, dq)
+        if kin.loops and changed:
+            fixed = {j: q_new[kin.joint_index[j]] for j in (locked or {})}
+            q_new = solver.solve(q_new, {}, fixed, max_iterations=5, avoid=False).q
+            R = self.rows_at(q_new, *key)
+        return q_new, self.report(R, rows, active, halvings, changed)
