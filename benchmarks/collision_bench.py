@@ -131,6 +131,20 @@ def run(quick: bool = False) -> str:
     collision_rows(*a, np.inf, A, b, dist, wit, active)
     project_step(A, b, m_all, dq, Bn, 0, free, lo, hi, o)
     t_proj = _median(lambda i: project_step(A, b, m_all, dq, Bn, 0, free, lo, hi, o), n_step)
+    avoiding = Solver(kin)  # the integrated path: Solver.step(..., avoid=True), cutoff 100 mm
+    avoiding.collision_model().set_obstacles(OBSTACLES)
+    # a drag: each step starts where the previous ended (its check's rows serve the next step)
+    state = {"q": q}
+
+    def drag(i, s, **kw):
+        state["q"] = s.step(state["q"], targets[i], **kw).q
+    for s_, kw in ((solver, {}), (avoiding, {"avoid": True})):
+        state["q"] = q
+        drag(0, s_, **kw)
+    state["q"] = q
+    t_drag_plain = _median(lambda i: drag(i, solver), n_step)
+    state["q"] = q
+    t_drag_avoid = _median(lambda i: drag(i, avoiding, avoid=True), n_step)
     n_py = 100 if quick else 400
     avoid_step(solver, arrays, q, targets[0])
     t_py = _median(lambda i: avoid_step(solver, arrays, q, targets[i]), n_py)
@@ -149,7 +163,12 @@ def run(quick: bool = False) -> str:
               f"| step + rows + projection, cutoff 100 mm | {(t_step + t_rows_inf + t_proj_inf) * 1e6:.1f} | "
               f"{(t_step + t_rows_inf + t_proj_inf) / t_step:.2f} |",
               f"| avoid_step (Python reference, with the second-order check) | {t_py * 1e6:.1f} | "
-              f"{t_py / t_step:.2f} |"]
+              f"{t_py / t_step:.2f} |",
+              "", "Drag (each step from the previous q), the integrated solver path:", "",
+              "| per step | us (median) | x plain step |", "|---|---|---|",
+              f"| Solver.step (no collision) | {t_drag_plain * 1e6:.1f} | 1.00 |",
+              f"| Solver.step(avoid=True): {len(acm.checked)} self pairs + {len(OBSTACLES)} obstacles, "
+              f"cutoff 100 mm | {t_drag_avoid * 1e6:.1f} | {t_drag_avoid / t_drag_plain:.2f} |"]
     return "\n".join(lines)
 
 

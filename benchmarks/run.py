@@ -19,7 +19,7 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 
 #: Benchmark modules (in benchmarks/), run in this order.
-BENCHES = ["kinematics_bench", "engine_bench", "roundtrip_bench", "record_bench"]
+BENCHES = ["kinematics_bench", "engine_bench", "roundtrip_bench", "record_bench", "collision_bench"]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -192,6 +192,29 @@ class Engine:
         self._stop = threading.Event()
         self._wake = threading.Event()  # set by wake(): tick now instead of at the deadline
         self._listeners: list[threading.Event] = []
+        self._step_kwargs: dict[str, Any] = {}  # extra keywords of solver.step (avoid=...)
+        self._guard: Any = None  # a step guard (filter / accept), e.g. safety.guard.SingularityGuard
+
+    def set_step_options(self, **options: Any) -> None:
+        """Keywords passed to every `solver.step` from now on (e.g. avoid=True); a value of None
+        removes the keyword."""
+        with self._lock:
+            kw = dict(self._step_kwargs)
+            for k, v in options.items():
+                if v is None:
+                    kw.pop(k, None)
+                else:
+                    kw[k] = v
+            self._step_kwargs = kw
+            self._dirty = True
+        self._wake.set()
+
+    def set_step_guard(self, guard: Any) -> None:
+        """A guard around each step (None: none): `guard.filter(q, targets) -> targets` before
+        it, `guard.accept(q_before, q_after) -> bool` after it (False: keep q_before)."""
+        with self._lock:
+            self._guard = guard
+            self._dirty = True
 
     def subscribe(self, event: threading.Event) -> None:
         """`event` is set whenever q changes (the scene's publisher waits on it)."""
@@ -543,12 +566,17 @@ class Engine:
             self._dirty = False
 
         # 3. one bounded solver step (outside the lock)
+        guard, kwargs = self._guard, self._step_kwargs
+        if guard is not None and targets:
+            targets = guard.filter(q0, targets)
         t_solve = time.perf_counter()
-        result = self.solver.step(q0, targets, locked)
+        result = self.solver.step(q0, targets, locked, **kwargs) if kwargs else self.solver.step(q0, targets, locked)
         t_solve = time.perf_counter() - t_solve
         q_new = np.asarray(result.q, dtype=float).reshape(-1)
         if q_new.shape != q0.shape or not np.all(np.isfinite(q_new)):
             raise FloatingPointError(f"solver returned a non-finite or mis-shaped q ({result.status})")
+        if guard is not None and targets and not guard.accept(q0, q_new):
+            q_new = q0  # the guard holds the previous configuration
 
         # 4. store
         with self._lock:

@@ -92,6 +92,7 @@ class _Rows:
         self.active = np.zeros(P, dtype=np.int64)
         self.m = 0
         self.q: np.ndarray | None = None
+        self.qb = b""  # q.tobytes(): the cache test
         self.key: tuple | None = None  # (d_influence, d_safety, xi, cutoff) of the rows
 
 
@@ -156,13 +157,14 @@ class CollisionModel:
                              a.okind, a.opose, a.osize, a.pa, a.pb, a.ptype, key[0], key[1], key[2], key[3],
                              R.A, R.b, R.dist, R.wit, R.active))
         R.q = q.copy()
+        R.qb = q.tobytes()
         R.key = key
 
     def rows_at(self, q, d_influence: float, d_safety: float, xi: float, cutoff: float) -> _Rows:
         """The rows at q (reused when the last evaluation was at exactly this q and options)."""
         R = self._cur
         key = (float(d_influence), float(d_safety), float(xi), max(float(cutoff), float(d_influence)))
-        if R.q is None or R.key != key or not np.array_equal(R.q, q):
+        if R.key != key or R.qb != q.tobytes():
             check_parameters(key[0], key[1], key[2])
             self._evaluate(R, np.ascontiguousarray(q, dtype=float), key)
         return R
@@ -214,7 +216,7 @@ class CollisionModel:
                 break
             out *= 0.5
             halvings += 1
-        changed = not np.array_equal(out, dq)
+        changed = out.tobytes() != dq.tobytes()
         if kin.loops and changed:
             fixed = {j: q_new[kin.joint_index[j]] for j in (locked or {})}
             q_new = solver.solve(q_new, {}, fixed, max_iterations=5, avoid=False).q

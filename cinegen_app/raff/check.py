@@ -71,7 +71,17 @@ def summary(doc: Document) -> list[str]:
             out.append(f"  mobility: {mob} (= {n} joint variables - {r} independent loop equations;"
                        f" Grübler count {m} = {n} - {eq})")
         out += _extensions(robot)
+        out += ["  " + line for line in _self_collision(robot)]
     return out
+
+
+def _self_collision(robot: Robot) -> list[str]:
+    """The allowed-collision matrix lines (docs/collision.md); closed-loop robots use fewer
+    random samples (each one is first closed by the solver)."""
+    from ..collision.acm import summary_lines
+    from ..collision.avoid import ACM_SAMPLES, ACM_SAMPLES_LOOPS
+
+    return summary_lines(robot, ACM_SAMPLES_LOOPS if robot.loops else ACM_SAMPLES)
 
 
 def _extensions(robot: Robot) -> list[str]:

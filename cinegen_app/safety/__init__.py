@@ -7,8 +7,9 @@ Jacobian, or a closed-loop robot's task Jacobian on its loop-constrained motions
 """
 
 from .ellipsoid import Ellipsoid, manipulability_ellipsoid
+from .guard import DragVelocity, SingularityGuard
 from .lookahead import Prediction, predict_singularity
 from .scaling import MODES, scale_factor, scale_increment
 
-__all__ = ["Ellipsoid", "manipulability_ellipsoid", "Prediction", "predict_singularity", "MODES",
+__all__ = ["DragVelocity", "SingularityGuard", "Ellipsoid", "manipulability_ellipsoid", "Prediction", "predict_singularity", "MODES",
            "scale_factor", "scale_increment"]

@@ -1,0 +1,87 @@
+"""The engine's singularity guard on the Puma's wrist: a scripted drag toward q5 = 0 in each mode."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cinegen_app.engine import Engine
+from cinegen_app.kinematics import Kinematics, Solver
+from cinegen_app.raff.parser import load_raff
+from cinegen_app.rotations import rotvec_to_matrix
+from cinegen_app.safety import MODES, DragVelocity, SingularityGuard, predict_singularity
+from cinegen_app.safety.guard import HARD, task_jacobian_base
+from cinegen_app.safety.lookahead import sigma_min
+
+ROBOTS = Path(__file__).resolve().parents[2] / "robots"
+PERIOD = 0.002
+
+
+class _Still:
+    """A sensor that never produces a reading (the test sets the target itself)."""
+
+    name = "script"
+
+    def read(self):
+        return None
+
+
+def _drag(mode: str | None, ticks: int = 900):
+    kin = Kinematics(load_raff(ROBOTS / "puma560.raff").robots["puma560"])
+    solver = Solver(kin)
+    engine = Engine(kin, solver, rate=1 / PERIOD)
+    engine.attach(6, _Still())
+    guard = SingularityGuard(kin, solver, mode=mode or MODES[0], period=PERIOD)
+    if mode is not None:
+        engine.set_step_guard(guard)
+    q = kin.home()
+    xdot = task_jacobian_base(kin, q, 6, 6) @ np.eye(kin.n)[kin.joint_index[5]] * -0.5  # q5 -> 0 at 0.5 rad/s
+    T = kin.forward(q)[6].copy()
+    history = DragVelocity()
+    jac = lambda x: task_jacobian_base(kin, x, 6, 6)  # noqa: E731
+    warned = crossed = None
+    top = 0.0
+    sig = []
+    for k in range(ticks):
+        t = k * PERIOD
+        T[:3, 3] += xdot[:3] * PERIOD
+        T[:3, :3] = rotvec_to_matrix(xdot[3:] * PERIOD) @ T[:3, :3]
+        engine.set_target(6, T)
+        history.add(t, T)
+        q0 = engine.q
+        if k % 25 == 0:  # the GUI thread, 20 times a second
+            pred = predict_singularity(jac, q0, history.velocity(6), HARD, horizon=1.0, steps=20, damping=0.05)
+            guard.update(6, pred, 6)
+            if warned is None and pred.time < 0.5:
+                warned = t
+        engine.tick()
+        q1 = engine.q
+        top = max(top, float(np.max(np.abs(q1 - q0))) / PERIOD)
+        s = sigma_min(jac(q1))
+        sig.append(s)
+        if crossed is None and s < HARD:
+            crossed = t
+    return warned, crossed, top, np.array(sig)
+
+
+def test_without_the_guard_the_drag_crosses_the_threshold_after_the_warning():
+    warned, crossed, _, _ = _drag(None)
+    assert warned is not None and crossed is not None
+    assert crossed - warned > 0.3  # announced well ahead
+
+
+def test_stop_at_the_threshold_never_crosses_and_joints_stay_bounded():
+    warned, crossed, top, sig = _drag("stop at the threshold")
+    assert warned is not None
+    assert crossed is None and sig.min() > HARD
+    assert top < 6.0  # rad/s (the solver alone may move 50 rad/s: 0.1 rad per 2 ms tick)
+
+
+@pytest.mark.parametrize("mode", ["slow down"])
+def test_slow_down_approaches_slower_than_the_plain_drag(mode):
+    _, crossed_free, _, sig_free = _drag(None)
+    _, crossed, top, sig = _drag(mode)  # (it creeps on through the singularity: no speed bound there)
+    k = int(crossed_free / PERIOD)  # when the plain drag crosses, the slowed one is still above
+    assert sig[k] > sig_free[k] and sig[k] > HARD
