@@ -160,9 +160,11 @@ class CollisionModel:
         R.qb = q.tobytes()
         R.key = key
 
-    def rows_at(self, q, d_influence: float, d_safety: float, xi: float, cutoff: float) -> _Rows:
-        """The rows at q (reused when the last evaluation was at exactly this q and options)."""
-        R = self._cur
+    def rows_at(self, q, d_influence: float, d_safety: float, xi: float, cutoff: float,
+                R: _Rows | None = None) -> _Rows:
+        """The rows at q (reused when the last evaluation was at exactly this q and options) in
+        the buffers R (default: the current arrays')."""
+        R = self._cur if R is None else R
         key = (float(d_influence), float(d_safety), float(xi), max(float(cutoff), float(d_influence)))
         if R.key != key or R.qb != q.tobytes():
             check_parameters(key[0], key[1], key[2])
@@ -188,7 +190,8 @@ class CollisionModel:
         joint (locked and mimic joints 0); dq: the plain step (solver result - q0)."""
         kin, o = self.kin, solver.options
         key = (o.collision_influence_m, o.collision_margin_m, o.collision_xi_m, o.collision_cutoff_m)
-        R = self.rows_at(q0, *key)
+        cur = self._cur  # one arrays bundle for the whole step (set_obstacles may swap it)
+        R = self.rows_at(q0, *key, R=cur)
         key = R.key
         n = kin.n
         dq = np.ascontiguousarray(dq * free)
@@ -207,12 +210,12 @@ class CollisionModel:
         max_halvings = int(o.max_halvings)
         while True:
             q_new = np.ascontiguousarray(kin.clip(q0 + out))
-            R = self.rows_at(q_new, *key)
+            R = self.rows_at(q_new, *key, R=cur)
             if np.all(R.dist >= floor):
                 break
             if halvings >= max_halvings:
                 q_new = q0.copy()
-                R = self.rows_at(q_new, *key)
+                R = self.rows_at(q_new, *key, R=cur)
                 break
             out *= 0.5
             halvings += 1
@@ -220,5 +223,5 @@ class CollisionModel:
         if kin.loops and changed:
             fixed = {j: q_new[kin.joint_index[j]] for j in (locked or {})}
             q_new = solver.solve(q_new, {}, fixed, max_iterations=5, avoid=False).q
-            R = self.rows_at(q_new, *key)
+            R = self.rows_at(q_new, *key, R=cur)
         return q_new, self.report(R, rows, active, halvings, changed)

@@ -72,6 +72,10 @@ class App:
         self.panels.build()
         self.publisher = Publisher(server, self.changed, self.stop_event, self.build_lock,
                                    lambda: [r.publish for r in self.robots])
+        from .obstacle_panel import CollisionPanel
+        from .singularity_view import SingularityAheadPanel
+        self.panels.collision = self.panels.add(CollisionPanel(self))
+        self.panels.singularity_ahead = self.panels.add(SingularityAheadPanel(self))
         self.select(sources[0])
         self._start_threads()
 

@@ -153,7 +153,8 @@ class SingularityPanel(Panel):
     """"Singularity": the bar (worst robot) and each robot's sigma_min and manipulability."""
 
     def build(self) -> None:
-        with self.gui.add_folder("Singularity"):
+        self.folder = self.gui.add_folder("Singularity")  # singularity_view adds its mode dropdown
+        with self.folder:
             self.bar = self.gui.add_progress_bar(0.0, color="green")
             self.md = self.gui.add_markdown("")
 
@@ -164,9 +165,14 @@ class SingularityPanel(Panel):
             smin, manip, node = r.singularity()
             if smin is not None:
                 val, col = G.singularity_level(smin, r.sing.sigma_now)
+                ahead = getattr(r, "singularity_ahead", None)  # scene/singularity_view.py
+                if ahead is not None and ahead.warn and col == "green":
+                    col = "orange"  # amber ahead of time: predicted within its warning time
                 if not texts or val < bar_val:
                     bar_val, bar_col = val, col
                 texts.append(f"{r.prefix}node {node}: σ_min {smin:.4g} · manipulability {manip:.4g}")
+                if ahead is not None and ahead.text:
+                    texts.append(f"{r.prefix}{ahead.text}")
         self.bar.value = float(max(0.0, min(100.0, bar_val)))
         self.bar.color = bar_col
         self.md.content = "\n\n".join(texts) or "drag a link to see its task"
