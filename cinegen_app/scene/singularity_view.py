@@ -32,7 +32,7 @@ log = logging.getLogger(__name__)
 
 RATE_HZ = 5.0
 #: The bar turns amber when the singular configuration is predicted within this time, s.
-WARN_TIME_S = 1.0
+WARN_TIME_S = 1.5
 #: Look-ahead horizon of the prediction, s.
 HORIZON_S = 2.0
 #: Drawn length of the ellipsoid's longest semi-axis, m.
