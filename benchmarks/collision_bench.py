@@ -133,18 +133,24 @@ def run(quick: bool = False) -> str:
     t_proj = _median(lambda i: project_step(A, b, m_all, dq, Bn, 0, free, lo, hi, o), n_step)
     avoiding = Solver(kin)  # the integrated path: Solver.step(..., avoid=True), cutoff 100 mm
     avoiding.collision_model().set_obstacles(OBSTACLES)
-    # a drag: each step starts where the previous ended (its check's rows serve the next step)
-    state = {"q": q}
-
-    def drag(i, s, **kw):
-        state["q"] = s.step(state["q"], targets[i], **kw).q
-    for s_, kw in ((solver, {}), (avoiding, {"avoid": True})):
-        state["q"] = q
-        drag(0, s_, **kw)
-    state["q"] = q
-    t_drag_plain = _median(lambda i: drag(i, solver), n_step)
-    state["q"] = q
-    t_drag_avoid = _median(lambda i: drag(i, avoiding, avoid=True), n_step)
+    # two drags side by side, each step from its previous q (the check's rows serve the next
+    # step), interleaved step by step so that the machine's load weighs on both alike
+    n_drag = 1000 if quick else 5000
+    drag_t = [{9: hand + 0.02 * np.array([np.cos(i / 50), np.sin(i / 50), -0.5])} for i in range(n_drag)]
+    qa = qb = q
+    for i in range(20):
+        qa = solver.step(qa, drag_t[i]).q
+        qb = avoiding.step(qb, drag_t[i], avoid=True).q
+    qa = qb = q
+    ta, tb = np.empty(n_drag), np.empty(n_drag)
+    clock = time.perf_counter
+    for i in range(n_drag):
+        t0 = clock()
+        qa = solver.step(qa, drag_t[i]).q
+        t1 = clock()
+        qb = avoiding.step(qb, drag_t[i], avoid=True).q
+        ta[i], tb[i] = t1 - t0, clock() - t1
+    t_drag_plain, t_drag_avoid = float(np.median(ta)), float(np.median(tb))
     n_py = 100 if quick else 400
     avoid_step(solver, arrays, q, targets[0])
     t_py = _median(lambda i: avoid_step(solver, arrays, q, targets[i]), n_py)

@@ -24,6 +24,7 @@ import numpy as np
 from ..kinematics import kernels as K
 from .acm import CollisionMatrix, allowed_collision_matrix
 from .bundle import CollisionArrays, pack
+from .kernel import avoid_kernel
 from .projection import project_step
 from .rows import check_parameters, collision_rows
 from .shapes import node_shapes
@@ -78,6 +79,17 @@ class CollisionReport:
     changed: bool = False
 
 
+class _NoBasis(dict):
+    """(0, n) empty loop-row bases by n (the compiled step's Bn without loops)."""
+
+    def __missing__(self, n):
+        self[n] = np.zeros((0, n))
+        return self[n]
+
+
+_NO_BASIS = _NoBasis()
+
+
 class _Rows:
     """Row buffers of one packed arrays bundle, and the q they were last evaluated at."""
 
@@ -91,6 +103,10 @@ class _Rows:
         self.wit = np.zeros((P, 9))
         self.active = np.zeros(P, dtype=np.int64)
         self.m = 0
+        self.old = np.zeros(P)  # the compiled step's buffers (kernel.avoid_kernel)
+        self.out = np.zeros(n)
+        self.q_new = np.zeros(n)
+        self.info = np.zeros(6)
         self.q: np.ndarray | None = None
         self.qb = b""  # q.tobytes(): the cache test
         self.key: tuple | None = None  # (d_influence, d_safety, xi, cutoff) of the rows
@@ -116,6 +132,8 @@ class CollisionModel:
         self._extra: list = []
         self._cur: _Rows | None = None
         self._entries: dict = {}
+        self._lo, self._hi = kin.arrays.lo, kin.arrays.hi
+        self._mimic = bool(kin.mimic)
         self.set_obstacles(obstacles)
 
     # -- obstacles ----------------------------------------------------------------------------
@@ -172,16 +190,43 @@ class CollisionModel:
         return R
 
     def report(self, R: _Rows, rows: int = 0, active: int = 0, halvings: int = 0,
-               changed: bool = False) -> CollisionReport:
+               changed: bool = False, k: int | None = None) -> CollisionReport:
         a = R.arrays
         if a.n_pairs == 0:
             z = np.zeros(3)
             return CollisionReport(float("inf"), None, None, z, z, rows, active, halvings, changed)
-        k = int(np.argmin(R.dist))
+        if k is None:
+            k = int(np.argmin(R.dist))
         na, nb = (int(x) for x in a.pnode[k])
         obstacle = a.obstacle_ids[int(a.pb[k])] if a.ptype[k] == 1 else None
         return CollisionReport(float(R.dist[k]), (na, nb), obstacle, R.wit[k, 0:3].copy(), R.wit[k, 3:6].copy(),
                                rows, active, halvings, changed)
+
+    def _avoid_compiled(self, R: _Rows, q0, free, dq, key, max_halvings: int):
+        """`avoid` in one compiled call (`kernel.avoid_kernel`; no loops, no mimic joints)."""
+        key = (float(key[0]), float(key[1]), float(key[2]), max(float(key[3]), float(key[0])))
+        have = R.key == key and R.qb == q0.tobytes()
+        if not have:
+            check_parameters(key[0], key[1], key[2])
+        a = R.arrays
+        info = R.info
+        self._call(avoid_kernel, self.kin.arrays, q0, dq, free, self._lo, self._hi, _NO_BASIS[self.kin.n], 0,
+                   a.snode, a.sp, a.srad, a.okind, a.opose, a.osize, a.pa, a.pb, a.ptype,
+                   key[0], key[1], key[2], key[3], max_halvings, have,
+                   R.T, R.A, R.b, R.dist, R.wit, R.active, R.old, R.out, R.q_new, info)
+        q_new = R.q_new.copy()
+        R.q, R.qb, R.key, R.m = q_new, q_new.tobytes(), key, int(info[5])
+        return q_new, self.report(R, int(info[0]), int(info[1]), int(info[2]), info[3] != 0.0,
+                                         int(info[4]) if info[4] >= 0 else None)
+
+    def clip(self, q: np.ndarray) -> np.ndarray:
+        """q within the joint limits (mimic joints from their masters): `Kinematics.clip`, cheaper."""
+        return self._clip(q)
+
+    def _clip(self, q: np.ndarray) -> np.ndarray:
+        if self._mimic:
+            return np.ascontiguousarray(self.kin.clip(q))
+        return np.minimum(np.maximum(q, self._lo), self._hi)
 
     # -- the avoiding step --------------------------------------------------------------------
     def avoid(self, solver, q0: np.ndarray, free: np.ndarray, locked, dq: np.ndarray
@@ -191,27 +236,30 @@ class CollisionModel:
         kin, o = self.kin, solver.options
         key = (o.collision_influence_m, o.collision_margin_m, o.collision_xi_m, o.collision_cutoff_m)
         cur = self._cur  # one arrays bundle for the whole step (set_obstacles may swap it)
+        dq = np.ascontiguousarray(dq * free)
+        if not kin.loops and not self._mimic:
+            return self._avoid_compiled(cur, q0, free, dq, key, int(o.max_halvings))
         R = self.rows_at(q0, *key, R=cur)
         key = R.key
         n = kin.n
-        dq = np.ascontiguousarray(dq * free)
         out = np.zeros(n)
         active = 0
         if R.m:  # (without rows the plain step stands; the second-order check below still runs)
             Bn = loop_row_basis(kin, q0, free) if kin.loops else np.zeros((0, n))
-            lo = np.ascontiguousarray(kin.limits[:, 0] - q0)
-            hi = np.ascontiguousarray(kin.limits[:, 1] - q0)
+            lo = self._lo - q0
+            hi = self._hi - q0
             active = int(self._call(project_step, R.A, R.b, R.m, dq, Bn, Bn.shape[0], free, lo, hi, out))
         else:
             out[:] = dq
         rows = R.m
-        floor = np.minimum(R.dist, key[1]) - 1e-4
+        old = R.dist.copy()  # each pair may not end closer than both its margin and this
+        ds = key[1] - 1e-4
         halvings = 0
         max_halvings = int(o.max_halvings)
         while True:
-            q_new = np.ascontiguousarray(kin.clip(q0 + out))
+            q_new = self._clip(q0 + out)
             R = self.rows_at(q_new, *key, R=cur)
-            if np.all(R.dist >= floor):
+            if R.dist.size == 0 or R.dist.min() >= ds or np.all(R.dist >= np.minimum(old, key[1]) - 1e-4):
                 break
             if halvings >= max_halvings:
                 q_new = q0.copy()

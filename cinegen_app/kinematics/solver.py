@@ -330,10 +330,11 @@ class Solver:
         The result's `collision` reports the closest pair."""
         if not self._avoiding(avoid):
             return self._plain_step(q, targets, locked)
+        model = self.collision_model()
         q0, free = self._prepare_q(q, locked)
-        q0 = self.kin.clip(q0)
+        q0 = model.clip(q0)
         res = self._plain_step(q0, targets, locked)
-        q_new, report = self.collision_model().avoid(self, q0, free.astype(float), locked, res.q - q0)
+        q_new, report = model.avoid(self, q0, free.astype(float), locked, res.q - q0)
         res.q = q_new
         res.collision = report
         if report.changed and res.status == "converged":
