@@ -37,6 +37,19 @@ LINE_COLOR = (255, 200, 0)
 AT_MARGIN_SLACK = 0.001
 
 
+def remove_quietly(handles) -> None:
+    """Remove scene handles; those already gone with their robot's subtree are skipped."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # viser warns about nodes removed with a parent
+        for h in handles:
+            try:
+                h.remove()
+            except Exception:
+                pass
+
+
 def segment_mesh(p1, p2, radius: float) -> trimesh.Trimesh:
     """A capsule (or a sphere when p1 == p2) around the segment p1-p2 (trimesh)."""
     p1, p2 = np.asarray(p1, dtype=float), np.asarray(p2, dtype=float)
@@ -136,9 +149,5 @@ class CollisionView:
         return n + 2
 
     def remove(self) -> None:
-        for h in reversed(self.handles):
-            try:
-                h.remove()
-            except Exception:
-                pass
+        remove_quietly(reversed(self.handles))
         self.handles.clear()

@@ -23,7 +23,7 @@ import trimesh
 
 from ..model import Obstacle
 from ..rotations import matrix_to_rpy, quat_wxyz_to_matrix, rpy_to_matrix, matrix_to_quat_wxyz
-from .collision_view import CollisionView
+from .collision_view import CollisionView, remove_quietly
 from .panels import Panel
 
 log = logging.getLogger(__name__)
@@ -138,11 +138,7 @@ class CollisionPanel(Panel):
                 v.remove()
             self.views.clear()
             for hs in self.nodes.values():
-                for h in hs:
-                    try:
-                        h.remove()
-                    except Exception:
-                        pass
+                remove_quietly(hs)
             self.nodes.clear()
             for b in self.rows.values():
                 b.remove()
@@ -253,11 +249,7 @@ class CollisionPanel(Panel):
             if self.obstacles.pop(oid, None) is None:
                 return
             for key in [k for k in self.nodes if k[1] == oid]:
-                for h in self.nodes.pop(key):
-                    try:
-                        h.remove()
-                    except Exception:
-                        pass
+                remove_quietly(self.nodes.pop(key))
             b = self.rows.pop(oid, None)
             if b is not None:
                 b.remove()

@@ -26,6 +26,7 @@ import trimesh
 from ..rotations import matrix_to_quat_wxyz
 from ..safety import MODES, DragVelocity, SingularityGuard, manipulability_ellipsoid, predict_singularity
 from ..safety.guard import HARD, task_jacobian_base
+from .collision_view import remove_quietly
 from .panels import Panel
 
 log = logging.getLogger(__name__)
@@ -105,11 +106,7 @@ class SingularityAheadPanel(Panel):
 
     def rebuild(self) -> None:
         for _, _, handles in self.state.values():
-            for h in handles.values():
-                try:
-                    h.remove()
-                except Exception:
-                    pass
+            remove_quietly(handles.values())
         self.state.clear()
         self.radii.clear()
         for r in list(self.app.robots):
