@@ -21,6 +21,9 @@ The solver runs outside the state lock, so API calls never wait for a step; a `r
 
 Kinematics and solver are injected (`Engine(kin, solver)`, typed by the `KinematicsModel`
 and `StepSolver` protocols); the engine imports neither viser nor a device driver.
+`set_step_options(avoid=...)` adds keywords to every `solver.step` (collision avoidance), and
+`set_step_guard(guard)` filters the targets before a step and may reject its result (the
+singularity guard of `safety.guard`).
 """
 
 from __future__ import annotations

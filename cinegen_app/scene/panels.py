@@ -13,6 +13,10 @@ roles goes).
     Joints        per robot its joint table and one slider per joint
     Constraints   per constraint its sensor dropdown and a remove button
     Devices       per serial sensor its status, motion frame and gains (shown when there is one)
+    Collision     avoidance, margin, influence distance, obstacles (obstacle_panel.py, added by the app)
+
+The Singularity folder also holds the "Near a singularity" dropdown and the look-ahead text of
+singularity_view.py (`LiveRobot.singularity_ahead`; its warning turns the bar amber).
 """
 
 from __future__ import annotations

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from cinegen_app.collision import pack
 from cinegen_app.collision.rows import distances_reference
@@ -105,3 +107,24 @@ def test_loops_stay_closed_and_limits_hard_with_an_obstacle_under_the_delta():
         assert distances_reference(kin, q, arrays)[0].min() > MARGIN - 1e-3
         q_free = plain.step(q_free, goal).q
     assert distances_reference(kin, q_free, arrays)[0].min() < MARGIN - 1e-3  # without: it goes in
+
+
+@settings(max_examples=5, deadline=None)
+@given(st.integers(0, 2**31))
+def test_random_drags_through_the_solver_never_penetrate(panda, seed):
+    """Random waypoints (some inside the box, some across the robot), `Solver.step(avoid=True)`:
+    every pair stays outside its margin (numpy reference distances, every pair)."""
+    _, kin, *_ = panda
+    solver = _solver(kin)
+    arrays = solver.collision_model().arrays
+    rng = np.random.default_rng(seed)
+    q = kin.home()
+    start = distances_reference(kin, q, arrays)[0]
+    for _ in range(4):
+        goal = {9: rng.uniform([0.1, -0.5, 0.0], [0.7, 0.5, 0.8])}
+        for _ in range(25):
+            q = solver.step(q, goal, avoid=True).q
+            d = distances_reference(kin, q, arrays)[0]
+            # no pair ends inside the margin unless it started there (then it may not approach)
+            assert np.all(d >= np.minimum(start, MARGIN) - 1e-3)
+            assert d.min() > 0.0
