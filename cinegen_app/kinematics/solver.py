@@ -173,6 +173,7 @@ class Solver:
         self._solve_ws: tuple | None = None  # (row layout key, Workspace) kept between solves
         self._last_step: tuple | None = None  # (q, targets, locked) of the latest step, for rehearse()
         self._collision = None  # the CollisionModel, built on first use (collision_model())
+        self._wants: bool | None = None  # avoid=None before a model exists (collision.avoid.wants_avoidance)
 
     # ------------------------------------------------------------------ helpers
     def _options(self, for_solve: bool) -> np.ndarray:
@@ -315,8 +316,10 @@ class Solver:
             if not self.options.avoid_collisions:
                 return False
             if self._collision is None:
-                from ..collision.avoid import wants_avoidance
-                if not wants_avoidance(self.kin):  # cheap: no model is built for nothing
+                if self._wants is None:  # once: no model is built for nothing
+                    from ..collision.avoid import wants_avoidance
+                    self._wants = wants_avoidance(self.kin)
+                if not self._wants:
                     return False
             return self.collision_model().active_by_default
         return bool(avoid)
