@@ -173,6 +173,7 @@ class Solver:
         self._solve_ws: tuple | None = None  # (row layout key, Workspace) kept between solves
         self._last_step: tuple | None = None  # (q, targets, locked) of the latest step, for rehearse()
         self._collision = None  # the CollisionModel, built on first use (collision_model())
+        self._collision_lock = threading.Lock()
         self._wants: bool | None = None  # avoid=None before a model exists (collision.avoid.wants_avoidance)
 
     # ------------------------------------------------------------------ helpers
@@ -307,8 +308,10 @@ class Solver:
         """The robot's `collision.avoid.CollisionModel` (shapes, allowed-collision matrix,
         obstacles), built once on first use; `set_obstacles` on it adds document / GUI ones."""
         if self._collision is None:
-            from ..collision.avoid import CollisionModel
-            self._collision = CollisionModel(self.kin)
+            with self._collision_lock:  # one build when several threads ask at once
+                if self._collision is None:
+                    from ..collision.avoid import CollisionModel
+                    self._collision = CollisionModel(self.kin)
         return self._collision
 
     def _avoiding(self, avoid) -> bool:

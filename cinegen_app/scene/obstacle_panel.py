@@ -65,6 +65,7 @@ class CollisionPanel(Panel):
         self.rows: dict[int, object] = {}  # obstacle id -> its delete button
         self.lock = threading.RLock()
         self._doc = None
+        self._gen = 0  # rebuild generation (a late view build of older robots is dropped)
 
     # -- GUI ----------------------------------------------------------------------------------
     def build(self) -> None:
@@ -148,22 +149,42 @@ class CollisionPanel(Panel):
             if doc is not self._doc:  # a new file: its top-level obstacles start the list
                 self.obstacles = {o.id: o for o in getattr(doc, "obstacles", [])}
                 self._doc = doc
-            for r in robots:
+            for ob in self.obstacles.values():
+                self._add_rows(ob)
+            self._gen += 1
+            self.apply_options()
+        # the collision models (shapes, allowed-collision matrix: up to a few seconds) are built
+        # off the rebuild, which then starts the engines at once; the views appear when ready
+        threading.Thread(target=self._build_views, args=(self._gen, robots), name="collision-views",
+                         daemon=True).start()
+
+    def _build_views(self, gen: int, robots: list) -> None:
+        for r in robots:
+            if self.app.stop_event.is_set() or gen != self._gen:
+                return
+            try:
+                model = r.engine.solver.collision_model()  # built here once (then cached)
+            except Exception as exc:  # no collision model: the robot works without
+                log.warning("collision model of %s: %s", r.name, exc)
+                continue
+            with self.app.build_lock, self.lock:
+                if self.app.stop_event.is_set() or gen != self._gen:
+                    return
                 try:
                     v = CollisionView(r)
                     v.build()
                     v.set_visible(bool(self.shapes.value))
-                except Exception as exc:  # no collision model: the robot works without
+                    v.set_distances(r.engine.solver.options.collision_margin_m,
+                                    r.engine.solver.options.collision_influence_m)
+                except Exception as exc:
                     log.warning("collision view of %s: %s", r.name, exc)
                     continue
                 self.views[r.name] = v
                 self.app.publisher.add_source(v.publish)
                 for ob in r.robot.obstacles:
                     self._draw(r, ob, gizmo=False)
-            for ob in self.obstacles.values():
-                self._add_rows(ob)
-            self._push()
-            self.apply_options()
+                model.set_obstacles(list(self.obstacles.values()))
+                self._push()
 
     def _push(self) -> None:
         """Every robot's solver gets the list (repacked between two steps); nodes redrawn."""
