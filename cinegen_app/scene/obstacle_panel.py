@@ -96,6 +96,7 @@ class CollisionPanel(Panel):
         async def _(event) -> None:
             for v in list(self.views.values()):
                 v.set_visible(bool(self.shapes.value))
+            self.ensure_views()
             self.app.changed.set()
 
         @self.add_button.on_click
@@ -153,14 +154,27 @@ class CollisionPanel(Panel):
                 self._add_rows(ob)
             self._gen += 1
             self.apply_options()
-        # the collision models (shapes, allowed-collision matrix: up to a few seconds) are built
-        # off the rebuild, which then starts the engines at once; the views appear when ready
-        threading.Thread(target=self._build_views, args=(self._gen, robots), name="collision-views",
-                         daemon=True).start()
+        self.ensure_views()
+
+    def _wanted(self, r) -> bool:
+        """A robot's collision model is built when it is used: the robot declares shapes or has
+        obstacles, the list has some, or the shapes are shown."""
+        from ..collision.avoid import wants_avoidance
+        return bool(self.obstacles) or bool(self.shapes.value) or wants_avoidance(r.kin)
+
+    def ensure_views(self) -> None:
+        """Build the missing views of the robots that need one, off the caller's thread (the
+        shapes and the allowed-collision matrix take up to a few seconds); they appear when ready."""
+        with self.lock:
+            todo = [r for r in self.app.robots if r.name not in self.views and self._wanted(r)]
+            gen = self._gen
+        if todo:
+            threading.Thread(target=self._build_views, args=(gen, todo), name="collision-views",
+                             daemon=True).start()
 
     def _build_views(self, gen: int, robots: list) -> None:
         for r in robots:
-            if self.app.stop_event.is_set() or gen != self._gen:
+            if self.app.stop_event.is_set() or gen != self._gen or r.name in self.views:
                 return
             try:
                 model = r.engine.solver.collision_model()  # built here once (then cached)
@@ -253,6 +267,7 @@ class CollisionPanel(Panel):
             self.obstacles[oid] = ob
             self._add_rows(ob)
             self._push()
+            self.ensure_views()
             return ob
 
     def move_obstacle(self, oid: int, xyz, rpy) -> None:
