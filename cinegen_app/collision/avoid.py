@@ -105,6 +105,7 @@ class _Rows:
         self.m = 0
         self.old = np.zeros(P)  # the compiled step's buffers (kernel.avoid_kernel)
         self.out = np.zeros(n)
+        self.dq = np.zeros(n)
         self.q_new = np.zeros(n)
         self.info = np.zeros(6)
         self.q: np.ndarray | None = None
@@ -133,6 +134,7 @@ class CollisionModel:
         self._cur: _Rows | None = None
         self._entries: dict = {}
         self._lo, self._hi = kin.arrays.lo, kin.arrays.hi
+        self._key = None  # (options, version, row key) of the latest step
         self._mimic = bool(kin.mimic)
         self.set_obstacles(obstacles)
 
@@ -197,20 +199,18 @@ class CollisionModel:
             return CollisionReport(float("inf"), None, None, z, z, rows, active, halvings, changed)
         if k is None:
             k = int(np.argmin(R.dist))
-        na, nb = (int(x) for x in a.pnode[k])
+        na, nb = a.pnode[k].tolist()
         obstacle = a.obstacle_ids[int(a.pb[k])] if a.ptype[k] == 1 else None
-        return CollisionReport(float(R.dist[k]), (na, nb), obstacle, R.wit[k, 0:3].copy(), R.wit[k, 3:6].copy(),
-                               rows, active, halvings, changed)
+        w = R.wit[k].copy()
+        return CollisionReport(float(R.dist[k]), (na, nb), obstacle, w[0:3], w[3:6], rows, active, halvings,
+                               changed)
 
-    def _avoid_compiled(self, R: _Rows, q0, free, dq, key, max_halvings: int):
+    def _avoid_compiled(self, R: _Rows, q0, free, q_step, key, max_halvings: int):
         """`avoid` in one compiled call (`kernel.avoid_kernel`; no loops, no mimic joints)."""
-        key = (float(key[0]), float(key[1]), float(key[2]), max(float(key[3]), float(key[0])))
         have = R.key == key and R.qb == q0.tobytes()
-        if not have:
-            check_parameters(key[0], key[1], key[2])
         a = R.arrays
         info = R.info
-        self._call(avoid_kernel, self.kin.arrays, q0, dq, free, self._lo, self._hi, _NO_BASIS[self.kin.n], 0,
+        self._call(avoid_kernel, self.kin.arrays, q0, q_step, R.dq, free, self._lo, self._hi, _NO_BASIS[self.kin.n], 0,
                    a.snode, a.sp, a.srad, a.okind, a.opose, a.osize, a.pa, a.pb, a.ptype,
                    key[0], key[1], key[2], key[3], max_halvings, have,
                    R.T, R.A, R.b, R.dist, R.wit, R.active, R.old, R.out, R.q_new, info)
@@ -229,16 +229,23 @@ class CollisionModel:
         return np.minimum(np.maximum(q, self._lo), self._hi)
 
     # -- the avoiding step --------------------------------------------------------------------
-    def avoid(self, solver, q0: np.ndarray, free: np.ndarray, locked, dq: np.ndarray
+    def avoid(self, solver, q0: np.ndarray, free: np.ndarray, locked, q_step: np.ndarray
               ) -> tuple[np.ndarray, CollisionReport]:
-        """(q after the projected step dq from q0, the report at that q). free: 1.0 / 0.0 per
-        joint (locked and mimic joints 0); dq: the plain step (solver result - q0)."""
+        """(q after the projected step from q0, the report at that q). free: 1.0 / 0.0 per
+        joint (locked and mimic joints 0); q_step: the plain step's result (dq = q_step - q0)."""
         kin, o = self.kin, solver.options
-        key = (o.collision_influence_m, o.collision_margin_m, o.collision_xi_m, o.collision_cutoff_m)
+        cached = self._key
+        if cached is not None and cached[0] is o and cached[1] == o._version:
+            key = cached[2]
+        else:  # the options changed (or another solver's): the key once per change
+            key = (float(o.collision_influence_m), float(o.collision_margin_m), float(o.collision_xi_m),
+                   max(float(o.collision_cutoff_m), float(o.collision_influence_m)))
+            check_parameters(key[0], key[1], key[2])
+            self._key = (o, o._version, key)
         cur = self._cur  # one arrays bundle for the whole step (set_obstacles may swap it)
-        dq = np.ascontiguousarray(dq * free)
         if not kin.loops and not self._mimic:
-            return self._avoid_compiled(cur, q0, free, dq, key, int(o.max_halvings))
+            return self._avoid_compiled(cur, q0, free, q_step, key, int(o.max_halvings))
+        dq = np.ascontiguousarray((q_step - q0) * free)
         R = self.rows_at(q0, *key, R=cur)
         key = R.key
         n = kin.n

@@ -1,6 +1,6 @@
 """The compiled avoiding step: collision rows at q0, the projection of the solver's step, the second-order check, in one call.
 
-    m = avoid_kernel(rb, q0, dq, free, lo, hi, Bn, nb, snode, sp, srad, okind, opose, osize, pa, pb, ptype,
+    m = avoid_kernel(rb, q0, q_step, dq, free, lo, hi, Bn, nb, snode, sp, srad, okind, opose, osize, pa, pb, ptype,
                      d_influence, d_safety, xi, d_cutoff, max_halvings, have_rows,
                      T, A, b, dist, wit, active, old, out, q_new, info)
 
@@ -8,7 +8,7 @@ What `avoid.CollisionModel.avoid` does in Python for closed-loop and mimic robot
 for the others (one kernel call instead of a dozen small numpy operations per tick):
 forward kinematics (`kinematics.kernels.fk`) and `rows.collision_rows` at q0 (skipped when
 have_rows: the buffers already hold q0's rows, computed by the previous call's check at its
-q_new), `projection.project_step` of dq (free joints, the limits lo/hi as absolute bounds),
+q_new), `projection.project_step` of dq = (q_step - q0) x free (the solver's plain step; free joints, the limits lo/hi as absolute bounds),
 then q_new = clip(q0 + out), its rows, halving out while a pair ends closer than both its
 margin and its distance at q0; after max_halvings q_new = q0. The buffers then hold q_new's
 rows. info[0] rows at q0, [1] projection status, [2] halvings, [3] 1.0 when the rows changed
@@ -28,11 +28,13 @@ __all__ = ["avoid_kernel"]
 
 
 @njit(cache=True)
-def avoid_kernel(rb, q0, dq, free, lo, hi, Bn, nb, snode, sp, srad, okind, opose, osize, pa, pb, ptype,
+def avoid_kernel(rb, q0, q_step, dq, free, lo, hi, Bn, nb, snode, sp, srad, okind, opose, osize, pa, pb, ptype,
                  d_influence, d_safety, xi, d_cutoff, max_halvings, have_rows,
                  T, A, b, dist, wit, active, old, out, q_new, info):
     n = q0.shape[0]
     P = pa.shape[0]
+    for j in range(n):  # the plain step, free joints only
+        dq[j] = (q_step[j] - q0[j]) * free[j]
     if not have_rows:
         fk(rb, q0, T)
     m = 0

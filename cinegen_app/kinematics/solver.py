@@ -163,6 +163,7 @@ class Solver:
         self._opts_cache: dict = {}
         self._home = None
         self._free_all = ~kin.mimic_columns  # mimic joints follow their masters: never free
+        self._free_f = self._free_all.astype(float)
         self._names = L.STATUS_NAMES
         # `step` reuses its packed target arrays and its workspace while the target layout
         # (nodes, dof, kind) stays the same (a drag: one new pose per tick); one caller at a
@@ -340,7 +341,8 @@ class Solver:
         q0, free = self._prepare_q(q, locked)
         q0 = model.clip(q0)
         res = self._plain_step(q0, targets, locked)
-        q_new, report = model.avoid(self, q0, free.astype(float), locked, res.q - q0)
+        q_new, report = model.avoid(self, q0, self._free_f if free is self._free_all else free.astype(float),
+                                    locked, res.q)
         res.q = q_new
         res.collision = report
         if report.changed and res.status == "converged":
