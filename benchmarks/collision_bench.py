@@ -115,7 +115,7 @@ def run(quick: bool = False) -> str:
     dist = np.zeros(Pn)
     wit = np.zeros((Pn, 9))
     active = np.zeros(Pn, dtype=np.int64)
-    a = (T, kin._parent, kin._jtype, kin._qidx, arrays.snode, arrays.sp, arrays.srad, arrays.okind,
+    a = (T, kin.arrays.parent, kin.arrays.jtype, kin.arrays.qidx, arrays.snode, arrays.sp, arrays.srad, arrays.okind,
          arrays.opose, arrays.osize, arrays.pa, arrays.pb, arrays.ptype, 0.05, 0.01, 0.02)
     m_all = collision_rows(*a, np.inf, A, b, dist, wit, active)
     t_rows_all = _median(lambda i: collision_rows(*a, np.inf, A, b, dist, wit, active), n_step)
@@ -131,6 +131,26 @@ def run(quick: bool = False) -> str:
     collision_rows(*a, np.inf, A, b, dist, wit, active)
     project_step(A, b, m_all, dq, Bn, 0, free, lo, hi, o)
     t_proj = _median(lambda i: project_step(A, b, m_all, dq, Bn, 0, free, lo, hi, o), n_step)
+    avoiding = Solver(kin)  # the integrated path: Solver.step(..., avoid=True), cutoff 100 mm
+    avoiding.collision_model().set_obstacles(OBSTACLES)
+    # two drags side by side, each step from its previous q (the check's rows serve the next
+    # step), interleaved step by step so that the machine's load weighs on both alike
+    n_drag = 1000 if quick else 5000
+    drag_t = [{9: hand + 0.02 * np.array([np.cos(i / 50), np.sin(i / 50), -0.5])} for i in range(n_drag)]
+    qa = qb = q
+    for i in range(20):
+        qa = solver.step(qa, drag_t[i]).q
+        qb = avoiding.step(qb, drag_t[i], avoid=True).q
+    qa = qb = q
+    ta, tb = np.empty(n_drag), np.empty(n_drag)
+    clock = time.perf_counter
+    for i in range(n_drag):
+        t0 = clock()
+        qa = solver.step(qa, drag_t[i]).q
+        t1 = clock()
+        qb = avoiding.step(qb, drag_t[i], avoid=True).q
+        ta[i], tb[i] = t1 - t0, clock() - t1
+    t_drag_plain, t_drag_avoid = float(np.median(ta)), float(np.median(tb))
     n_py = 100 if quick else 400
     avoid_step(solver, arrays, q, targets[0])
     t_py = _median(lambda i: avoid_step(solver, arrays, q, targets[i]), n_py)
@@ -149,7 +169,12 @@ def run(quick: bool = False) -> str:
               f"| step + rows + projection, cutoff 100 mm | {(t_step + t_rows_inf + t_proj_inf) * 1e6:.1f} | "
               f"{(t_step + t_rows_inf + t_proj_inf) / t_step:.2f} |",
               f"| avoid_step (Python reference, with the second-order check) | {t_py * 1e6:.1f} | "
-              f"{t_py / t_step:.2f} |"]
+              f"{t_py / t_step:.2f} |",
+              "", "Drag (each step from the previous q), the integrated solver path:", "",
+              "| per step | us (median) | x plain step |", "|---|---|---|",
+              f"| Solver.step (no collision) | {t_drag_plain * 1e6:.1f} | 1.00 |",
+              f"| Solver.step(avoid=True): {len(acm.checked)} self pairs + {len(OBSTACLES)} obstacles, "
+              f"cutoff 100 mm | {t_drag_avoid * 1e6:.1f} | {t_drag_avoid / t_drag_plain:.2f} |"]
     return "\n".join(lines)
 
 

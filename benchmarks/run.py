@@ -20,7 +20,7 @@ sys.path.insert(0, str(HERE.parent))
 
 #: Benchmark modules (in benchmarks/), run in this order.
 BENCHES = ["startup_bench", "kinematics_bench", "engine_bench", "roundtrip_bench", "record_bench", "urdf_bench",
-           "robot_bench"]
+           "robot_bench", "collision_bench"]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -14,6 +14,10 @@ roles goes).
     Constraints   per constraint its sensor dropdown and a remove button (a clicked gizmo:
                   also its "full pose <id>" checkbox, goals.py)
     Devices       per serial sensor its status, motion frame and gains (shown when there is one)
+    Collision     avoidance, margin, influence distance, obstacles (obstacle_panel.py, added by the app)
+
+The Singularity folder also holds the "Near a singularity" dropdown and the look-ahead text of
+singularity_view.py (`LiveRobot.singularity_ahead`; its warning turns the bar amber).
 """
 
 from __future__ import annotations
@@ -156,7 +160,8 @@ class SingularityPanel(Panel):
     """"Singularity": the bar (worst robot) and each robot's sigma_min and manipulability."""
 
     def build(self) -> None:
-        with self.gui.add_folder("Singularity"):
+        self.folder = self.gui.add_folder("Singularity")  # singularity_view adds its mode dropdown
+        with self.folder:
             self.bar = self.gui.add_progress_bar(0.0, color="green")
             self.md = self.gui.add_markdown("")
 
@@ -167,9 +172,14 @@ class SingularityPanel(Panel):
             smin, manip, node = r.singularity()
             if smin is not None:
                 val, col = G.singularity_level(smin, r.sing.sigma_now)
+                ahead = getattr(r, "singularity_ahead", None)  # scene/singularity_view.py
+                if ahead is not None and ahead.warn and col == "green":
+                    col = "orange"  # amber ahead of time: predicted within its warning time
                 if not texts or val < bar_val:
                     bar_val, bar_col = val, col
                 texts.append(f"{r.prefix}node {node}: σ_min {smin:.4g} · manipulability {manip:.4g}")
+                if ahead is not None and ahead.text:
+                    texts.append(f"{r.prefix}{ahead.text}")
         self.bar.value = float(max(0.0, min(100.0, bar_val)))
         self.bar.color = bar_col
         self.md.content = "\n\n".join(texts) or "drag a link to see its task"
