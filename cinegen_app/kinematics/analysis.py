@@ -68,7 +68,7 @@ def loop_jacobian(kin, q) -> np.ndarray:
     """All loop-closure rows stacked, (m, n) (empty without loops)."""
     loops = pack_loops(kin)
     none = TargetArrays(np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4)), np.zeros(0, dtype=np.int64),
-                        np.zeros(0, dtype=np.int64))
+                        np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
     ws = make_workspace(len(kin.nodes), kin.n, loops, none)
     K.fk(kin.arrays, np.ascontiguousarray(q, dtype=float), ws.T)
     K.loop_rows(kin.arrays, ws.T, loops, True, ws.J1, ws.v1, ws.lerr, ws.Ja, ws.Jb)

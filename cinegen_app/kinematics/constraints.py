@@ -7,7 +7,8 @@ no compiled code). They are the readable reference: the solver's compiled kernel
 same rows from flat arrays (`pack_loops` / `pack_targets`), and the tests check both against
 each other and against finite differences.
 
-Priorities (highest first): loops, locked joints, targets, then the secondary objective.
+Priorities (highest first): loops, locked joints, targets (by their own `Target.priority`
+level, 0 first), then the secondary objective.
 
 Targets declare the dof they drive, like a sensor (`translation 3 rotation 0` is position
 only). Rows are expressed in the *target* frame: `translation=k` keeps the first k target
@@ -41,11 +42,16 @@ class Target:
     translation: 0-3 translational dof (first k axes of the target frame).
     rotation: 0-3 (3 full orientation, 2 z-axis pointing, 1 rotation about the target z).
     A (3,) position means translation=3, rotation=0 whatever is given.
+    priority: the target's level among targets, an integer >= 0 (0, the default, first): a target
+    moves only in the null space of the loops and of every target with a smaller number (pins
+    hold, the dragged target gets what the mechanism has left). Only the order matters: levels
+    0 and 5 act as 0 and 1; every target on one level is the plain task-priority solve.
     """
 
     pose: np.ndarray
     translation: int = 3
     rotation: int = 3
+    priority: int = 0
 
 
 def as_target(value, clip_m: float = TARGET_CLIP_M) -> Target:
@@ -54,8 +60,10 @@ def as_target(value, clip_m: float = TARGET_CLIP_M) -> Target:
 
     Raises ValueError for NaN, a non-finite rotation, a wrong shape or dof out of 0..3.
     """
+    prio = 0
     if isinstance(value, Target):
         pose, nt, nr = value.pose, int(value.translation), int(value.rotation)
+        prio = check_priority(value.priority)
     else:
         pose, nt, nr = value, 3, 3
     arr = np.asarray(pose, dtype=float)
@@ -81,7 +89,23 @@ def as_target(value, clip_m: float = TARGET_CLIP_M) -> Target:
         arr[:3, :3] = nearest_rotation(R)
     arr[:3, 3] = np.clip(arr[:3, 3], -clip_m, clip_m)
     arr[3] = (0.0, 0.0, 0.0, 1.0)
-    return Target(arr, nt, nr)
+    return Target(arr, nt, nr, prio)
+
+
+def check_priority(value, node=None) -> int:
+    """A target's priority level as an int >= 0; ValueError (naming the node) otherwise."""
+    where = "" if node is None else f" of node {node!r}"
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"target priority{where} must be an integer >= 0, not {value!r}")
+    if value < 0:
+        raise ValueError(f"target priority{where} must be >= 0, not {value}")
+    return int(value)
+
+
+def priority_ranks(priorities) -> list[int]:
+    """Priority values -> levels 0..NL-1 without gaps, order kept (the kernels' contract)."""
+    order = {p: rank for rank, p in enumerate(sorted(set(priorities)))}
+    return [order[p] for p in priorities]
 
 
 class LoopClosure:
@@ -191,7 +215,7 @@ def pack_loops(kin) -> LoopArrays:
 
 
 def pack_targets(kin, targets, clip_m: float = TARGET_CLIP_M) -> TargetArrays:
-    """The targets as flat arrays (node index, 4x4 pose, translation dof, rotation dof).
+    """The targets as flat arrays (node index, 4x4 pose, translation dof, rotation dof, level).
 
     Same validation as `as_target` (NaN -> ValueError, rotation re-orthonormalised, position
     clipped), done in one compiled pass over all targets.
@@ -201,10 +225,12 @@ def pack_targets(kin, targets, clip_m: float = TARGET_CLIP_M) -> TargetArrays:
     tp = np.empty((n_t, 4, 4))
     tnt = np.empty(n_t, dtype=np.int64)
     tnr = np.empty(n_t, dtype=np.int64)
+    prio = []
     if n_t:
         index = kin.index
         for t, (node, value) in enumerate(targets.items()):
             idx, pose, nt, nr = target_entry(kin, index, node, value)
+            prio.append(check_priority(value.priority, node) if isinstance(value, Target) else 0)
             if pose.shape == (4, 4):
                 tp[t] = pose
             elif pose.shape == (3,):
@@ -217,7 +243,7 @@ def pack_targets(kin, targets, clip_m: float = TARGET_CLIP_M) -> TargetArrays:
             tnt[t] = nt
             tnr[t] = nr
         sanitize_or_raise(tp, targets, clip_m)
-    return TargetArrays(ti, tp, tnt, tnr)
+    return TargetArrays(ti, tp, tnt, tnr, np.array(priority_ranks(prio), dtype=np.int64))
 
 
 def target_entry(kin, index, node, value):

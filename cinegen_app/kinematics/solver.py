@@ -7,13 +7,15 @@
 Each step stacks rows by priority:
 1. loop closures (a mechanism never comes apart),
 2. locked joints (held exactly: removed from the variables),
-3. targets (full pose or only the declared dof; several at once),
+3. targets (full pose or only the declared dof; several at once), level by level: a target with
+   `Target(..., priority=p)` moves only in the null space of every target with a smaller p
+   (pins first, the dragged target in what is left; all on one level by default),
 4. a secondary objective in the remaining null space (back toward home, away from limits).
 Lower priorities act in the null space of higher ones. Singular values are damped one by one,
 damping growing as a singular value falls below `singular_threshold` (Maciejewski & Klein):
 one arm's singular direction never damps another's. Joint limits are hard (clamp and re-solve
 without the clamped joints); each step bounds per-joint motion and is rejected (then halved)
-if it makes the loop error, then the target error, grow. Loops are re-closed after each step by
+if it makes the loop error, then the target error (level by level), grow. Loops are re-closed after each step by
 a few Newton corrections.
 """
 
@@ -27,7 +29,8 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from . import kernels as K
-from .constraints import _EYE4, TARGET_CLIP_M, pack_loops, raise_bad_target, target_entry
+from .constraints import (_EYE4, TARGET_CLIP_M, Target, check_priority, pack_loops, priority_ranks,
+                          raise_bad_target, target_entry)
 from .kernels import layout as L
 from .kernels.layout import TargetArrays
 from .tree import Kinematics
@@ -204,20 +207,21 @@ class Solver:
             if type(value) is np.ndarray and node in index:  # the common case, checked cheaply
                 shape = value.shape
                 if shape == (4, 4):
-                    key.append((index[node], 3, 3))
+                    key.append((index[node], 3, 3, 0))
                     poses.append(value)
                     continue
                 if shape == (3,):
-                    key.append((index[node], 3, -1))
+                    key.append((index[node], 3, -1, 0))
                     poses.append(value)
                     continue
             idx, pose, nt, nr = target_entry(kin, index, node, value)
+            prio = check_priority(value.priority, node) if isinstance(value, Target) else 0
             shape = pose.shape
             if shape == (3,):
                 nr = -1  # position: rotation rows 0, identity rotation
             elif shape != (4, 4):
                 raise ValueError(f"a target must be a 4x4 pose or a 3-vector position, not shape {shape}")
-            key.append((idx, nt, nr))
+            key.append((idx, nt, nr, prio))
             poses.append(pose)
         key = tuple(key)
         if not reuse or key != self._pack_key:
@@ -225,7 +229,8 @@ class Solver:
             tg = TargetArrays(np.array([k[0] for k in key], dtype=np.int64),
                               np.empty((n_t, 4, 4)),
                               np.array([k[1] for k in key], dtype=np.int64),
-                              np.array([max(k[2], 0) for k in key], dtype=np.int64))
+                              np.array([max(k[2], 0) for k in key], dtype=np.int64),
+                              np.array(priority_ranks([k[3] for k in key]), dtype=np.int64))
             tg.pose[:] = _EYE4
             pack = (tg, self._workspace(tg))
             if not reuse:

@@ -69,12 +69,15 @@ class LoopArrays(NamedTuple):
 
 class TargetArrays(NamedTuple):
     """Targets: node index node[K], pose[K,4,4] (base frame), translation dof nt[K], rotation dof
-    nr[K] (3 full, 2 z axis pointing, 1 about the target z, 0 none)."""
+    nr[K] (3 full, 2 z axis pointing, 1 about the target z, 0 none), priority level[K] (0 first;
+    the levels in use are 0..NL-1 without gaps: level l moves only in the null space of the loops
+    and of every level below l)."""
 
     node: np.ndarray
     pose: np.ndarray
     nt: np.ndarray
     nr: np.ndarray
+    level: np.ndarray
 
 
 class Workspace(NamedTuple):
@@ -101,6 +104,9 @@ class Workspace(NamedTuple):
     info: np.ndarray
     sv: np.ndarray
     hit: np.ndarray
+    rlev: np.ndarray  # (m2,) int64 priority level of each target row (fixed by the layout)
+    lm: np.ndarray  # (NL,) target merit per level of the latest `evaluate`
+    lm0: np.ndarray  # (NL,) the same at the step's start (accept_step's reference)
 
 
 # ---- joint and loop codes -------------------------------------------------------------------
@@ -190,15 +196,30 @@ def target_row_count(nt, nr) -> int:
     return int(np.sum(nt)) + int(np.sum(nr))
 
 
+def level_count(level) -> int:
+    """Priority levels in use (1 without targets: the merit arrays are never empty)."""
+    return int(np.max(level)) + 1 if len(level) else 1
+
+
+def row_levels(targets: TargetArrays) -> np.ndarray:
+    """The priority level of every target row, in `target_rows`' order."""
+    dof = np.asarray(targets.nt, dtype=np.int64) + np.asarray(targets.nr, dtype=np.int64)
+    return np.repeat(np.asarray(targets.level, dtype=np.int64), dof)
+
+
 def make_workspace(N: int, n: int, loops: LoopArrays, targets: TargetArrays) -> Workspace:
     """Buffers for one step of a robot with N nodes, n columns, these loops and targets."""
     m1 = loop_row_count(loops.kind)
     m2 = target_row_count(targets.nt, targets.nr)
     L, K = loops.a.shape[0], targets.node.shape[0]
+    rlev = row_levels(targets)
+    NL = level_count(targets.level)
+    # singular values: each level's block has min(rows, n) of them
+    nsv = sum(min(int(np.sum(rlev == lv)), n) for lv in range(NL)) if m2 else 0
     return Workspace(
         np.empty((N, 3, 4)), np.zeros((m1, n)), np.zeros(m1), np.zeros((m2, n)), np.zeros(m2),
         np.zeros((L, 2)), np.zeros((K, 3)), np.zeros((6, n)), np.zeros((6, n)),
         np.zeros(N_EVAL), np.zeros(N_EVAL), np.zeros((N_VEC, n)), np.zeros(m1), np.zeros(m2),
-        np.zeros(max(min(m1, n), 1) + max(min(m2, n), 1)),
-        np.zeros(n), np.zeros(n), np.zeros(N_INFO), np.zeros(max(min(m2, n), 1)),
-        np.zeros(n, dtype=np.bool_))
+        np.zeros(max(min(m1, n), 1) + max(nsv, 1)),
+        np.zeros(n), np.zeros(n), np.zeros(N_INFO), np.zeros(max(nsv, 1)),
+        np.zeros(n, dtype=np.bool_), rlev, np.zeros(NL), np.zeros(NL))

@@ -1,4 +1,4 @@
-"""Compiled linear algebra of a step: damped inverse, small Jacobi SVD, rank-revealing QR, task-priority solve."""
+"""Compiled linear algebra of a step: damped inverse, small Jacobi SVD, rank-revealing QR, task-priority solve over levels."""
 
 from __future__ import annotations
 
@@ -241,16 +241,28 @@ def loop_block(A, v, rank_tol, eps, lam, dq, B):
 
 @kernel
 def priority_solve(J1, v1, J2, v2, freef, z, rank_tol, eps, lam1, lam2, dq, dqn, sv_out, lam_err2=0.0):
-    """Task-priority damped least squares.
+    """Task-priority damped least squares with every target row on one level (see
+    `priority_solve_levels`, which this is with one level)."""
+    return priority_solve_levels(J1, v1, J2, v2, np.zeros(J2.shape[0], dtype=np.int64), 1, freef, z,
+                                 rank_tol, eps, lam1, lam2, dq, dqn, sv_out, lam_err2)
 
-    lam_err2 adds a damping lambda^2 to every singular value of the target block (0: none): the
-    solve sets it in proportion to the squared error norm, as Levenberg-Marquardt in Chan and
-    Lawrence's form (lambda^2 = k E, E = |e|^2 / 2; roboticstoolbox `ik_LM` method "chan"), so far
-    targets take cautious steps and near ones Gauss-Newton ones.
 
-    dq = J1f^+ v1 + (J2 P1)^+ (v2 - J2 dq1); dqn = P12 z (the secondary objective projected on
-    the null space of both), where Jif = Ji with the columns of non-free joints zeroed.
-    Returns the number of singular values of J2 P1 written to sv_out.
+@kernel
+def priority_solve_levels(J1, v1, J2, v2, rlev, nlev, freef, z, rank_tol, eps, lam1, lam2, dq, dqn,
+                          sv_out, lam_err2=0.0):
+    """Task-priority damped least squares over the loop block and nlev target levels.
+
+    Target row i belongs to level rlev[i] (0 first). lam_err2 adds a damping lambda^2 to every
+    singular value of the target blocks (0: none): the solve sets it in proportion to the squared
+    error norm, as Levenberg-Marquardt in Chan and Lawrence's form (lambda^2 = k E, E = |e|^2 / 2;
+    roboticstoolbox `ik_LM` method "chan"), so far targets take cautious steps and near ones
+    Gauss-Newton ones.
+
+    dq = J1f^+ v1, then for each level l in order dq += (Jlf P)^+ (vl - Jlf dq), P the projector
+    on the null space of the loops and of every level above (Siciliano & Slotine's recursive
+    task priority); dqn = P z (the secondary objective projected on the null space of all),
+    where Jif = Ji with the columns of non-free joints zeroed. Returns the number of singular
+    values (of every level's projected block, largest first) written to sv_out.
     """
     n = freef.shape[0]
     m1 = J1.shape[0]
@@ -267,20 +279,28 @@ def priority_solve(J1, v1, J2, v2, freef, z, rank_tol, eps, lam1, lam2, dq, dqn,
                 A[i, j] = J1[i, j] * freef[j]
         nb = loop_block(A, v1, rank_tol, eps, lam1, dq, B)
     nsv = 0
-    if m2 > 0:
-        A2 = np.empty((m2, n))
+    for lv in range(nlev):
+        ml = 0
         for i in range(m2):
-            for j in range(n):
-                A2[i, j] = J2[i, j] * freef[j]
-        res = np.empty(m2)
+            if rlev[i] == lv:
+                ml += 1
+        if ml == 0:
+            continue
+        A2 = np.empty((ml, n))
+        res = np.empty(ml)
+        r = 0
         for i in range(m2):
-            acc = v2[i]
-            for j in range(n):
-                acc -= A2[i, j] * dq[j]
-            res[i] = acc
+            if rlev[i] == lv:
+                acc = v2[i]
+                for j in range(n):
+                    a = J2[i, j] * freef[j]
+                    A2[r, j] = a
+                    acc -= a * dq[j]
+                res[r] = acc
+                r += 1
         if nb > 0:  # A2 <- A2 (I - B^T B)
             G = np.empty(nb)
-            for i in range(m2):
+            for i in range(ml):
                 for b in range(nb):
                     acc = 0.0
                     for j in range(n):
@@ -292,12 +312,12 @@ def priority_solve(J1, v1, J2, v2, freef, z, rank_tol, eps, lam1, lam2, dq, dqn,
                         A2[i, j] -= g * B[b, j]
         U2, s2, Vt2 = small_svd(A2)
         for i in range(s2.shape[0]):
-            sv_out[i] = s2[i]
+            sv_out[nsv + i] = s2[i]
             if s2[i] > rank_tol:
                 f = _damped_inverse(s2[i], rank_tol, eps, lam2, lam_err2)
                 c = 0.0
-                for r in range(m2):
-                    c += U2[r, i] * res[r]
+                for rr in range(ml):
+                    c += U2[rr, i] * res[rr]
                 c *= f
                 for j in range(n):
                     dq[j] += c * Vt2[i, j]
@@ -305,7 +325,15 @@ def priority_solve(J1, v1, J2, v2, freef, z, rank_tol, eps, lam1, lam2, dq, dqn,
                     for j in range(n):
                         B[nb, j] = Vt2[i, j]
                     nb += 1
-        nsv = s2.shape[0]
+        nsv += s2.shape[0]
+    if nlev > 1:  # every level's values together, largest first (insertion sort: a handful)
+        for i in range(1, nsv):
+            x = sv_out[i]
+            k = i - 1
+            while k >= 0 and sv_out[k] < x:
+                sv_out[k + 1] = sv_out[k]
+                k -= 1
+            sv_out[k + 1] = x
     # secondary objective in the remaining null space
     for j in range(n):
         dqn[j] = z[j] * freef[j]

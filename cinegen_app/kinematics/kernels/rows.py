@@ -300,7 +300,8 @@ def target_rows(rb, T, tg, clamp_m, clamp_rad, want_jac, J2, v2, terr, Jn):
 def evaluate(rb, lp, tg, opts, q, ws, want_loop_jac, want_target_jac, out):
     """FK at q then the rows into the workspace ws; out (N_EVAL) gets the E_* summary: worst loop
     error (max of m and rad), worst target error m and rad, merit (sum of squares of target
-    errors), worst loop m and rad, index of the worst loop."""
+    errors), worst loop m and rad, index of the worst loop; ws.lm gets the merit of each target
+    priority level."""
     T, lerr, terr = ws.T, ws.lerr, ws.terr
     fk(rb, q, T)
     loop_rows(rb, T, lp, want_loop_jac, ws.J1, ws.v1, lerr, ws.Ja, ws.Jb)
@@ -322,12 +323,16 @@ def evaluate(rb, lp, tg, opts, q, ws, want_loop_jac, want_target_jac, out):
     tm = 0.0
     tr = 0.0
     merit = 0.0
+    lm = ws.lm
+    for lv in range(lm.shape[0]):
+        lm[lv] = 0.0
     for t in range(tg.node.shape[0]):
         if terr[t, 0] > tm:
             tm = terr[t, 0]
         if terr[t, 1] > tr:
             tr = terr[t, 1]
         merit += terr[t, 2]
+        lm[tg.level[t]] += terr[t, 2]
     out[E_LOOP] = lw
     out[E_TERR_M] = tm
     out[E_TERR_RAD] = tr

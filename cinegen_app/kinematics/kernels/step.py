@@ -16,7 +16,7 @@ from .layout import (E_LOOP, E_LOOP_M, E_LOOP_RAD, E_MERIT, E_TERR_M, E_TERR_RAD
                      O_TARGET_CLIP_M, O_TOL_M, O_TOL_RAD, S_CONVERGED, S_DIVERGED, S_LIMITED,
                      S_MAX_ITER, S_STALLED, V_DQ, V_DQC, V_DQCN, V_DQN, V_FIXED_DQ, V_FREEC, V_FREEF,
                      V_QT, V_Z, V_Z0, kernel)
-from .linalg import priority_solve
+from .linalg import priority_solve, priority_solve_levels
 from .rows import evaluate, sanitize_targets
 
 
@@ -115,8 +115,9 @@ def clamp_limits(rb, ws, q, free, opts):
             for j in range(n):
                 acc -= J2[i, j] * fixed_dq[j]
             v2e[i] = acc
-        nsv = priority_solve(J1, v1e, J2, v2e, freef, z, opts[O_RANK_TOL], opts[O_DAMP_EPS],
-                             opts[O_LOOP_DAMP_MAX], opts[O_DAMP_MAX], dq, dqn, ws.sv, lam_err2)
+        nsv = priority_solve_levels(J1, v1e, J2, v2e, ws.rlev, ws.lm.shape[0], freef, z, opts[O_RANK_TOL],
+                                    opts[O_DAMP_EPS], opts[O_LOOP_DAMP_MAX], opts[O_DAMP_MAX], dq, dqn,
+                                    ws.sv, lam_err2)
         for j in range(n):
             if freef[j] == 0.0 and free[j]:
                 dq[j] = fixed_dq[j]
@@ -152,10 +153,25 @@ def clamp_limits(rb, ws, q, free, opts):
 
 
 @kernel
+def grown_level(lm, lm0, floor):
+    """The per-level target merits lm against the step start's lm0, compared in priority order:
+    the first level that grew (beyond max(lm0, floor)), or -1 when none did before a level that
+    clearly fell (that accepts whatever the levels below do; an unchanged level hands over to
+    the next one). One level: -1 when its merit did not grow, else 0."""
+    for lv in range(lm.shape[0]):
+        allowed = max(lm0[lv], floor)
+        if lm[lv] > allowed * (1.0 + 1e-12):
+            return lv
+        if lm[lv] < allowed * (1.0 - 1e-9):
+            return -1
+    return -1
+
+
+@kernel
 def accept_step(rb, lp, tg, ws, q, free, opts, use_null):
     """Try q + s (dq + dqn), halving s, re-closing loops by Newton corrections, until the loop error
-    (first) and the target merit (then) do not grow; the trial ends in ws.vec[V_QT] and its
-    summary in ws.ev. Returns whether a step was accepted."""
+    (first) and the target merits (then, level by level: `grown_level`) do not grow; the trial ends
+    in ws.vec[V_QT] and its summary in ws.ev. Returns whether a step was accepted."""
     n = q.shape[0]
     m1 = ws.J1.shape[0]
     ev0, ev = ws.ev0, ws.ev
@@ -176,12 +192,13 @@ def accept_step(rb, lp, tg, ws, q, free, opts, use_null):
     lam1 = opts[O_LOOP_DAMP_MAX]
     loop_allowed = max(ev0[E_LOOP], opts[O_LOOP_TOL])
     small = min(opts[O_TOL_M], opts[O_TOL_RAD])
-    merit_allowed = max(ev0[E_MERIT], 0.25 * small * small)
+    floor = 0.25 * small * small  # a merit below this counts as met
     max_corr = int(opts[O_MAX_CORRECTIONS])
     max_halv = int(opts[O_MAX_HALVINGS])
     J0 = ws.J1[:0]  # no second block in the corrections
     v0 = ws.v1[:0]
     with_null = use_null
+    nlev = ws.lm.shape[0]
     s = 1.0
     attempts = 0
     while attempts <= max_halv + 1:
@@ -198,12 +215,14 @@ def accept_step(rb, lp, tg, ws, q, free, opts, use_null):
             clip(qt, lo, hi)
             evaluate(rb, lp, tg, opts, qt, ws, True, False, ev)
             c += 1
-        if (with_null and ev[E_LOOP] <= loop_allowed * (1.0 + 1e-12)
-                and ev[E_MERIT] > merit_allowed * (1.0 + 1e-12)):
-            # the null-space motion drifted the targets (second order): one Newton correction
+        bad = grown_level(ws.lm, ws.lm0, floor)
+        if (with_null or nlev > 1) and ev[E_LOOP] <= loop_allowed * (1.0 + 1e-12) and bad >= 0:
+            # the null-space motion (or a lower level's motion: a pin's view of the dragged
+            # target) drifted the targets (second order): one Newton correction of the levels
+            # down to the one that grew (the levels below are left out of it)
             evaluate(rb, lp, tg, opts, qt, ws, True, True, ev)
-            priority_solve(ws.J1, ws.v1, ws.J2, ws.v2, freec, z0, rank_tol, eps, lam1, lam, dqc, dqcn,
-                           ws.svc)
+            priority_solve_levels(ws.J1, ws.v1, ws.J2, ws.v2, ws.rlev, bad + 1, freec, z0, rank_tol,
+                                  eps, lam1, lam, dqc, dqcn, ws.svc)
             for j in range(n):
                 qt[j] += dqc[j]
             clip(qt, lo, hi)
@@ -213,7 +232,7 @@ def accept_step(rb, lp, tg, ws, q, free, opts, use_null):
             if not math.isfinite(qt[j]):
                 finite = False
         if (finite and ev[E_LOOP] <= loop_allowed * (1.0 + 1e-12)
-                and ev[E_MERIT] <= merit_allowed * (1.0 + 1e-12)):
+                and grown_level(ws.lm, ws.lm0, floor) < 0):
             return True
         if with_null:
             with_null = False
@@ -274,6 +293,8 @@ def step_checked(rb, lp, tg, ws, q_in, free, home, opts, use_null):
     clip(q, rb.lo, rb.hi)
     sync_mimic(rb, q)
     evaluate(rb, lp, tg, opts, q, ws, True, True, ws.ev0)
+    for lv in range(ws.lm.shape[0]):
+        ws.lm0[lv] = ws.lm[lv]
     if use_null:
         secondary_objective(rb, q, free, home, opts, ws.vec[V_Z])
     else:
