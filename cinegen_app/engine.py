@@ -6,7 +6,9 @@ Each tick (default 500 Hz):
 2. turn the readings into targets: an absolute pose replaces the node's target, a relative
    increment moves it in the world (robot base), link or camera frame, the event "rezero"
    snaps the target to where the node actually is, "reset" goes back home,
-3. run one bounded `solver.step(q, targets, locked)`,
+3. run one bounded `solver.step(q, targets, locked)`; with several targets, the one being
+   dragged (`dragged_nodes`) gets the lower priority level and every other one is a pin that
+   holds first (`kinematics.constraints.Target.priority`),
 4. store the new q (under a lock; the scene reads it at display rate).
 
 When the machine cannot hold the requested rate (more than ADAPT_HIGH of the deadlines missed
@@ -59,6 +61,9 @@ IDLE_AFTER_S = 0.5
 #: A drag is live while a sensor reading changed a target this recently, s: the ticks without a
 #: solver step then rehearse the latest step (`Solver.rehearse`) to keep its caches warm.
 REHEARSE_WINDOW_S = 0.25
+#: A target is being dragged while its sensor says so (`sensor.dragging`, the gizmo's drag phase)
+#: or a reading moved it this recently, s; with none such, the most recently moved one still is.
+DRAG_WINDOW_S = 0.5
 #: Adaptive rate: every ADAPT_EVERY_S the share of missed deadlines since the last check decides:
 #: above ADAPT_HIGH the tick rate drops by ADAPT_DOWN (not below MIN_RATE_HZ), below ADAPT_LOW it
 #: climbs back by ADAPT_UP toward the requested rate.
@@ -167,6 +172,7 @@ class Attachment:
     rotation: int
     target: np.ndarray  # (4, 4) base_T_target; only [:3, 3] is used when rotation == 0
     passive: bool = False  # follow the mechanism (target re-snapped after every step)
+    moved_at: float = float("-inf")  # monotonic time a reading last moved the target
 
     @property
     def position_only(self) -> bool:
@@ -205,6 +211,7 @@ class Engine:
         self._q = self._home.copy()
         self._version = 0  # bumped whenever q is written from outside a step
         self._attachments: dict[int, Attachment] = {}
+        self._dragged: set[int] = set()  # nodes given the dragged level in the latest step
         self._locks: dict[int, float] = {}
         self._dirty = True  # inputs changed since the last converged step
         self._last_result: StepResult | None = None
@@ -615,11 +622,7 @@ class Engine:
                 return None  # idle: nothing changed since the mechanism converged
             q0 = self._q.copy()
             version = self._version
-            targets = {}
-            for n, att in self._attachments.items():
-                if att.passive:
-                    continue
-                targets[n] = self._solver_target(att)
+            targets = self._targets_locked()
             locked = dict(self._locks)
             self._dirty = False
 
@@ -660,18 +663,59 @@ class Engine:
                 self._record_error(exc, "step listener")
         return result
 
+    def dragged_nodes(self) -> set[int]:
+        """The active (not passive) targets being dragged: their sensor says so (`dragging`) or a
+        reading moved them within DRAG_WINDOW_S; when none is, the most recently moved one
+        (released, it still yields to the pins). Empty when no reading ever moved one."""
+        with self._lock:
+            return self._dragged_locked(time.monotonic())
+
+    def _dragged_locked(self, now: float) -> set[int]:  # caller holds self._lock
+        active = [a for a in self._attachments.values() if not a.passive]
+        dragged = {a.node for a in active
+                   if getattr(a.sensor, "dragging", False) is True or now - a.moved_at <= DRAG_WINDOW_S}
+        if not dragged and active:
+            last = max(active, key=lambda a: a.moved_at)
+            if last.moved_at > float("-inf"):
+                dragged = {last.node}
+        return dragged
+
+    def _targets_locked(self) -> dict:  # caller holds self._lock
+        """The solver's targets. With two or more, the dragged ones get priority 1 and every other
+        one is a pin (priority 0, held first); a target that stops being dragged becomes a pin
+        where its node is (its unreachable remainder would otherwise pull the others away)."""
+        active = {n: a for n, a in self._attachments.items() if not a.passive}
+        if len(active) < 2:
+            self._dragged = set()
+            return {n: self._solver_target(a) for n, a in active.items()}
+        dragged = self._dragged_locked(time.monotonic())
+        demoted = (self._dragged - dragged) & active.keys()
+        if demoted:
+            poses = self._poses_locked()
+            for n in demoted:
+                active[n].target = np.array(poses[n], dtype=float)
+        self._dragged = dragged
+        if not dragged or len(dragged) == len(active):
+            return {n: self._solver_target(a) for n, a in active.items()}
+        return {n: self._solver_target(a, 1 if n in dragged else 0) for n, a in active.items()}
+
     @staticmethod
-    def _solver_target(att: Attachment):
-        """4x4 for a full pose, (3,) for a position, a kinematics Target for partial dof."""
-        if att.position_only and att.translation == 3:
-            return att.target[:3, 3].copy()
-        if att.translation == 3 and att.rotation == 3:
-            return att.target.copy()
+    def _solver_target(att: Attachment, priority: int | None = None):
+        """4x4 for a full pose, (3,) for a position, a kinematics Target for partial dof or a
+        priority level."""
+        if priority is None:
+            if att.position_only and att.translation == 3:
+                return att.target[:3, 3].copy()
+            if att.translation == 3 and att.rotation == 3:
+                return att.target.copy()
         from .kinematics.constraints import Target
-        return Target(att.target.copy(), att.translation, att.rotation)
+        if att.position_only and att.translation == 3:
+            return Target(att.target[:3, 3].copy(), 3, 0, priority=priority or 0)
+        return Target(att.target.copy(), att.translation, att.rotation, priority=priority or 0)
 
     def _apply_reading(self, att: Attachment, rd: Reading) -> None:  # caller holds the lock
         changed = False
+        before = att.target
         if rd.pose is not None:
             T = np.asarray(rd.pose, dtype=float)
             if T.shape == (4, 4) and np.all(np.isfinite(T)):
@@ -694,6 +738,8 @@ class Engine:
                     base[:3, :3] = self._poses_locked()[att.node][:3, :3]
                 att.target = apply_delta(base, d, rd.frame, rd.camera_R)
                 changed = True
+        if changed and not np.array_equal(att.target, before):  # moved: a drag (a rezero is not)
+            att.moved_at = time.monotonic()
         if "rezero" in rd.events:
             att.target = np.array(self._poses_locked()[att.node], dtype=float)
             changed = True
