@@ -100,7 +100,9 @@ class StepResult(Protocol):
 
 class StepSolver(Protocol):
     """One bounded solver step toward the targets with some joints held
-    (`kinematics.solver.Solver` is one)."""
+    (`kinematics.solver.Solver` is one). A target is a 4x4 pose, a (3,) position or a
+    `kinematics.constraints.Target` (partial dof, or a priority level when several targets are
+    active and one is dragged)."""
 
     def step(self, q: np.ndarray, targets: Mapping[int, Any], locked: Mapping[int, float]) -> StepResult:
         ...

@@ -7,6 +7,8 @@ which level, where a released target is pinned).
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -28,7 +30,6 @@ class RecordingSolver:
 
     def step(self, q, targets, locked):
         self.calls.append(dict(targets))
-        from types import SimpleNamespace
         return SimpleNamespace(q=np.array(q, dtype=float), status="max_iterations")
 
 
