@@ -218,3 +218,18 @@ def test_priority_validation_and_packing(lib):
         as_target(Target(T[4], 3, 3, priority="high"))
     tg = pack_targets(kin, {4: Target(T[4], 3, 0, 5), 9: T[9], 6: Target(T[6], 3, 3, 2)})
     assert tg.level.tolist() == [2, 0, 1]
+
+
+def test_solve_honours_the_levels(lib):
+    """`solve` uses the same levels: the pinned hand ends within 1e-6 m of its pose and the
+    elbow, pulled 50 mm sideways, within 1 mm of SLSQP's constrained optimum."""
+    kin = lib["panda"]
+    q0 = kin.home()
+    T0 = kin.forward(q0)
+    hand = kin.nodes[-1]
+    goal = T0[ELBOW][:3, 3] + [0.0, 0.05, 0.0]
+    res = Solver(kin).solve(q0, {hand: T0[hand].copy(), ELBOW: Target(goal, 3, 0, priority=1)})
+    T1 = kin.forward(res.q)
+    assert np.linalg.norm(T1[hand][:3, 3] - T0[hand][:3, 3]) < 1e-6
+    assert np.linalg.norm(T1[hand][:3, :3] - T0[hand][:3, :3]) < 1e-6
+    assert np.linalg.norm(T1[ELBOW][:3, 3] - goal) <= best_elbow_distance(kin, goal, q0) + 1e-3

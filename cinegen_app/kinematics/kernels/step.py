@@ -216,10 +216,13 @@ def accept_step(rb, lp, tg, ws, q, free, opts, use_null):
             evaluate(rb, lp, tg, opts, qt, ws, True, False, ev)
             c += 1
         bad = grown_level(ws.lm, ws.lm0, floor)
-        if (with_null or nlev > 1) and ev[E_LOOP] <= loop_allowed * (1.0 + 1e-12) and bad >= 0:
+        nc = 0
+        while (((with_null and nc == 0) or (nlev > 1 and nc < max_corr))
+               and ev[E_LOOP] <= loop_allowed * (1.0 + 1e-12) and bad >= 0):
             # the null-space motion (or a lower level's motion: a pin's view of the dragged
-            # target) drifted the targets (second order): one Newton correction of the levels
-            # down to the one that grew (the levels below are left out of it)
+            # target) drifted the targets (second order): a Newton correction of the levels
+            # down to the one that grew (the levels below are left out of it); one level: one
+            # correction, several: up to max_corrections
             evaluate(rb, lp, tg, opts, qt, ws, True, True, ev)
             priority_solve_levels(ws.J1, ws.v1, ws.J2, ws.v2, ws.rlev, bad + 1, freec, z0, rank_tol,
                                   eps, lam1, lam, dqc, dqcn, ws.svc)
@@ -227,6 +230,8 @@ def accept_step(rb, lp, tg, ws, q, free, opts, use_null):
                 qt[j] += dqc[j]
             clip(qt, lo, hi)
             evaluate(rb, lp, tg, opts, qt, ws, m1 > 0, False, ev)
+            bad = grown_level(ws.lm, ws.lm0, floor)
+            nc += 1
         finite = True
         for j in range(n):
             if not math.isfinite(qt[j]):
