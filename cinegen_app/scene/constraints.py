@@ -231,6 +231,7 @@ class ConstraintSet(Mapping):
         engine = self.robot.engine
         if phase == "start":
             c.dragging.add(cid)
+            c.gizmo_sensor.dragging = True  # the engine gives a dragged target the level below the pins
             self.dragged = c.node
             if c.choice != GIZMO:  # grabbing the gizmo means "move this": drive it by the gizmo
                 c.choice = GIZMO
@@ -252,6 +253,7 @@ class ConstraintSet(Mapping):
             self._restore(c, h)
         if phase == "end":
             c.dragging.discard(cid)
+            c.gizmo_sensor.dragging = bool(c.dragging)
             # snap: the publisher moves a released gizmo onto its link's actual pose
             self.gizmo_poses.forget(self.gizmo_name(c.node))
             self.robot.changed.set()
