@@ -32,7 +32,8 @@ The solver runs outside the state lock, so API calls never wait for a step; a `r
 `set_joint()` called during a step wins (the step's result is discarded).
 
 Kinematics and solver are injected (`Engine(kin, solver)`, typed by the `KinematicsModel`
-and `StepSolver` protocols); the engine imports neither viser nor a device driver.
+and `StepSolver` protocols of `engine_types`); the engine imports neither viser nor a device
+driver. Its statistics are kept by `engine_stats`, readings become targets in `engine_targets`.
 `set_step_options(avoid=...)` adds keywords to every `solver.step` (collision avoidance), and
 `set_step_guard(guard)` filters the targets before a step and may reject its result (the
 singularity guard of `safety.guard`).
@@ -40,153 +41,34 @@ singularity guard of `safety.guard`).
 
 from __future__ import annotations
 
-import collections
 import logging
 import threading
 import time
-from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Protocol, Sequence
+from typing import Any
 
 import numpy as np
 
-from .rotations import rotvec_to_matrix
+from .engine_stats import (  # noqa: F401  (re-exported: the engine's public names)
+    ADAPT_DOWN, ADAPT_HIGH, ADAPT_LOW, ADAPT_UP, IDLE_AFTER_S, MIN_RATE_HZ, STATS_WINDOW,
+    EngineStats, TickRecord, adapt_rate)
+from .engine_targets import apply_delta, apply_reading, solver_target  # noqa: F401
+from .engine_types import (  # noqa: F401
+    Attachment, KinematicsModel, StepListener, StepResult, StepSolver)
 from .sensors.base import Reading, Sensor
 
 log = logging.getLogger(__name__)
 
-#: Rolling window (ticks) for the step-time and rate statistics.
-STATS_WINDOW = 1000
 #: Missed deadlines are not counted during this long after start() (viser, the first
 #: client and the GIL make the first second noisy), s.
 STARTUP_GRACE_S = 1.0
-#: The engine reports "idle" when no solver step ran for this long, s.
-IDLE_AFTER_S = 0.5
 #: A drag is live while a sensor reading changed a target this recently, s: the ticks without a
 #: solver step then rehearse the latest step (`Solver.rehearse`) to keep its caches warm.
 REHEARSE_WINDOW_S = 0.25
 #: A target is being dragged while its sensor says so (`sensor.dragging`, the gizmo's drag phase)
 #: or a reading moved it this recently, s; with none such, the most recently moved one still is.
 DRAG_WINDOW_S = 0.5
-#: Adaptive rate: every ADAPT_EVERY_S the share of missed deadlines since the last check decides:
-#: above ADAPT_HIGH the tick rate drops by ADAPT_DOWN (not below MIN_RATE_HZ), below ADAPT_LOW it
-#: climbs back by ADAPT_UP toward the requested rate.
+#: Adaptive rate: the share of missed deadlines is checked this often, s (`adapt_rate` decides).
 ADAPT_EVERY_S = 0.5
-ADAPT_HIGH = 0.05
-ADAPT_LOW = 0.005
-ADAPT_DOWN = 0.8
-ADAPT_UP = 1.1
-MIN_RATE_HZ = 50.0
-
-
-class KinematicsModel(Protocol):
-    """What the engine needs of a robot's kinematics (`kinematics.tree.Kinematics` is one).
-
-    An optional `limits` attribute ((n, 2), rad or m, +-inf or NaN where unlimited) clamps
-    `set_joint` / `set_q`."""
-
-    joints: Sequence[int]  # joint ids, the order of q
-
-    def home(self) -> np.ndarray: ...
-
-    def forward(self, q: np.ndarray) -> dict[int, np.ndarray]:
-        """{node: base_T_node} (4x4)."""
-        ...
-
-
-class StepResult(Protocol):
-    """What the engine reads of a solver step (`kinematics.solver.SolveResult` is one);
-    `loop_error` and `target_error`, when present, go into the statistics."""
-
-    q: np.ndarray
-    status: str  # "converged" ends stepping until an input changes
-
-
-class StepSolver(Protocol):
-    """One bounded solver step toward the targets with some joints held
-    (`kinematics.solver.Solver` is one). A target is a 4x4 pose, a (3,) position or a
-    `kinematics.constraints.Target` (partial dof, or a priority level when several targets are
-    active and one is dragged)."""
-
-    def step(self, q: np.ndarray, targets: Mapping[int, Any], locked: Mapping[int, float]) -> StepResult:
-        ...
-
-
-@dataclass(frozen=True)
-class EngineStats:
-    """The engine's statistics (`Engine.stats`): timing over the last STATS_WINDOW ticks."""
-
-    rate_hz: float  # measured tick rate
-    target_rate_hz: float
-    step_median_us: float  # whole ticks
-    step_p99_us: float
-    solve_median_us: float  # solver steps only
-    solve_p99_us: float
-    tick_count: int  # ticks in the step_* window
-    solve_count: int  # solver steps in the solve_* window
-    idle: bool  # no solver step for IDLE_AFTER_S (nothing to solve)
-    missed: int  # missed deadlines (not counted during STARTUP_GRACE_S)
-    errors: int
-    last_error: str | None
-    ticks: int  # since creation
-    steps: int
-    status: str | None  # of the last solver result
-    loop_error: float | None
-    target_error: float | None
-    running: bool
-    missed_rate: float = 0.0  # share of the last STATS_WINDOW thread ticks that missed their deadline
-    rate_now_hz: float = 0.0  # the adaptive tick rate in use (target_rate_hz when it holds)
-    rehearsals: int = 0  # rehearsed steps (not in the solve_* figures)
-
-
-def apply_delta(base_T_target: np.ndarray, delta: np.ndarray, frame: str,
-                camera_R: np.ndarray | None = None) -> np.ndarray:
-    """Move a target pose by a 6-vector increment (dx, dy, dz m; rotation vector rad).
-
-    world:  translation and rotation axes in the robot base frame; the rotation turns the
-            target about its own origin (p' = p + dp, R' = Exp(rw) R);
-    link:   both in the target's own frame (p' = p + R dp, R' = R Exp(rl));
-    camera: like world after mapping the increment by base_R_camera.
-    """
-    T = np.array(base_T_target, dtype=float)
-    d = np.asarray(delta, dtype=float)
-    dp, rv = d[:3], d[3:6]
-    R, p = T[:3, :3], T[:3, 3]
-    if frame == "camera":
-        Rc = np.eye(3) if camera_R is None else np.asarray(camera_R, dtype=float)
-        dp, rv = Rc @ dp, Rc @ rv
-        frame = "world"
-    out = np.eye(4)
-    if frame == "world":
-        out[:3, :3] = rotvec_to_matrix(rv) @ R
-        out[:3, 3] = p + dp
-    elif frame == "link":
-        out[:3, :3] = R @ rotvec_to_matrix(rv)
-        out[:3, 3] = p + R @ dp
-    else:
-        raise ValueError(f"unknown delta frame {frame!r}")
-    return out
-
-
-@dataclass
-class Attachment:
-    """A sensor driving one node's target."""
-
-    node: int
-    sensor: Sensor
-    translation: int
-    rotation: int
-    target: np.ndarray  # (4, 4) base_T_target; only [:3, 3] is used when rotation == 0
-    passive: bool = False  # follow the mechanism (target re-snapped after every step)
-    moved_at: float = float("-inf")  # monotonic time a reading last moved the target
-
-    @property
-    def position_only(self) -> bool:
-        return self.rotation == 0
-
-
-#: Called on the engine thread after each solver step whose q was stored:
-#: (q, result, {node: Attachment}) — q and the mapping are the listener's own copies.
-StepListener = Callable[[np.ndarray, StepResult, Mapping[int, Attachment]], None]
 
 
 class Engine:
@@ -223,20 +105,9 @@ class Engine:
         self._poses_cache: tuple[int, dict] | None = None
         self._q_serial = 0  # bumped on every q change (cache key)
 
-        self._step_times: collections.deque[float] = collections.deque(maxlen=STATS_WINDOW)
-        self._solve_times: collections.deque[float] = collections.deque(maxlen=STATS_WINDOW)
-        self._tick_stamps: collections.deque[float] = collections.deque(maxlen=STATS_WINDOW)
-        self._ticks = 0
-        self._steps = 0
-        self._missed = 0
-        # per thread tick checked against its deadline (after the grace period): missed or not
-        self._missed_flags: collections.deque[bool] = collections.deque(maxlen=STATS_WINDOW)
-        self._rehearsals = 0
+        self._record = TickRecord()  # timing and counters (under self._lock)
         self._last_reading_at = -1e9  # monotonic time a reading last changed a target
-        self._errors = 0
-        self._last_error: str | None = None
         self._last_error_log = 0.0
-        self._last_step_at: float | None = None  # monotonic time of the latest solver step
         self._grace_until = 0.0  # monotonic time before which missed deadlines are not counted
 
         self._thread: threading.Thread | None = None
@@ -329,12 +200,7 @@ class Engine:
         """Forget the timing statistics (tick and step times, rate, missed deadlines); the
         tick / step / error counters are kept."""
         with self._lock:
-            self._step_times.clear()
-            self._solve_times.clear()
-            self._tick_stamps.clear()
-            self._missed = 0
-            self._missed_flags.clear()
-            self._last_step_at = None
+            self._record.reset_timing()
 
     def warmup(self) -> StepResult | None:
         """One tick before start() (compiles the solver kernels on first use), left out of
@@ -345,15 +211,10 @@ class Engine:
 
     def _adapt(self, now: float, counted: int, missed: int) -> None:
         """Lower or raise the tick rate from the share of deadlines missed since the last check."""
-        share = missed / counted if counted else 0.0
-        rate = self.rate_now
-        if share > ADAPT_HIGH:
-            rate = max(min(self.rate, MIN_RATE_HZ), rate * ADAPT_DOWN)
-        elif share < ADAPT_LOW and rate < self.rate:
-            rate = min(self.rate, rate * ADAPT_UP)
+        rate = adapt_rate(self.rate_now, self.rate, counted, missed)
         if rate != self.rate_now:
             log.debug("engine: %.0f Hz (requested %.0f Hz, %.1f %% of deadlines missed)", rate, self.rate,
-                     share * 100)
+                      100 * missed / counted if counted else 0.0)
             self.rate_now = rate
 
     def _run(self) -> None:
@@ -369,18 +230,15 @@ class Engine:
             now = time.monotonic()
             if now >= self._grace_until:
                 with self._lock:
-                    self._missed_flags.append(now > deadline)
+                    self._record.deadline(now > deadline)
                 counted += 1
                 missed += now > deadline
                 if now >= adapt_at:
                     self._adapt(now, counted, missed)
                     adapt_at, counted, missed = now + ADAPT_EVERY_S, 0, 0
             if now > deadline:
-                # the tick ended after its slot: count it; when more than a whole period
-                # late, restart the schedule from now instead of bursting to catch up
-                if now >= self._grace_until:
-                    with self._lock:
-                        self._missed += 1
+                # the tick ended after its slot (counted above); when more than a whole
+                # period late, restart the schedule from now instead of bursting to catch up
                 if now > deadline + period:
                     deadline = now
                 time.sleep(0)  # still yield the GIL so viser's threads run
@@ -400,7 +258,7 @@ class Engine:
             return
         try:
             if rehearse():
-                self._rehearsals += 1
+                self._record.rehearsals += 1
         except Exception as exc:  # the thread must never die
             self._record_error(exc, "rehearse")
 
@@ -599,31 +457,8 @@ class Engine:
     @property
     def stats(self) -> EngineStats:
         with self._lock:
-            times = np.array(self._step_times) if self._step_times else np.zeros(0)
-            solves = np.array(self._solve_times) if self._solve_times else np.zeros(0)
-            stamps = list(self._tick_stamps)
-            res = self._last_result
-            missed, errors, last_error = self._missed, self._errors, self._last_error
-            flags, rehearsals = list(self._missed_flags), self._rehearsals
-            ticks, steps = self._ticks, self._steps
-            last_step = self._last_step_at
-        idle = last_step is None or time.monotonic() - last_step > IDLE_AFTER_S
-        rate = 0.0
-        if len(stamps) >= 2 and stamps[-1] > stamps[0]:
-            rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
-        def us(x: np.ndarray, pct: float | None = None) -> float:
-            if not x.size:
-                return 0.0
-            return float((np.median(x) if pct is None else np.percentile(x, pct)) * 1e6)
-        return EngineStats(
-            rate_hz=rate, target_rate_hz=self.rate, rate_now_hz=self.rate_now,
-            step_median_us=us(times), step_p99_us=us(times, 99),
-            solve_median_us=us(solves), solve_p99_us=us(solves, 99),
-            tick_count=int(times.size), solve_count=int(solves.size), idle=idle,
-            missed=missed, errors=errors, last_error=last_error, ticks=ticks, steps=steps,
-            status=getattr(res, "status", None), loop_error=_float(getattr(res, "loop_error", None)),
-            target_error=_float(getattr(res, "target_error", None)), running=self.running,
-            missed_rate=sum(flags) / len(flags) if flags else 0.0, rehearsals=rehearsals)
+            record, result = self._record.copy(), self._last_result
+        return record.summary(rate=self.rate, rate_now=self.rate_now, result=result, running=self.running)
 
     # -- one tick ---------------------------------------------------------------------------
     def tick(self) -> StepResult | None:
@@ -639,9 +474,7 @@ class Engine:
                 self._record_error(exc)
             dt = time.perf_counter() - t0
             with self._lock:
-                self._ticks += 1
-                self._step_times.append(dt)
-                self._tick_stamps.append(time.monotonic())
+                self._record.tick(dt)
             return result
 
     def _tick_inner(self) -> StepResult | None:
@@ -667,7 +500,9 @@ class Engine:
                     continue
                 if "reset" in rd.events:
                     do_reset = True
-                self._apply_reading(att, rd)
+                if apply_reading(att, rd, lambda node: self._poses_locked()[node]):
+                    self._dirty = True
+                    self._last_reading_at = time.monotonic()
             if do_reset:
                 self.reset()
             if not self._dirty and getattr(self._last_result, "status", None) == "converged":
@@ -693,9 +528,7 @@ class Engine:
 
         # 4. store
         with self._lock:
-            self._steps += 1
-            self._solve_times.append(t_solve)
-            self._last_step_at = time.monotonic()
+            self._record.solve(t_solve)
             self._last_result = result
             if self._version != version:
                 return result  # reset / set_joint during the step: theirs wins
@@ -744,7 +577,7 @@ class Engine:
         active = {n: a for n, a in self._attachments.items() if not a.passive}
         if len(active) < 2:
             self._dragged = set()
-            return {n: self._solver_target(a) for n, a in active.items()}
+            return {n: solver_target(a) for n, a in active.items()}
         dragged = self._dragged_locked(time.monotonic())
         demoted = (self._dragged - dragged) & active.keys()
         if demoted:
@@ -753,64 +586,14 @@ class Engine:
                 active[n].target = np.array(poses[n], dtype=float)
         self._dragged = dragged
         if not dragged or len(dragged) == len(active):
-            return {n: self._solver_target(a) for n, a in active.items()}
-        return {n: self._solver_target(a, 1 if n in dragged else 0) for n, a in active.items()}
-
-    @staticmethod
-    def _solver_target(att: Attachment, priority: int | None = None):
-        """4x4 for a full pose, (3,) for a position, a kinematics Target for partial dof or a
-        priority level."""
-        if priority is None:
-            if att.position_only and att.translation == 3:
-                return att.target[:3, 3].copy()
-            if att.translation == 3 and att.rotation == 3:
-                return att.target.copy()
-        from .kinematics.constraints import Target
-        if att.position_only and att.translation == 3:
-            return Target(att.target[:3, 3].copy(), 3, 0, priority=priority or 0)
-        return Target(att.target.copy(), att.translation, att.rotation, priority=priority or 0)
-
-    def _apply_reading(self, att: Attachment, rd: Reading) -> None:  # caller holds the lock
-        changed = False
-        before = att.target
-        if rd.pose is not None:
-            T = np.asarray(rd.pose, dtype=float)
-            if T.shape == (4, 4) and np.all(np.isfinite(T)):
-                if att.translation == 0:  # orientation only: keep the position target
-                    T = T.copy()
-                    T[:3, 3] = att.target[:3, 3]
-                att.target = T.copy()
-                changed = True
-        if rd.delta is not None:
-            d = np.asarray(rd.delta, dtype=float).reshape(-1)
-            if d.shape == (6,) and np.all(np.isfinite(d)):
-                if att.translation == 0:
-                    d = np.concatenate([np.zeros(3), d[3:]])
-                if att.rotation == 0:
-                    d = np.concatenate([d[:3], np.zeros(3)])
-                base = att.target
-                if att.position_only:
-                    # the link frame of a position target is the node's actual orientation
-                    base = att.target.copy()
-                    base[:3, :3] = self._poses_locked()[att.node][:3, :3]
-                att.target = apply_delta(base, d, rd.frame, rd.camera_R)
-                changed = True
-        if changed and not np.array_equal(att.target, before):  # moved: a drag (a rezero is not)
-            att.moved_at = time.monotonic()
-        if "rezero" in rd.events:
-            att.target = np.array(self._poses_locked()[att.node], dtype=float)
-            changed = True
-        if changed:
-            att.passive = False
-            self._dirty = True
-            self._last_reading_at = time.monotonic()
+            return {n: solver_target(a) for n, a in active.items()}
+        return {n: solver_target(a, 1 if n in dragged else 0) for n, a in active.items()}
 
     def _record_error(self, exc: BaseException, where: str = "step") -> None:
         msg = f"{where}: {type(exc).__name__}: {exc}"
         now = time.monotonic()
         with self._lock:
-            self._errors += 1
-            self._last_error = msg
+            self._record.error(msg)
             self._dirty = True
             quiet = now - self._last_error_log < 1.0
             if not quiet:
@@ -818,14 +601,3 @@ class Engine:
         if not quiet:  # at most one traceback a second
             log.error("engine %s", msg, exc_info=(type(exc), exc, exc.__traceback__))
 
-
-def _float(x: Any) -> float | None:
-    if x is None:
-        return None
-    try:
-        return float(x)
-    except (TypeError, ValueError):
-        try:
-            return float(np.linalg.norm(np.asarray(x, dtype=float)))
-        except Exception:
-            return None

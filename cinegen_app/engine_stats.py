@@ -1,0 +1,155 @@
+"""The engine's statistics: tick and solve times, missed deadlines, errors, and the adaptive tick rate."""
+
+from __future__ import annotations
+
+import collections
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+#: Rolling window (ticks) for the step-time and rate statistics.
+STATS_WINDOW = 1000
+#: The engine reports "idle" when no solver step ran for this long, s.
+IDLE_AFTER_S = 0.5
+#: Adaptive rate: every `engine.ADAPT_EVERY_S` the share of missed deadlines since the last check
+#: decides: above ADAPT_HIGH the tick rate drops by ADAPT_DOWN (not below MIN_RATE_HZ), below
+#: ADAPT_LOW it climbs back by ADAPT_UP toward the requested rate.
+ADAPT_HIGH = 0.05
+ADAPT_LOW = 0.005
+ADAPT_DOWN = 0.8
+ADAPT_UP = 1.1
+MIN_RATE_HZ = 50.0
+
+
+@dataclass(frozen=True)
+class EngineStats:
+    """The engine's statistics (`Engine.stats`): timing over the last STATS_WINDOW ticks."""
+
+    rate_hz: float  # measured tick rate
+    target_rate_hz: float
+    step_median_us: float  # whole ticks
+    step_p99_us: float
+    solve_median_us: float  # solver steps only
+    solve_p99_us: float
+    tick_count: int  # ticks in the step_* window
+    solve_count: int  # solver steps in the solve_* window
+    idle: bool  # no solver step for IDLE_AFTER_S (nothing to solve)
+    missed: int  # missed deadlines (not counted during STARTUP_GRACE_S)
+    errors: int
+    last_error: str | None
+    ticks: int  # since creation
+    steps: int
+    status: str | None  # of the last solver result
+    loop_error: float | None
+    target_error: float | None
+    running: bool
+    missed_rate: float = 0.0  # share of the last STATS_WINDOW thread ticks that missed their deadline
+    rate_now_hz: float = 0.0  # the adaptive tick rate in use (target_rate_hz when it holds)
+    rehearsals: int = 0  # rehearsed steps (not in the solve_* figures)
+
+
+def adapt_rate(rate_now: float, rate: float, counted: int, missed: int) -> float:
+    """The next tick rate from the share of deadlines missed (`missed` of `counted`) since the
+    last check: lower when above ADAPT_HIGH, back toward the requested `rate` below ADAPT_LOW."""
+    share = missed / counted if counted else 0.0
+    if share > ADAPT_HIGH:
+        return max(min(rate, MIN_RATE_HZ), rate_now * ADAPT_DOWN)
+    if share < ADAPT_LOW and rate_now < rate:
+        return min(rate, rate_now * ADAPT_UP)
+    return rate_now
+
+
+class TickRecord:
+    """The engine's running counts and rolling timing windows. Not locked itself: the engine
+    calls it with its state lock held, and `copy()` gives a snapshot to summarise outside it."""
+
+    def __init__(self) -> None:
+        self.step_times: collections.deque[float] = collections.deque(maxlen=STATS_WINDOW)
+        self.solve_times: collections.deque[float] = collections.deque(maxlen=STATS_WINDOW)
+        self.tick_stamps: collections.deque[float] = collections.deque(maxlen=STATS_WINDOW)
+        # per thread tick checked against its deadline (after the grace period): missed or not
+        self.missed_flags: collections.deque[bool] = collections.deque(maxlen=STATS_WINDOW)
+        self.ticks = 0
+        self.steps = 0
+        self.missed = 0
+        self.rehearsals = 0
+        self.errors = 0
+        self.last_error: str | None = None
+        self.last_step_at: float | None = None  # monotonic time of the latest solver step
+
+    def tick(self, dt: float) -> None:
+        """A tick took `dt` s (whole tick, solved or not)."""
+        self.ticks += 1
+        self.step_times.append(dt)
+        self.tick_stamps.append(time.monotonic())
+
+    def solve(self, dt: float) -> None:
+        """A solver step took `dt` s."""
+        self.steps += 1
+        self.solve_times.append(dt)
+        self.last_step_at = time.monotonic()
+
+    def deadline(self, missed: bool) -> None:
+        """A thread tick was checked against its deadline (outside the start-up grace)."""
+        self.missed_flags.append(missed)
+        if missed:
+            self.missed += 1
+
+    def error(self, msg: str) -> None:
+        self.errors += 1
+        self.last_error = msg
+
+    def reset_timing(self) -> None:
+        """Forget the timing windows and missed deadlines; the counters are kept."""
+        self.step_times.clear()
+        self.solve_times.clear()
+        self.tick_stamps.clear()
+        self.missed = 0
+        self.missed_flags.clear()
+        self.last_step_at = None
+
+    def copy(self) -> TickRecord:
+        out = TickRecord.__new__(TickRecord)
+        out.__dict__.update(self.__dict__)
+        for k in ("step_times", "solve_times", "tick_stamps", "missed_flags"):
+            setattr(out, k, list(getattr(self, k)))
+        return out
+
+    def summary(self, *, rate: float, rate_now: float, result: Any, running: bool) -> EngineStats:
+        """The statistics of this record (a `copy()`; medians and percentiles cost time)."""
+        times = np.array(self.step_times) if self.step_times else np.zeros(0)
+        solves = np.array(self.solve_times) if self.solve_times else np.zeros(0)
+        stamps, flags = self.tick_stamps, self.missed_flags
+        idle = self.last_step_at is None or time.monotonic() - self.last_step_at > IDLE_AFTER_S
+        measured = 0.0
+        if len(stamps) >= 2 and stamps[-1] > stamps[0]:
+            measured = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+
+        def us(x: np.ndarray, pct: float | None = None) -> float:
+            if not x.size:
+                return 0.0
+            return float((np.median(x) if pct is None else np.percentile(x, pct)) * 1e6)
+        return EngineStats(
+            rate_hz=measured, target_rate_hz=rate, rate_now_hz=rate_now,
+            step_median_us=us(times), step_p99_us=us(times, 99),
+            solve_median_us=us(solves), solve_p99_us=us(solves, 99),
+            tick_count=int(times.size), solve_count=int(solves.size), idle=idle,
+            missed=self.missed, errors=self.errors, last_error=self.last_error, ticks=self.ticks,
+            steps=self.steps, status=getattr(result, "status", None),
+            loop_error=_float(getattr(result, "loop_error", None)),
+            target_error=_float(getattr(result, "target_error", None)), running=running,
+            missed_rate=sum(flags) / len(flags) if flags else 0.0, rehearsals=self.rehearsals)
+
+
+def _float(x: Any) -> float | None:
+    if x is None:
+        return None
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        try:
+            return float(np.linalg.norm(np.asarray(x, dtype=float)))
+        except Exception:
+            return None
