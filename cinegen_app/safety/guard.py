@@ -187,20 +187,23 @@ def _is_position(value) -> bool:
 
 
 def _as_pose(value, current: np.ndarray) -> np.ndarray:
-    """A 4x4 of a target value (3-vector: the current orientation; a Target: its pose)."""
-    if _is_position(value):
+    """A 4x4 of a target value (a 3-vector, or a Target holding one: the current orientation;
+    a Target: its pose)."""
+    pose = np.asarray(getattr(value, "pose", value), dtype=float)
+    if pose.shape == (3,):
         T = current.copy()
-        T[:3, 3] = value
+        T[:3, 3] = pose
         return T
-    pose = getattr(value, "pose", value)
-    return np.asarray(pose, dtype=float)
+    return pose
 
 
 def _replace_pose(value, F: np.ndarray):
+    """`value` with its pose moved to F (a position-only Target keeps a 3-vector)."""
     if hasattr(value, "pose") and not isinstance(value, np.ndarray):
         from dataclasses import replace
+        pose = F[:3, 3].copy() if np.shape(value.pose) == (3,) else F.copy()
         try:
-            return replace(value, pose=F.copy())
+            return replace(value, pose=pose)
         except TypeError:
-            return type(value)(F.copy(), value.translation, value.rotation)
+            return type(value)(pose, value.translation, value.rotation, priority=getattr(value, "priority", 0))
     return F.copy()
