@@ -10,7 +10,9 @@ exclude, in this order,
 - "adjacent": the two bodies are joined by one joint (a node and its antecedent);
 - "loop joint": the two bodies meet at a cut loop joint (`LoopConstraint`);
 - "allowed in file": listed in `Robot.allowed_collisions`;
-- "in contact at home": touching or penetrating at the home configuration;
+- "in contact at home": closer than `home_tolerance` (by default twice the contact tolerance) at
+  the home configuration: a pair that starts at its margin would hold the arm from the start
+  and show it at the margin at rest;
 - "always in contact": touching in every random sample (fraction configurable);
 - "never in contact": touching in no random sample (N configurations drawn uniformly within the
   joint limits; with closed loops each sample is first closed by the solver, unclosable ones
@@ -115,6 +117,7 @@ def _samples(kin, count: int, rng) -> np.ndarray:
 
 def allowed_collision_matrix(kin, shapes: dict, samples: int = 1000, seed: int = 0,
                              contact_tolerance: float = DEFAULT_SAFETY,
+                             home_tolerance: float | None = None,
                              always_fraction: float = 1.0) -> CollisionMatrix:
     """The checked and excluded node pairs of `kin.robot` with `shapes` ({node: shapes})."""
     robot = kin.robot
@@ -147,10 +150,11 @@ def allowed_collision_matrix(kin, shapes: dict, samples: int = 1000, seed: int =
     if candidates:
         index = kin.index
         home = kin.forward_batch(kin.home()[None])
+        at_home = 2.0 * contact_tolerance if home_tolerance is None else home_tolerance
         left = []
         for a, b in candidates:
             d = _min_distance(home[:, index[a]], shapes[a], home[:, index[b]], shapes[b])
-            if d[0] <= contact_tolerance:
+            if d[0] <= at_home:
                 out.excluded.append((a, b, "in contact at home"))
             else:
                 left.append((a, b))

@@ -49,10 +49,11 @@ def test_home_contacts_are_real(panda):
     home = kin.home()
     home_pairs = [(a, b) for a, b, why in acm.excluded if why == "in contact at home"]
     assert home_pairs
+    # "at home" is within twice the 10 mm contact tolerance (a pair starting at its margin)
     for a, b in home_pairs:
-        assert _brute_distance(kin, shapes, home, a, b) <= 0.01 + 1e-3
+        assert _brute_distance(kin, shapes, home, a, b) <= 0.02 + 1e-3
     for a, b in acm.checked:
-        assert _brute_distance(kin, shapes, home, a, b) > 0.01 - 1e-3
+        assert _brute_distance(kin, shapes, home, a, b) > 0.02 - 1e-3
 
 
 def test_never_pairs_stay_apart_in_fresh_samples(panda):
