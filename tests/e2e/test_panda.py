@@ -132,6 +132,10 @@ def _still_serving(server, moved_by: float = 0.02) -> None:
     with Client.connect(server.url, timeout=10) as c:
         c.wait_for_scene(10)
         _home(c)
+        # after a flood the server may still be working through the flooding client's backlog
+        # (rate-limited, not lost): wait for the flange to come to rest
+        start = settled(c, FLANGE, timeout=30.0)
+        _home(c)
         start = settled(c, FLANGE)
         assert _all_finite(c)
         target = start.copy()
