@@ -264,7 +264,16 @@ def test_browser_viewer_page_is_view_only(browser, delta_server):
             while not (reset.is_disabled() and take.is_disabled()) and time.monotonic() < deadline:
                 time.sleep(0.2)
             assert reset.is_disabled() and take.is_disabled()
-            _drag_gizmo(pg, watcher)  # the page may move its own gizmo: the server ignores it
+            # the page may move its own gizmo: the server ignores it. A drag that missed the
+            # gizmo's grip (software rendering under load) is tried again, up to three times,
+            # until the server's log shows it received and ignored one
+            for _ in range(3):
+                _drag_gizmo(pg, watcher)
+                deadline = time.monotonic() + 3.0
+                while "(viewer): ignored gizmo" not in delta_server.output and time.monotonic() < deadline:
+                    time.sleep(0.1)
+                if "(viewer): ignored gizmo" in delta_server.output:
+                    break
             time.sleep(1.0)
             assert np.array_equal(watcher.pose(DELTA_PLATFORM), p0)
         finally:
