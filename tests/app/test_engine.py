@@ -431,6 +431,7 @@ def test_missed_rate_is_missed_over_counted_ticks(monkeypatch):
     """Truth: the wall clock. A solver that takes two periods on every step misses every
     deadline: the rate (over the last ticks) is 1; the GUI line shows it in percent."""
     import cinegen_app.engine as engine_mod
+    from cinegen_app.engine_stats import ADAPT_UP
     from cinegen_app.scene.gui import stats_markdown
     monkeypatch.setattr(engine_mod, "STARTUP_GRACE_S", 0.0)
     solver = SlowSolver()
@@ -451,6 +452,7 @@ def test_an_engine_that_cannot_hold_its_rate_lowers_it_and_says_so(monkeypatch):
     to at most 1 / 8 ms = 125 Hz and the GUI line says so; at a slow requested rate (40 Hz) a
     cheap solver holds, an engine started low climbs back to the requested rate."""
     import cinegen_app.engine as engine_mod
+    from cinegen_app.engine_stats import ADAPT_UP
     from cinegen_app.scene.gui import stats_markdown
     monkeypatch.setattr(engine_mod, "STARTUP_GRACE_S", 0.0)
     monkeypatch.setattr(engine_mod, "ADAPT_EVERY_S", 0.1)
@@ -463,7 +465,8 @@ def test_an_engine_that_cannot_hold_its_rate_lowers_it_and_says_so(monkeypatch):
         st = eng.stats
     finally:
         eng.stop()
-    assert engine_mod.MIN_RATE_HZ <= st.rate_now_hz <= 125.0
+    # at most one climb step (ADAPT_UP) above what 8 ms steps can hold: the rate settles there
+    assert engine_mod.MIN_RATE_HZ <= st.rate_now_hz <= 125.0 * ADAPT_UP
     assert "cannot hold 500 Hz" in stats_markdown(st)
     eng = Engine(PlanarKin(), SlowSolver(), rate=40)
     eng.rate_now = 10.0
