@@ -109,10 +109,16 @@ def _extensions(robot: Robot) -> list[str]:
 def main(args) -> int:
     from .parser import load_raff
 
+    return check_files(args.files, load_raff)
+
+
+def check_files(paths, load) -> int:
+    """Load each file with `load(path)` and print "<file>: ok" and its summary, or the error;
+    the exit status: 0 when every file loaded, else 1."""
     status = 0
-    for path in args.files:
+    for path in paths:
         try:
-            doc = load_raff(path)
+            doc = load(path)
         except RaffError as e:
             print(f"error: {e}", file=sys.stderr)
             status = 1

@@ -24,13 +24,14 @@
 
 from __future__ import annotations
 
-import ipaddress
 import logging
 import signal
 import socket
 import sys
 import time
 from pathlib import Path
+
+from .roles import is_loopback  # one definition: what counts as a local host
 
 log = logging.getLogger("cinegen.serve")
 
@@ -41,15 +42,6 @@ EXIT_LINK = 1
 
 class PortBusy(OSError):
     pass
-
-
-def is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
 
 
 def reserve_port(host: str, port: int) -> int:

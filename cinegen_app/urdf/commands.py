@@ -73,24 +73,11 @@ def export_main(args) -> int:
 def check_main(args) -> int:
     """`cinegen check FILE...` for RAFF, URDF and xacro files (the RAFF summary for each)."""
     from ..loading import load_robot
-    from ..raff.check import summary
+    from ..raff.check import check_files
 
     try:
         xargs = _xacro_args(args)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
-    status = 0
-    for path in args.files:
-        try:
-            doc = load_robot(path, xargs)
-        except RaffError as e:
-            print(f"error: {e}", file=sys.stderr)
-            status = 1
-            continue
-        for w in doc.warnings:
-            print(w, file=sys.stderr)
-        print(f"{path}: ok")
-        for line in summary(doc):
-            print("  " + line)
-    return status
+    return check_files(args.files, lambda path: load_robot(path, xargs))
