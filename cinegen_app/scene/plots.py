@@ -231,10 +231,11 @@ class Plots:
         @self.gui_robot.on_update
         async def _(event) -> None:
             name = str(event.target.value)
-            if name in self._sources and name != self._selected:
-                self.select(name)
-            elif name not in self._sources and self._selected is not None:
-                event.target.value = self._selected  # not one of the options
+            with self._lock:  # decided under the lock: set_sources may be half-way (selected None)
+                if name in self._sources and name != self._selected:
+                    self.select(name)
+                elif name not in self._sources and self._selected is not None:
+                    event.target.value = self._selected  # not one of the options
 
         @self.gui_window.on_update
         async def _(event) -> None:
