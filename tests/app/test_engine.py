@@ -79,7 +79,7 @@ class GNSolver:
         free = [i for i, j in enumerate(self.kin.joints) if j not in locked]
         err_total = 0.0
         for node, t in targets.items():
-            t = np.asarray(t)
+            t = np.asarray(getattr(t, "pose", t))  # a kinematics Target (priority levels) holds a pose
             p_t = t[:3, 3] if t.shape == (4, 4) else t
             p = self.kin.forward(q)[node][:3, 3]
             e = p_t - p
