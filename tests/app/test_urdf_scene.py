@@ -11,6 +11,8 @@ import pytest
 import trimesh
 import viser
 
+from urdf_helpers import missing_robot_data
+
 from cinegen_app.scene.app import App, Source
 from cinegen_app.scene.serve import file_source
 
@@ -118,7 +120,7 @@ def test_serve_names_library_robots_and_reports_bad_names(tmp_path):
     with pytest.raises((KeyError, OSError)):
         file_source("nosuchrobot-urdf", {})
     if "panda" not in installed():
-        pytest.skip("example-robot-data is not installed")
+        missing_robot_data("the panda-urdf library name NOT tested")
     src = file_source("panda-urdf", {})
     assert src.label == "panda (URDF)" and src.path == urdf_path("panda") and src.library == "panda"
     robot = next(iter(src.doc.robots.values()))

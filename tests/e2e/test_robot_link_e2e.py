@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from e2e_helpers import settled
+
 from cinegen_app.client import Client
 from cinegen_app.kinematics import Kinematics
 from cinegen_app.raff.parser import load_raff
@@ -122,19 +124,6 @@ def drag_to(c: Client, start: np.ndarray, offset, steps: int = 20) -> np.ndarray
     return t
 
 
-def settle(c: Client, name: str, quiet: float = 0.4, timeout: float = 15.0) -> np.ndarray:
-    t_end = time.monotonic() + timeout
-    last, since = c.pose(name), time.monotonic()
-    while time.monotonic() < t_end:
-        time.sleep(0.05)
-        now = c.pose(name)
-        if np.abs(now - last).max() > 1e-7:
-            last, since = now, time.monotonic()
-        elif time.monotonic() - since >= quiet:
-            return now
-    raise AssertionError(f"{name} still moving after {timeout} s")
-
-
 @pytest.fixture(scope="module")
 def rig():
     """robot-sim (listening), the app (connecting), a recorder and a client; torn down in order."""
@@ -195,7 +184,7 @@ def test_motion_off_drag_moves_commanded_robot_only(rig):
     c, rec = rig["c"], rig["rec"]
     ghost_before = {n: c.pose(f"{ROOT}/measured/links/{n}") for n in c.links("panda")}
     k = rec.count()
-    start = settle(c, FLANGE)
+    start = settled(c, FLANGE, quiet=0.4, timeout=15.0)
     target = drag_to(c, c.pose(GIZMO), [0.0, 0.06, 0.0])
     c.wait_for(lambda: np.linalg.norm(c.pose(FLANGE)[:3, 3] - target[:3, 3]) < 1e-3, timeout=10)
     assert np.linalg.norm(c.pose(FLANGE)[:3, 3] - start[:3, 3]) > 0.05

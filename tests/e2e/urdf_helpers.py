@@ -13,17 +13,25 @@ from e2e_helpers import serving
 from cinegen_app.testing import ServerProcess
 
 
+def missing_robot_data(reason: str):
+    """example-robot-data is not installed: fail under CI=true (CI installs it), else skip with a
+    visible warning. The one place every URDF-library test goes through."""
+    from cinegen_app.urdf.library import INSTALL_HINT
+
+    reason = f"example-robot-data is not installed ({INSTALL_HINT}): {reason}"
+    if os.environ.get("CI", "").lower() == "true":
+        pytest.fail(f"CI=true and {reason}")
+    warnings.warn(reason)
+    print(f"\n*** WARNING: {reason} ***\n", file=sys.stderr)
+    pytest.skip(reason)
+
+
 def library_urdf(name: str):
     """The URDF of library robot `name`; skips loudly without example-robot-data (fails under CI=true)."""
-    from cinegen_app.urdf.library import INSTALL_HINT, installed, urdf_path
+    from cinegen_app.urdf.library import installed, urdf_path
 
     if name not in installed():
-        reason = f"example-robot-data is not installed ({INSTALL_HINT}): URDF robot tests NOT run"
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(f"CI=true and {reason}")
-        warnings.warn(reason)
-        print(f"\n*** WARNING: {reason} ***\n", file=sys.stderr)
-        pytest.skip(reason)
+        missing_robot_data("URDF robot tests NOT run")
     return urdf_path(name)
 
 

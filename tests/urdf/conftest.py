@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +9,8 @@ import pytest
 
 from cinegen_app.kinematics.tree import Kinematics
 from cinegen_app.urdf.converting import node_names
-from cinegen_app.urdf.library import INSTALL_HINT, robots_dir
+from cinegen_app.urdf.library import robots_dir
+from urdf_helpers import missing_robot_data
 
 DATA = Path(__file__).parent / "data"
 
@@ -20,11 +19,7 @@ def need_robots() -> Path:
     """example-robot-data's robots/ folder; skip (with a visible warning) or, under CI=true, fail."""
     root = robots_dir()
     if root is None:
-        msg = f"example-robot-data is not installed: {INSTALL_HINT}"
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(msg)
-        warnings.warn(msg)
-        pytest.skip(msg)
+        missing_robot_data("the real-robot URDF tests NOT run")
     return root
 
 
