@@ -58,7 +58,7 @@ class SolverOptions:
     max_damping: float = 0.05  # lambda at a singular value of zero (targets), in `step`
     solve_max_damping: float = 0.001  # the same inside `solve` (smaller: fast convergence)
     error_damping: float = 0.0  # lambda^2 = this * |e|^2 (clamped target error) on every target singular value, in `step`
-    solve_error_damping: float = 0.0  # the same inside `solve` (Levenberg-Marquardt: 0.1 = Chan's k 0.2)
+    solve_error_damping: float = 0.1  # the same inside `solve` (Levenberg-Marquardt: 0.1 = Chan's k 0.2)
     loop_max_damping: float = 0.005  # lambda at a singular value of zero (loop closures)
     nullspace_gain: float = 0.05  # fraction of (home - q) taken per step in the null space
     solve_nullspace_gain: float = 0.0  # the same inside `solve`
@@ -71,6 +71,9 @@ class SolverOptions:
     max_iterations: int = 200  # solve: iteration limit
     secondary: bool = True  # `step` uses the null-space objective (redundant robots)
     solve_secondary: bool = False  # `solve` too (off: minimum-norm steps, nearest solution)
+    solve_normal_equations: bool = True  # `solve` with one priority level, no loops, no secondary:
+    # the damped least squares by Cholesky of the normal equations, lambda^2 = solve_max_damping^2
+    # + solve_error_damping |e|^2 on every direction (kernels/lean.py); False: the SVD step
     # collision avoidance (`avoid=`; cinegen_app.collision, docs/collision.md)
     avoid_collisions: bool = True  # avoid=None: on when the robot declares shapes or has obstacles
     collision_margin_m: float = 0.01  # m: safety margin d_s no pair may come closer than
@@ -105,6 +108,7 @@ class SolverOptions:
         o[L.O_MAX_ITERATIONS] = self.max_iterations
         o[L.O_STALL_WINDOW] = self.stall_window
         o[L.O_TARGET_CLIP_M] = TARGET_CLIP_M
+        o[L.O_LEAN_SOLVE] = 1.0 if (for_solve and self.solve_normal_equations) else 0.0
         return o
 
 
@@ -288,7 +292,8 @@ class Solver:
         kin = self.kin
         inf = info.tolist()
         worst = int(inf[L.I_WORST_LOOP])
-        limited = [kin.joints[c] for c, h in enumerate(hit.tolist()) if h]
+        h = hit.tolist()
+        limited = [kin.joints[c] for c in range(len(h)) if h[c]] if True in h else []
         return SolveResult(
             q_out, self._names[int(inf[L.I_STATUS])], inf[L.I_LOOP_ERR],
             max(inf[L.I_TERR_M], inf[L.I_TERR_RAD]), sv[:int(inf[L.I_NSV])].copy(), int(inf[L.I_ITER]),
@@ -300,8 +305,10 @@ class Solver:
         """Run a step or solve kernel; returns copies of (q_out, info, sv, hit)."""
         K.call_bound(kernel, self.kin.arrays if rb is None else rb, self.loops, tg, ws, q, free,
                      self._home_q(), opts, use_null)
-        _raise_bad_input(ws.info, targets)
-        return ws.q_out.copy(), ws.info.copy(), ws.sv, ws.hit.copy()
+        info = ws.info
+        if info[L.I_BAD_Q] != 0.0 or info[L.I_BAD_TARGET] != 0.0:
+            _raise_bad_input(info, targets)
+        return ws.q_out.copy(), info.copy(), ws.sv, ws.hit.copy()
 
     # ------------------------------------------------------------------ collision avoidance
     def collision_model(self):
@@ -420,13 +427,18 @@ class Solver:
 
     def _solve(self, q, free, tg, ws, targets, tolerance_m, tolerance_rad, max_iterations, max_step_rad,
                max_step_m, secondary, restarts, seed) -> SolveResult:
-        opts = self._options(True).copy()
-        for index, value in ((L.O_TOL_M, tolerance_m), (L.O_TOL_RAD, tolerance_rad),
-                             (L.O_MAX_ITERATIONS, max_iterations), (L.O_MAX_STEP_RAD, max_step_rad),
-                             (L.O_MAX_STEP_M, max_step_m)):
-            if value is not None:
-                opts[index] = value
+        opts = self._options(True)
+        if not (tolerance_m is None and tolerance_rad is None and max_iterations is None
+                and max_step_rad is None and max_step_m is None):
+            opts = opts.copy()  # the cached vector stays the options' own
+            for index, value in ((L.O_TOL_M, tolerance_m), (L.O_TOL_RAD, tolerance_rad),
+                                 (L.O_MAX_ITERATIONS, max_iterations), (L.O_MAX_STEP_RAD, max_step_rad),
+                                 (L.O_MAX_STEP_M, max_step_m)):
+                if value is not None:
+                    opts[index] = value
         use_null = bool(self.options.solve_secondary if secondary is None else secondary)
+        if not restarts:  # the common case, without the bookkeeping of restarts
+            return self._result(*self._run(K.solve_kernel, q, free, tg, ws, opts, use_null, targets))
         run = functools.partial(self._run, K.solve_kernel, free=free, tg=tg, ws=ws, opts=opts,
                                 use_null=use_null, targets=targets)
         best = _copy_sv(run(q))

@@ -113,7 +113,7 @@ def test_capsule_box_vs_brute_force(half, rpy, centre, p, q, r):
     L = np.linalg.norm(q - p)
     assert brute - L / 2000.0 - 1e-6 <= d <= brute + 1e-7
     pa, pb, n = out[:3], out[3:6], out[6:]
-    assert abs(float(_sd(mesh, pb)[0])) < 1e-7  # the box witness is on the box surface
+    assert abs(float(_sd(mesh, pb)[0])) < 1e-6  # the box witness is on the box surface (trimesh round-off)
     assert np.allclose(pa - pb, d * n, atol=1e-7)
     dr = R.segment_box(p, q, r, pose, half)[0]
     assert abs(float(dr) - d) < 1e-9
@@ -125,7 +125,9 @@ def test_sphere_box_vs_trimesh(half, rpy, c, r):
     pose, mesh = _box(half, rpy, np.zeros(3))
     out = np.zeros(9)
     d = D.point_box(c, pose, half, r, out)
-    assert abs(d - (float(_sd(mesh, c)[0]) - r)) < 1e-7
+    # trimesh's closest-point query carries ~1e-7 m of round-off on rotated boxes; the exact
+    # reference below is held to 1e-9
+    assert abs(d - (float(_sd(mesh, c)[0]) - r)) < 1e-6
     assert np.allclose(out[:3] - out[3:6], d * out[6:], atol=1e-9)
     dr = R.point_box(c, pose, half, r)[0]
     assert abs(float(dr) - d) < 1e-9

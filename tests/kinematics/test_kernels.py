@@ -94,3 +94,37 @@ def test_small_svd_matches_numpy(seed, m, n):
     assert np.allclose((U * s) @ Vt, A, atol=1e-12)
     big = s > 1e-9
     assert np.allclose(Vt[big] @ Vt[big].T, np.eye(big.sum()), atol=1e-10)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 9), st.integers(1, 12), st.floats(1e-8, 1.0))
+def test_damped_normal_solve_matches_the_svd_formula(seed, m, n, mu):
+    """Truth: numpy.linalg.svd: dq = V diag(s / (s^2 + mu)) U^T v for A with the non-free columns
+    zeroed, for wide and tall blocks, rank-deficient ones and locked columns."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(m, n))
+    if m > 2 and n > 2:
+        A[:, 0] = A[:, 1]  # rank deficient
+    v = rng.normal(size=m)
+    freef = (rng.uniform(size=n) > 0.25).astype(float)
+    k = min(m, n)
+    G, y, dq = np.empty((k, k)), np.empty(k), np.empty(n)
+    K.damped_normal_solve(A, v, freef, mu, G, y, dq)
+    U, s, Vt = np.linalg.svd(A * freef, full_matrices=False)
+    ref = Vt.T @ ((s / (s ** 2 + mu)) * (U.T @ v))
+    assert np.allclose(dq, ref, atol=1e-9 * max(1.0, np.abs(ref).max()))
+    assert np.all(dq[freef == 0.0] == 0.0)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 12), st.integers(1, 14))
+def test_singular_values_match_numpy(seed, m, n):
+    """Truth: numpy.linalg.svd of A with the non-free columns zeroed (Jacobi below 9 values,
+    LAPACK above)."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(m, n))
+    freef = (rng.uniform(size=n) > 0.2).astype(float)
+    out = np.full(min(m, n), np.nan)
+    k = K.singular_values(A, freef, out)
+    assert k == min(m, n)
+    assert np.allclose(out, np.linalg.svd(A * freef, compute_uv=False), atol=1e-12)

@@ -8,26 +8,26 @@ import pytest
 import kinfixtures as fx
 from cinegen_app.kinematics import Kinematics, LoopClosure, Solver, TargetTask
 from cinegen_app.kinematics import kernels
-from cinegen_app.kinematics.kernels import fk, linalg, rows, step
+from cinegen_app.kinematics.kernels import bounds, fk, lean, linalg, rows, step
 from cinegen_app.kinematics.kernels.layout import I_ITER, I_STATUS, O_MAX_ITERATIONS, S_CONVERGED
 
 
 @pytest.fixture
 def plain_python(monkeypatch):
     """Every compiled kernel replaced by its plain-Python function, so they call each other as Python."""
-    for module in (fk, rows, linalg, step):
+    for module in (bounds, fk, rows, linalg, lean, step):
         for name, obj in list(vars(module).items()):
             if hasattr(obj, "py_func"):
                 monkeypatch.setattr(module, name, obj.py_func)
 
 
-def run(kernel, solver, q, targets, locked=None, opts=None):
+def run(kernel, solver, q, targets, locked=None, opts=None, use_null=True):
     q, free = solver._prepare_q(q, locked)
     tg, ws = solver._pack_step(targets, reuse=False)
     o = solver._options(kernel is step.solve_kernel).copy()
     for key, value in (opts or {}).items():
         o[key] = value
-    kernel(solver.kin.arrays, solver.loops, tg, ws, q, free, solver._home_q(), o, True)
+    kernel(solver.kin.arrays, solver.loops, tg, ws, q, free, solver._home_q(), o, use_null)
     return ws.q_out.copy(), ws.info.copy()
 
 
@@ -49,11 +49,13 @@ def test_step_and_solve_as_plain_python(panda_kin, delta_setup, plain_python):
     loop mechanism, a mimic gripper; one step and a 4-iteration solve."""
     for kin, q, targets, locked in cases(panda_kin, delta_setup):
         solver = Solver(kin)
-        for plain, compiled in ((step.step_kernel, kernels.step_kernel),
-                                (step.solve_kernel, kernels.solve_kernel)):
+        # the solve without the secondary objective: the normal-equation solve where there are no loops
+        for plain, compiled, use_null in ((step.step_kernel, kernels.step_kernel, True),
+                                          (step.solve_kernel, kernels.solve_kernel, True),
+                                          (step.solve_kernel, kernels.solve_kernel, False)):
             extra = {} if plain is step.step_kernel else {O_MAX_ITERATIONS: 4}
-            qp, ip = run(plain, solver, q, targets, locked, extra)
-            qc, ic = run(compiled, solver, q, targets, locked, extra)
+            qp, ip = run(plain, solver, q, targets, locked, extra, use_null)
+            qc, ic = run(compiled, solver, q, targets, locked, extra, use_null)
             assert np.allclose(qp, qc, atol=1e-10)
             assert ip[I_STATUS] == ic[I_STATUS]
             # round-off may tip the convergence test one iteration earlier or later

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 import kinfixtures as fx
 from kinfixtures import library_robots
-from cinegen_app.kinematics import Kinematics, Solver, Target
+from cinegen_app.kinematics import Kinematics, Solver, Target, TargetTask
 from cinegen_app.kinematics.transforms import so3_exp, so3_log
 from cinegen_app.model import Frame, Link, Robot
 
@@ -128,6 +128,44 @@ def test_panda_random_reachable_targets(panda_kin, capsys):
     assert ok >= 199
 
 
+@pytest.mark.parametrize("robot", ["panda", "puma", "rv-m1"])
+def test_normal_equation_solve_and_svd_solve_reach_the_same_targets(robot, panda_kin, puma_kin):
+    """Truth: forward() of random configurations within limits (reachable targets): the solve on
+    the normal equations (the default for one level without loops) and the SVD solve both
+    converge on the same targets within 1e-6 m / 1e-6 rad by forward(), stay within the limits,
+    hold a locked joint exactly and report the singular values of the final configuration (numpy
+    SVD of the numpy reference Jacobian). The 5-joint RV-M1 has fewer joints than the 6 rows of
+    a pose (the other Gram matrix); its targets are poses it reaches."""
+    kin = {"panda": panda_kin, "puma": puma_kin}.get(robot) or Kinematics(dict(library_robots())["rv-m1.raff:rv_m1"])
+    node = kin.nodes[-1]
+    lo, hi = kin.limits[:, 0], kin.limits[:, 1]
+    rng = np.random.default_rng(5)
+    lean, svd = Solver(kin), Solver(kin, solve_normal_equations=False)
+    lock_j = kin.joints[1]
+    both = 0
+    for i in range(30):
+        q_goal = rng.uniform(lo, hi)
+        locked = {lock_j: float(q_goal[1])} if i % 3 == 0 else None
+        pose = kin.forward(q_goal)[node]
+        goal = pose
+        results = [s.solve(kin.home(), {node: goal}, locked=locked) for s in (lean, svd)]
+        for res in results:
+            assert np.all(res.q >= lo) and np.all(res.q <= hi)
+            if locked:
+                assert res.q[1] == locked[lock_j]
+            if res.converged:
+                X = kin.forward(res.q)[node]
+                assert np.linalg.norm(X[:3, 3] - pose[:3, 3]) <= 1e-6
+                assert np.linalg.norm(so3_log(pose[:3, :3] @ X[:3, :3].T)) <= 1e-6
+        res = results[0]
+        J = TargetTask(node, goal).jacobian(kin, res.q)
+        if locked:
+            J[:, 1] = 0.0
+        assert np.allclose(res.singular_values, np.linalg.svd(J, compute_uv=False), atol=1e-9)
+        both += results[0].converged and results[1].converged
+    assert both >= 15  # most targets are found from home by both
+
+
 def test_position_only_and_declared_dof(panda_kin):
     """Truth: forward(): a (3,) target reaches its point; Target(pose, 3, 2) also aligns the z axis
     (spin about it left free); Target(pose, 0, 3) only the orientation."""
@@ -175,7 +213,10 @@ def test_one_arms_singularity_does_not_damp_the_other():
     q_sing = q.copy()
     poses = kin.forward(q)
     far_left = poses[21][:3, 3] + 10 * (poses[27][:3, 3] - poses[21][:3, 3])
-    stretched = solver.solve(q_sing, {27: far_left}, max_iterations=300)
+    # undamped (Gauss-Newton) solve steps stretch the arm fully; the default Levenberg-Marquardt
+    # damping on the error takes cautious steps toward an unreachable target and stops short
+    stretcher = Solver(kin, secondary=False, solve_error_damping=0.0)
+    stretched = stretcher.solve(q_sing, {27: far_left}, max_iterations=300)
     q_sing = stretched.q
     goal = poses[17][:3, 3] + [0.05, -0.03, 0.02]
     qa, qb = q_sing.copy(), q_sing.copy()

@@ -8,11 +8,12 @@ from .bind import bind, call_bound
 from .fk import fk, node_jacobian, sync_mimic
 from .layout import (CACHE_DIR, HAVE_NUMBA, LoopArrays, RobotArrays, TargetArrays, Workspace,
                      make_workspace)
-from .linalg import loop_block, priority_solve, priority_solve_levels, small_svd
+from .lean import damped_normal_solve, lean_solve
+from .linalg import loop_block, priority_solve, priority_solve_levels, singular_values, small_svd
 from .rows import evaluate, loop_rows, sanitize_targets, target_rows
 from .step import solve_kernel, step_kernel
 
 __all__ = ["bind", "call_bound", "RobotArrays", "LoopArrays", "TargetArrays", "Workspace", "make_workspace", "fk",
            "node_jacobian", "sync_mimic", "loop_rows", "target_rows", "evaluate", "sanitize_targets",
-           "small_svd", "loop_block", "priority_solve", "priority_solve_levels", "step_kernel", "solve_kernel", "CACHE_DIR",
-           "HAVE_NUMBA"]
+           "small_svd", "singular_values", "damped_normal_solve", "lean_solve", "loop_block", "priority_solve",
+           "priority_solve_levels", "step_kernel", "solve_kernel", "CACHE_DIR", "HAVE_NUMBA"]

@@ -145,7 +145,8 @@ O_STALL_WINDOW = 17
 O_TARGET_CLIP_M = 18
 O_LIMIT_GAIN = 19
 O_ERR_DAMP = 20  # lambda^2 per unit of the squared (clamped) target error norm, see priority_solve
-N_OPTS = 21
+O_LEAN_SOLVE = 21  # 1: `solve` on one level without loops takes the normal equations (lean.py)
+N_OPTS = 22
 
 # ---- info vector layout (float64 array `info`) -----------------------------------------------
 I_STATUS = 0

@@ -60,7 +60,7 @@ def _jacobi_columns(M, R, tol):
                     y = M[r, j]
                     M[r, i] = c * x - sn * y
                     M[r, j] = sn * x + c * y
-                for r in range(k):
+                for r in range(R.shape[0]):  # R with no rows: the rotations are not kept
                     x = R[r, i]
                     y = R[r, j]
                     R[r, i] = c * x - sn * y
@@ -116,6 +116,72 @@ def small_svd(A):
             for r in range(n):
                 Vt[c, r] = R[r, i]
     return U, s_sorted, Vt
+
+
+@kernel
+def cholesky_solve(G, y, k):
+    """Solve G[:k, :k] x = y[:k] in place for a symmetric positive definite G: its lower triangle
+    is overwritten by the Cholesky factor L (G = L L^T, pivots floored at 1e-150), y by x."""
+    for i in range(k):
+        for j in range(i + 1):
+            acc = G[i, j]
+            for p in range(j):
+                acc -= G[i, p] * G[j, p]
+            if i == j:
+                G[i, i] = math.sqrt(max(acc, 1e-300))
+            else:
+                G[i, j] = acc / G[j, j]
+    for i in range(k):
+        acc = y[i]
+        for p in range(i):
+            acc -= G[i, p] * y[p]
+        y[i] = acc / G[i, i]
+    for i in range(k - 1, -1, -1):
+        acc = y[i]
+        for p in range(i + 1, k):
+            acc -= G[p, i] * y[p]
+        y[i] = acc / G[i, i]
+
+
+@kernel
+def singular_values(A, freef, out):
+    """Singular values of A with the columns of non-free joints zeroed (freef 0), largest first,
+    into out[:min(m, n)]; returns min(m, n). One-sided Jacobi without the singular vectors (half
+    the work of `small_svd`) for small blocks, LAPACK otherwise."""
+    m, n = A.shape
+    k = min(m, n)
+    if k > 8:
+        Af = np.empty((m, n))
+        for i in range(m):
+            for j in range(n):
+                Af[i, j] = A[i, j] * freef[j]
+        s = np.linalg.svd(Af, full_matrices=False)[1]
+        for i in range(k):
+            out[i] = s[i]
+        return k
+    if m <= n:  # the columns of A^T
+        M = np.empty((n, m))
+        for i in range(m):
+            for j in range(n):
+                M[j, i] = A[i, j] * freef[j]
+    else:
+        M = np.empty((m, n))
+        for i in range(m):
+            for j in range(n):
+                M[i, j] = A[i, j] * freef[j]
+    _jacobi_columns(M, np.empty((0, k)), 1e-13)
+    p = M.shape[0]
+    for i in range(k):
+        acc = 0.0
+        for r in range(p):
+            acc += M[r, i] * M[r, i]
+        x = math.sqrt(acc)
+        c = i - 1  # insertion sort, descending: a handful of values
+        while c >= 0 and out[c] < x:
+            out[c + 1] = out[c]
+            c -= 1
+        out[c + 1] = x
+    return k
 
 
 @kernel
@@ -211,28 +277,8 @@ def loop_block(A, v, rank_tol, eps, lam, dq, B):
         lam2 = lam * lam * (1.0 - x2 * x2)
         for i in range(r):
             G[i, i] += lam2
-    # Cholesky solve
-    Lc = np.zeros((r, r))
-    for i in range(r):
-        for j in range(i + 1):
-            acc = G[i, j]
-            for k in range(j):
-                acc -= Lc[i, k] * Lc[j, k]
-            if i == j:
-                Lc[i, i] = math.sqrt(max(acc, 1e-300))
-            else:
-                Lc[i, j] = acc / Lc[j, j]
-    y = np.empty(r)
-    for i in range(r):
-        acc = rhs[i]
-        for k in range(i):
-            acc -= Lc[i, k] * y[k]
-        y[i] = acc / Lc[i, i]
-    for i in range(r - 1, -1, -1):
-        acc = y[i]
-        for k in range(i + 1, r):
-            acc -= Lc[k, i] * y[k]
-        y[i] = acc / Lc[i, i]
+    y = rhs
+    cholesky_solve(G, y, r)
     for i in range(r):
         for j in range(n):
             dq[j] += y[i] * B[i, j]

@@ -11,55 +11,63 @@ from .layout import (E_LOOP, E_LOOP_M, E_LOOP_RAD, E_MERIT, E_TERR_M, E_TERR_RAD
                      LOOP_REVOLUTE, LOOP_RIGID, LOOP_ROWS, O_CLAMP_M, O_CLAMP_RAD, kernel)
 
 @kernel
-def _log_rel(Ra, Rb, w):
-    """Rotation vector w (base frame) of Rb Ra^T, i.e. the rotation taking frame a's axes to b's."""
-    M = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            M[i, j] = Rb[i, 0] * Ra[j, 0] + Rb[i, 1] * Ra[j, 1] + Rb[i, 2] * Ra[j, 2]
-    wx = M[2, 1] - M[1, 2]
-    wy = M[0, 2] - M[2, 0]
-    wz = M[1, 0] - M[0, 1]
+def _log_rel_t(Ra, Rb):
+    """Rotation vector (w0, w1, w2), base frame, of Rb Ra^T: the rotation taking frame a's axes to
+    b's. Scalars only (no temporary arrays: this runs several times per solver iteration)."""
+    m00 = Rb[0, 0] * Ra[0, 0] + Rb[0, 1] * Ra[0, 1] + Rb[0, 2] * Ra[0, 2]
+    m01 = Rb[0, 0] * Ra[1, 0] + Rb[0, 1] * Ra[1, 1] + Rb[0, 2] * Ra[1, 2]
+    m02 = Rb[0, 0] * Ra[2, 0] + Rb[0, 1] * Ra[2, 1] + Rb[0, 2] * Ra[2, 2]
+    m10 = Rb[1, 0] * Ra[0, 0] + Rb[1, 1] * Ra[0, 1] + Rb[1, 2] * Ra[0, 2]
+    m11 = Rb[1, 0] * Ra[1, 0] + Rb[1, 1] * Ra[1, 1] + Rb[1, 2] * Ra[1, 2]
+    m12 = Rb[1, 0] * Ra[2, 0] + Rb[1, 1] * Ra[2, 1] + Rb[1, 2] * Ra[2, 2]
+    m20 = Rb[2, 0] * Ra[0, 0] + Rb[2, 1] * Ra[0, 1] + Rb[2, 2] * Ra[0, 2]
+    m21 = Rb[2, 0] * Ra[1, 0] + Rb[2, 1] * Ra[1, 1] + Rb[2, 2] * Ra[1, 2]
+    m22 = Rb[2, 0] * Ra[2, 0] + Rb[2, 1] * Ra[2, 1] + Rb[2, 2] * Ra[2, 2]
+    wx = m21 - m12
+    wy = m02 - m20
+    wz = m10 - m01
     s = 0.5 * math.sqrt(wx * wx + wy * wy + wz * wz)
-    c = 0.5 * (M[0, 0] + M[1, 1] + M[2, 2] - 1.0)
+    c = 0.5 * (m00 + m11 + m22 - 1.0)
     ang = math.atan2(s, c)
     if s > 1e-6:
         f = ang / (2.0 * s)
-        w[0] = wx * f
-        w[1] = wy * f
-        w[2] = wz * f
-    elif c > 0:
-        w[0] = 0.5 * wx
-        w[1] = 0.5 * wy
-        w[2] = 0.5 * wz
+        return wx * f, wy * f, wz * f
+    if c > 0:
+        return 0.5 * wx, 0.5 * wy, 0.5 * wz
+    # near pi: the axis from the largest diagonal entry's column of (M + I) / 2
+    if m00 >= m11 and m00 >= m22:
+        bv = 0.5 * (m00 + 1.0)
+        ax, ay, az = bv, 0.5 * m10, 0.5 * m20
+    elif m11 >= m22:
+        bv = 0.5 * (m11 + 1.0)
+        ax, ay, az = 0.5 * m01, bv, 0.5 * m21
     else:
-        best = 0
-        bv = -1.0
-        for i in range(3):
-            v = 0.5 * (M[i, i] + 1.0)
-            if v > bv:
-                bv = v
-                best = i
-        den = math.sqrt(max(bv, 1e-300))
-        ax = 0.5 * (M[0, best] + (1.0 if best == 0 else 0.0)) / den
-        ay = 0.5 * (M[1, best] + (1.0 if best == 1 else 0.0)) / den
-        az = 0.5 * (M[2, best] + (1.0 if best == 2 else 0.0)) / den
-        nn = math.sqrt(ax * ax + ay * ay + az * az)
-        ax /= nn
-        ay /= nn
-        az /= nn
-        if ax * wx + ay * wy + az * wz < 0:
-            ax = -ax
-            ay = -ay
-            az = -az
-        w[0] = ax * ang
-        w[1] = ay * ang
-        w[2] = az * ang
+        bv = 0.5 * (m22 + 1.0)
+        ax, ay, az = 0.5 * m02, 0.5 * m12, bv
+    den = math.sqrt(max(bv, 1e-300))
+    ax /= den
+    ay /= den
+    az /= den
+    nn = math.sqrt(ax * ax + ay * ay + az * az)
+    ax /= nn
+    ay /= nn
+    az /= nn
+    if ax * wx + ay * wy + az * wz < 0:
+        ax = -ax
+        ay = -ay
+        az = -az
+    return ax * ang, ay * ang, az * ang
 
 
 @kernel
-def _axis_err(za, zb, w):
-    """Rotation vector turning unit vector za onto zb (shortest arc)."""
+def _log_rel(Ra, Rb, w):
+    """Rotation vector w (base frame) of Rb Ra^T, i.e. the rotation taking frame a's axes to b's."""
+    w[0], w[1], w[2] = _log_rel_t(Ra, Rb)
+
+
+@kernel
+def _axis_err_t(za, zb):
+    """Rotation vector (w0, w1, w2) turning unit vector za onto zb (shortest arc)."""
     cx = za[1] * zb[2] - za[2] * zb[1]
     cy = za[2] * zb[0] - za[0] * zb[2]
     cz = za[0] * zb[1] - za[1] * zb[0]
@@ -68,25 +76,25 @@ def _axis_err(za, zb, w):
     ang = math.atan2(s, c)
     if s > 1e-12:
         f = ang / s
-        w[0] = cx * f
-        w[1] = cy * f
-        w[2] = cz * f
-    elif c > 0:
-        w[0] = cx
-        w[1] = cy
-        w[2] = cz
-    else:  # opposite axes: angle pi about za x (1, 0, 0), or za x (0, 1, 0) when za is along x
-        px = 0.0
-        py = za[2]
-        pz = -za[1]
-        if py * py + pz * pz < 1e-12:
-            px = -za[2]
-            py = 0.0
-            pz = za[0]
-        nn = math.sqrt(px * px + py * py + pz * pz)
-        w[0] = px / nn * math.pi
-        w[1] = py / nn * math.pi
-        w[2] = pz / nn * math.pi
+        return cx * f, cy * f, cz * f
+    if c > 0:
+        return cx, cy, cz
+    # opposite axes: angle pi about za x (1, 0, 0), or za x (0, 1, 0) when za is along x
+    px = 0.0
+    py = za[2]
+    pz = -za[1]
+    if py * py + pz * pz < 1e-12:
+        px = -za[2]
+        py = 0.0
+        pz = za[0]
+    nn = math.sqrt(px * px + py * py + pz * pz)
+    return px / nn * math.pi, py / nn * math.pi, pz / nn * math.pi
+
+
+@kernel
+def _axis_err(za, zb, w):
+    """Rotation vector w turning unit vector za onto zb (shortest arc)."""
+    w[0], w[1], w[2] = _axis_err_t(za, zb)
 
 
 @kernel
@@ -167,9 +175,6 @@ def loop_rows(rb, T, lp, want_jac, J1, v1, lerr, Ja, Jb):
     lerr[L,2] gets each loop's position (m) and rotation (rad) error.
     """
     row = 0
-    w = np.empty(3)
-    za = np.empty(3)
-    zb = np.empty(3)
     n = J1.shape[1]
     for l in range(lp.a.shape[0]):
         a = lp.a[l]
@@ -189,22 +194,21 @@ def loop_rows(rb, T, lp, want_jac, J1, v1, lerr, Ja, Jb):
                 for c in range(n):
                     J1[row + r, c] = Jb[r, c] - Ja[r, c]
         if kind == LOOP_RIGID:
-            _log_rel(T[a, :, :3], T[b, :, :3], w)
-            lerr[l, 1] = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+            w0, w1, w2 = _log_rel_t(T[a], T[b])
+            lerr[l, 1] = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+            v1[row + 3] = -w0
+            v1[row + 4] = -w1
+            v1[row + 5] = -w2
             for r in range(3):
-                v1[row + 3 + r] = -w[r]
                 if want_jac:
                     for c in range(n):
                         J1[row + 3 + r, c] = Jb[3 + r, c] - Ja[3 + r, c]
             row += 6
         elif kind == LOOP_REVOLUTE:
-            for r in range(3):
-                za[r] = T[a, r, 2]
-                zb[r] = T[b, r, 2]
-            _axis_err(za, zb, w)
-            lerr[l, 1] = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+            w0, w1, w2 = _axis_err_t(T[a, :, 2], T[b, :, 2])
+            lerr[l, 1] = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
             for k in range(2):  # components along x_a and y_a
-                v1[row + 3 + k] = -(T[a, 0, k] * w[0] + T[a, 1, k] * w[1] + T[a, 2, k] * w[2])
+                v1[row + 3 + k] = -(T[a, 0, k] * w0 + T[a, 1, k] * w1 + T[a, 2, k] * w2)
                 if want_jac:
                     for c in range(n):
                         J1[row + 3 + k, c] = (T[a, 0, k] * (Jb[3, c] - Ja[3, c])
@@ -226,10 +230,6 @@ def target_rows(rb, T, tg, clamp_m, clamp_rad, want_jac, J2, v2, terr, Jn):
     unclamped position error (m), rotation error (rad) and sum of squares.
     """
     row = 0
-    w = np.empty(3)
-    zc = np.empty(3)
-    zt = np.empty(3)
-    e = np.empty(6)
     ti, tp, tnt, tnr = tg.node, tg.pose, tg.nt, tg.nr
     n = J2.shape[1]
     for t in range(ti.shape[0]):
@@ -244,42 +244,35 @@ def target_rows(rb, T, tg, clamp_m, clamp_rad, want_jac, J2, v2, terr, Jn):
         ez = tp[t, 2, 3] - T[k, 2, 3]
         ss = 0.0
         for r in range(nt):
-            e[r] = tp[t, 0, r] * ex + tp[t, 1, r] * ey + tp[t, 2, r] * ez
-            ss += e[r] * e[r]
+            er = tp[t, 0, r] * ex + tp[t, 1, r] * ey + tp[t, 2, r] * ez
+            ss += er * er
         en = math.sqrt(ss)
         terr[t, 0] = en
         f = 1.0
         if en > clamp_m:
             f = clamp_m / en
         for r in range(nt):
-            v2[row + r] = e[r] * f
+            v2[row + r] = (tp[t, 0, r] * ex + tp[t, 1, r] * ey + tp[t, 2, r] * ez) * f
             if want_jac:
                 for c in range(n):
                     J2[row + r, c] = tp[t, 0, r] * Jn[0, c] + tp[t, 1, r] * Jn[1, c] + tp[t, 2, r] * Jn[2, c]
         row += nt
-        # rotation
-        rr = 0.0
+        # rotation: w in the base frame, rows along the target frame's axes axes0 .. axes0 + nr - 1
+        w0 = 0.0
+        w1 = 0.0
+        w2 = 0.0
+        axes0 = 0
         if nr == 3 or nr == 1:
-            _log_rel(T[k, :, :3], tp[t, :3, :3], w)
-            if nr == 3:
-                axes0 = 0
-            else:
+            w0, w1, w2 = _log_rel_t(T[k], tp[t])
+            if nr == 1:
                 axes0 = 2
-            for r in range(nr):
-                ax = axes0 + r
-                e[r] = tp[t, 0, ax] * w[0] + tp[t, 1, ax] * w[1] + tp[t, 2, ax] * w[2]
-                rr += e[r] * e[r]
         elif nr == 2:
-            for r in range(3):
-                zc[r] = T[k, r, 2]
-                zt[r] = tp[t, r, 2]
-            _axis_err(zc, zt, w)
-            axes0 = 0
-            for r in range(2):
-                e[r] = tp[t, 0, r] * w[0] + tp[t, 1, r] * w[1] + tp[t, 2, r] * w[2]
-                rr += e[r] * e[r]
-        else:
-            axes0 = 0
+            w0, w1, w2 = _axis_err_t(T[k, :, 2], tp[t, :3, 2])
+        rr = 0.0
+        for r in range(nr):
+            ax = axes0 + r
+            er = tp[t, 0, ax] * w0 + tp[t, 1, ax] * w1 + tp[t, 2, ax] * w2
+            rr += er * er
         ea = math.sqrt(rr)
         terr[t, 1] = ea
         terr[t, 2] = ss + rr
@@ -288,7 +281,7 @@ def target_rows(rb, T, tg, clamp_m, clamp_rad, want_jac, J2, v2, terr, Jn):
             f = clamp_rad / ea
         for r in range(nr):
             ax = axes0 + r
-            v2[row + r] = e[r] * f
+            v2[row + r] = (tp[t, 0, ax] * w0 + tp[t, 1, ax] * w1 + tp[t, 2, ax] * w2) * f
             if want_jac:
                 for c in range(n):
                     J2[row + r, c] = (tp[t, 0, ax] * Jn[3, c] + tp[t, 1, ax] * Jn[4, c]

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from .bounds import apply_fixed, clamp_at_limits, clip, step_scale
 from .fk import sync_mimic
 from .layout import (E_LOOP, E_LOOP_M, E_LOOP_RAD, E_MERIT, E_TERR_M, E_TERR_RAD, E_WORST_LOOP,
                      I_ACCEPTED, I_BAD_Q, I_BAD_TARGET, I_ITER, I_LOOP_ERR, I_LOOP_ERR_M, I_LOOP_ERR_RAD,
@@ -13,41 +14,12 @@ from .layout import (E_LOOP, E_LOOP_M, E_LOOP_RAD, E_MERIT, E_TERR_M, E_TERR_RAD
                      O_CLAMP_M, O_DAMP_EPS, O_DAMP_MAX, O_ERR_DAMP, O_LIMIT_GAIN, O_LIMIT_MARGIN, O_LOOP_DAMP_MAX,
                      O_LOOP_TOL, O_MAX_CORRECTIONS, O_MAX_HALVINGS, O_MAX_ITERATIONS, O_MAX_STEP_M,
                      O_MAX_STEP_RAD, O_NULL_GAIN, O_RANK_TOL, O_STALL_RATIO, O_STALL_WINDOW,
-                     O_TARGET_CLIP_M, O_TOL_M, O_TOL_RAD, S_CONVERGED, S_DIVERGED, S_LIMITED,
+                     O_LEAN_SOLVE, O_TARGET_CLIP_M, O_TOL_M, O_TOL_RAD, S_CONVERGED, S_DIVERGED, S_LIMITED,
                      S_MAX_ITER, S_STALLED, V_DQ, V_DQC, V_DQCN, V_DQN, V_FIXED_DQ, V_FREEC, V_FREEF,
                      V_QT, V_Z, V_Z0, kernel)
+from .lean import lean_solve
 from .linalg import priority_solve, priority_solve_levels
 from .rows import evaluate, sanitize_targets
-
-
-@kernel
-def clip(q, lo, hi):
-    """Clip q into [lo, hi] in place."""
-    for j in range(q.shape[0]):
-        if q[j] < lo[j]:
-            q[j] = lo[j]
-        elif q[j] > hi[j]:
-            q[j] = hi[j]
-
-
-@kernel
-def step_scale(dq, dqn, revolute, max_step_rad, max_step_m):
-    """Largest factor <= 1 keeping every |dq + dqn| within its per-joint bound."""
-    srad = 0.0
-    sm = 0.0
-    for j in range(dq.shape[0]):
-        a = abs(dq[j] + dqn[j])
-        if revolute[j]:
-            if a > srad:
-                srad = a
-        elif a > sm:
-            sm = a
-    scale = 1.0
-    if srad > max_step_rad:
-        scale = max_step_rad / srad
-    if sm > max_step_m and max_step_m / sm < scale:
-        scale = max_step_m / sm
-    return scale
 
 
 @kernel
@@ -118,33 +90,13 @@ def clamp_limits(rb, ws, q, free, opts):
         nsv = priority_solve_levels(J1, v1e, J2, v2e, ws.rlev, ws.lm.shape[0], freef, z, opts[O_RANK_TOL],
                                     opts[O_DAMP_EPS], opts[O_LOOP_DAMP_MAX], opts[O_DAMP_MAX], dq, dqn,
                                     ws.sv, lam_err2)
-        for j in range(n):
-            if freef[j] == 0.0 and free[j]:
-                dq[j] = fixed_dq[j]
-                dqn[j] = 0.0
+        apply_fixed(dq, dqn, free, freef, fixed_dq)
         # the per-joint step bound first (uniform scaling keeps the direction), then the limits
         scale = step_scale(dq, dqn, rb.revolute, max_step_rad, max_step_m)
-        violated = False
-        for j in range(n):
-            if freef[j] > 0.0:
-                nq = q[j] + scale * (dq[j] + dqn[j])
-                if nq > hi[j]:
-                    freef[j] = 0.0
-                    fixed_dq[j] = hi[j] - q[j]
-                    violated = True
-                elif nq < lo[j]:
-                    freef[j] = 0.0
-                    fixed_dq[j] = lo[j] - q[j]
-                    violated = True
-                if freef[j] == 0.0:  # clamped: the limit blocked this joint
-                    hit[j] = True
-                    any_hit = True
-        if not violated:
+        if not clamp_at_limits(q, dq, dqn, scale, free, freef, fixed_dq, hit, lo, hi):
             break
-    for j in range(n):
-        if freef[j] == 0.0 and free[j]:
-            dq[j] = fixed_dq[j]
-            dqn[j] = 0.0
+        any_hit = True
+    apply_fixed(dq, dqn, free, freef, fixed_dq)
     scale = step_scale(dq, dqn, rb.revolute, max_step_rad, max_step_m)
     for j in range(n):
         dq[j] *= scale
@@ -345,6 +297,9 @@ def solve_kernel(rb, lp, tg, ws, q0, free, home, opts, use_null):
     n = q0.shape[0]
     info = ws.info
     if not validate(tg, ws, q0, opts):
+        return
+    if opts[O_LEAN_SOLVE] > 0.0 and lp.a.shape[0] == 0 and ws.lm.shape[0] == 1 and not use_null:
+        lean_solve(rb, tg, ws, q0, free, opts)
         return
     q = q0.copy()
     clip(q, rb.lo, rb.hi)
