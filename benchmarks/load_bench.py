@@ -49,7 +49,7 @@ def engine_figures(c: Client) -> tuple[float, int] | None:
     """(engine rate Hz, missed deadlines so far) from the status text."""
     for t in c.gui_texts():
         m = re.search(r"\*\*Engine\*\*\s*([\d.]+)\s*/\s*[\d.]+\s*Hz", t)
-        k = re.search(r"missed deadlines\s*(\d+)", t)
+        k = re.search(r"missed deadlines[^·]*·\s*(\d+) since start", t)
         if m and k:
             return float(m.group(1)), int(k.group(1))
     return None

@@ -23,8 +23,9 @@ and data in the CPU caches (a step after a 16 ms idle gap costs several times a 
 
 The thread sleeps to its next deadline (waiting on an Event; a busy loop would starve viser's
 threads through the GIL); `wake()` (the scene calls it after pushing a gizmo pose) ends the
-wait early, so a new reading is solved at once instead of up to a period later. It never
-dies: an exception inside a tick is logged, counted and kept in `stats.last_error`, and the
+wait early, so a new reading is solved at once instead of up to a period later. `start()` lowers
+the interpreter's thread switch interval to SWITCH_INTERVAL_S, so a waking engine gets the GIL
+within half a millisecond instead of Python's default 5 ms. It never dies: an exception inside a tick is logged, counted and kept in `stats.last_error`, and the
 last good q is kept.
 
 Every public method is thread-safe: viser callbacks arrive from a thread pool, out of order.
@@ -42,6 +43,7 @@ singularity guard of `safety.guard`).
 from __future__ import annotations
 
 import logging
+import sys
 import threading
 import time
 from typing import Any
@@ -69,6 +71,10 @@ REHEARSE_WINDOW_S = 0.25
 DRAG_WINDOW_S = 0.5
 #: Adaptive rate: the share of missed deadlines is checked this often, s (`adapt_rate` decides).
 ADAPT_EVERY_S = 0.5
+#: The interpreter's thread switch interval while an engine runs, s (Python's default is 5 ms:
+#: an engine thread waking for its 2 ms tick could wait that long for the GIL held by viser's
+#: event loop decoding messages, and miss two deadlines). `start` lowers it to this, never raises it.
+SWITCH_INTERVAL_S = 0.00025
 
 
 class Engine:
@@ -113,7 +119,7 @@ class Engine:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._wake = threading.Event()  # set by wake(): tick now instead of at the deadline
-        self._listeners: list[threading.Event] = []
+        self._listeners: list[tuple[threading.Event, threading.Event | None]] = []
         self.on_step: StepListener | None = None
         self._q_sinks: list = []  # callables given every new q (a robot link's set_target)
         self._step_kwargs: dict[str, Any] = {}  # extra keywords of solver.step (avoid=...)
@@ -140,10 +146,12 @@ class Engine:
             self._guard = guard
             self._dirty = True
 
-    def subscribe(self, event: threading.Event) -> None:
-        """`event` is set whenever q changes (the scene's publisher waits on it)."""
+    def subscribe(self, event: threading.Event, urgent: threading.Event | None = None) -> None:
+        """`event` is set whenever q changes (the scene's publisher waits on it); `urgent` too,
+        before it, when the change answers a new sensor reading (an operator's drag: the
+        publisher sends it at once instead of at the next display period)."""
         with self._lock:
-            self._listeners.append(event)
+            self._listeners.append((event, urgent))
 
     def add_q_sink(self, sink) -> None:
         """`sink(q)` is called with every new q (after each tick that moved it, and after
@@ -157,8 +165,10 @@ class Engine:
             if sink in self._q_sinks:
                 self._q_sinks.remove(sink)
 
-    def _notify(self) -> None:  # caller may hold the lock
-        for ev in self._listeners:
+    def _notify(self, fresh: bool = False) -> None:  # caller may hold the lock
+        for ev, urgent in self._listeners:
+            if fresh and urgent is not None:
+                urgent.set()
             ev.set()
         for sink in self._q_sinks:
             try:
@@ -178,6 +188,8 @@ class Engine:
             if self._thread is not None and self._thread.is_alive():
                 return
             self._stop.clear()
+            if sys.getswitchinterval() > SWITCH_INTERVAL_S:
+                sys.setswitchinterval(SWITCH_INTERVAL_S)
             self._grace_until = time.monotonic() + STARTUP_GRACE_S
             self._thread = threading.Thread(target=self._run, name="cinegen-engine", daemon=True)
             self._thread.start()
@@ -494,6 +506,7 @@ class Engine:
         # 2. readings -> targets
         with self._lock:
             do_reset = False
+            fresh = False  # a reading changed a target in this tick
             for att in atts:
                 rd = readings.get(id(att.sensor))
                 if rd is None or self._attachments.get(att.node) is not att:
@@ -502,6 +515,7 @@ class Engine:
                     do_reset = True
                 if apply_reading(att, rd, lambda node: self._poses_locked()[node]):
                     self._dirty = True
+                    fresh = True
                     self._last_reading_at = time.monotonic()
             if do_reset:
                 self.reset()
@@ -536,7 +550,7 @@ class Engine:
             self._q = q_new
             if moved:
                 self._q_serial += 1
-                self._notify()
+                self._notify(fresh)
             if getattr(result, "status", None) != "converged":
                 self._dirty = True  # keep stepping until converged
             passive = [a for a in self._attachments.values() if a.passive]

@@ -66,6 +66,7 @@ class App:
         self.robots: list[LiveRobot] = []
         self.current: Source | None = None
         self.changed = threading.Event()  # something must be published
+        self.urgent = threading.Event()  # ... and it answers an operator's input: at once
         self.stop_event = threading.Event()
         self.build_lock = threading.RLock()  # the robots are not rebuilt while held
         self.notes: list[str] = []  # load problems of the shown file (shown as warnings)
@@ -97,7 +98,7 @@ class App:
             from .robot_panel import RobotPanel
             self.panels.robot = self.panels.add(RobotPanel(self, deadman_button))
         self.publisher = Publisher(server, self.changed, self.stop_event, self.build_lock,
-                                   lambda: [r.publish for r in self.robots])
+                                   lambda: [r.publish for r in self.robots], urgent=self.urgent)
         from .obstacle_panel import CollisionPanel
         from .singularity_view import SingularityAheadPanel
         self.panels.collision = self.panels.add(CollisionPanel(self))
@@ -193,7 +194,7 @@ class App:
             for p in placements:
                 prefix = f"{safe_name(p.robot.name)} " if several else ""
                 r = LiveRobot(self.server, doc, p.robot, p.offset, prefix, p.extent, self.rate,
-                              self.changed, self.notes)
+                              self.changed, self.notes, self.urgent)
                 self._wire(r)
                 r.build()
                 r.view.apply_visibility(self.show_frames, self.show_meshes, self.show_geom)

@@ -28,7 +28,8 @@ class LiveRobot:
     """One robot driven on the server (kinematics, engine, sensors, nodes, gizmos)."""
 
     def __init__(self, server: viser.ViserServer, doc, robot, offset: np.ndarray, label_prefix: str,
-                 extent: float, rate: float, changed: threading.Event, notes: list[str]):
+                 extent: float, rate: float, changed: threading.Event, notes: list[str],
+                 urgent: threading.Event | None = None):
         from .. import Kinematics
 
         self.server = server
@@ -41,7 +42,7 @@ class LiveRobot:
         self.notes = notes
         self.kin = Kinematics(robot)
         self.engine = Engine(self.kin, rate=rate)
-        self.engine.subscribe(changed)
+        self.engine.subscribe(changed, urgent)  # urgent: the answer to an operator's input
         self.offset = np.asarray(offset, dtype=float)
         self.extent = extent
         self.has_loops = bool(robot.loops)

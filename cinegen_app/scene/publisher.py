@@ -23,8 +23,11 @@ from . import viser_private as fastpose
 
 log = logging.getLogger(__name__)
 
-#: Pose batches a second at most.
+#: Pose batches a second at most, of motion that answers no new operator input.
 DISPLAY_RATE_HZ = 60.0
+#: The answer to an operator's input (a drag update, a device reading) is sent at once, but
+#: never sooner than this after the previous batch (s): input rates are ~20-60 Hz.
+URGENT_MIN_DT = 1.0 / 250.0
 #: A published pose is re-sent only when it moved by more than this (m; quaternion components).
 POSE_EPS = 1e-7
 
@@ -155,9 +158,11 @@ class Publisher:
     """The publisher thread: `publish_once` when `changed` is set, at display rate."""
 
     def __init__(self, server: viser.ViserServer, changed: threading.Event, stop: threading.Event,
-                 lock: threading.RLock, sources: Callable[[], list[Source]]):
+                 lock: threading.RLock, sources: Callable[[], list[Source]],
+                 urgent: threading.Event | None = None):
         self.server = server
         self.changed = changed
+        self.urgent = urgent if urgent is not None else threading.Event()  # set with changed: at once
         self.stop = stop
         self.lock = lock  # held while publishing (the scene is not rebuilt meanwhile)
         self.sources = sources  # the current sources (the live robots), asked every batch
@@ -188,26 +193,37 @@ class Publisher:
 
     def run(self) -> None:
         """Publish when q changed: at once when the last publish is more than a display period
-        old (a drag update after an idle period), else at the end of that period (continuous
-        motion: at most DISPLAY_RATE_HZ batches a second). Nothing else runs in this thread,
-        so a GUI refresh never delays a pose. Only batches that sent something count toward
-        the rate (the engine's last converging steps move q by less than POSE_EPS: they must
-        not push the next real update to the end of a display period)."""
+        old (a drag update after an idle period) or when the change answers an operator's
+        input (`urgent`: the operator's round trip never waits for a display period), else at
+        the end of that period (continuous motion: at most DISPLAY_RATE_HZ batches a second).
+        After an urgent batch the next plain one waits two periods, so that during a drag the
+        batches follow the operator's inputs instead of adding frames between them. Nothing
+        else runs in this thread, so a GUI refresh never delays a pose. Only batches that sent
+        something count toward the rate (the engine's last converging steps move q by less
+        than POSE_EPS: they must not push the next real update to the end of a display period)."""
         min_dt = 1.0 / DISPLAY_RATE_HZ
         last = -1e9
+        gap = min_dt  # before the next plain batch
         while not self.stop.is_set():
             if not self.changed.wait(0.1):
                 continue
             if self.stop.is_set():
                 break
-            wait = last + min_dt - time.monotonic()
-            if wait > 0:
-                self.stop.wait(wait)
+            wait = last + gap - time.monotonic()
+            if wait > 0 and not self.urgent.is_set():
+                self.urgent.wait(wait)  # cut short by an operator's input
+            urgent = self.urgent.is_set()
+            if urgent:
+                wait = last + URGENT_MIN_DT - time.monotonic()
+                if wait > 0:
+                    self.stop.wait(wait)
+                self.urgent.clear()
             self.changed.clear()
             t = time.monotonic()
             try:
                 if self.publish_once():
                     last = t  # an empty batch sends nothing: no slot used
+                    gap = 2.0 * min_dt if urgent else min_dt
             except Exception:
                 last = t
                 log.exception("publisher")

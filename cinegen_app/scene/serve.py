@@ -247,6 +247,7 @@ def main(args) -> int:
             return EXIT_BAD_FILE
         if record_dir:
             print(f"cinegen serve: recording to {app.recording.recorder.status()['path']}", flush=True)
+        settle_gc()
         print(f"CINEGEN serving {', '.join(s.label for s in sources)} at {url_of(host, port)}", flush=True)
         print_urls(url_of(host, port), token)
         while not stop:
@@ -267,6 +268,16 @@ def main(args) -> int:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
     return 0
+
+
+def settle_gc() -> None:
+    """Collect once and freeze what start-up built (robots, meshes, the viser scene, numba's
+    dispatchers): the garbage collector's full collections then scan only what came later. A full
+    collection over everything took 15-45 ms here, holding the GIL, so every one cost the engine
+    ~10-20 of its 2 ms deadlines."""
+    import gc
+    gc.collect()
+    gc.freeze()
 
 
 def make_links(args, doc) -> dict:

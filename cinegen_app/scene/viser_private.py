@@ -15,7 +15,9 @@ Roles. Everything here reaches into viser internals (checked by tests/app/test_r
 
 - `server._websock_server` (infra.WebsockServer): `_live_connections[client_id]` is the
   websockets `ServerConnection` (its `.request.path` / `.request.headers` are the upgrade
-  request, so the `?token=` of the websocket URL); `_handle_incoming_message` is the coroutine
+  request, so the `?token=` of the websocket URL; `.remote_address` its peer,
+  `.protocol.close_sent` the close frame the server sent, `.protocol.max_message_size` the
+  frame size limit); `_handle_incoming_message` is the coroutine
   every decoded client message goes through before any viser handler (GUI, gizmo, click,
   share, upload) sees it; `on_client_connect` / `on_client_disconnect` fire for every socket,
   before its messages are read.
@@ -126,13 +128,71 @@ def gizmo_handle(server, name: str):
     return server.scene._handle_from_transform_controls_name.get(name)
 
 
+#: Close codes the server sends for a client's fault: policy violation (the roles' gate),
+#: message too big (websockets, over `Gate.max_message_bytes`).
+VIOLATION_CODES = (1008, 1009)
+#: Bytes read from a flooding client's socket per read once it has been slowed down.
+FLOODER_READ_BYTES = 16 << 10
+
+
+class Penalties:
+    """Per remote host: the back-off before its next connection is served after one of its
+    clients was closed for a violation: 0.5 s, doubling with each further violation within
+    PENALTY_MEMORY_S, up to PENALTY_MAX_S; forgotten after PENALTY_MEMORY_S without one. Clients
+    behind one reverse proxy share its host: a flooder there delays (never refuses) new
+    connections through it, and never touches connected ones."""
+
+    FIRST_S = 0.5
+    PENALTY_MAX_S = 16.0
+    PENALTY_MEMORY_S = 60.0
+
+    def __init__(self, clock: Callable[[], float] | None = None):
+        import time
+        self.clock = clock or time.monotonic
+        self._hosts: dict[str, tuple[int, float]] = {}  # host -> (level, time of the last violation)
+        self._locks: dict[str, asyncio.Lock] = {}
+
+    def violation(self, host: str) -> None:
+        now = self.clock()
+        level, last = self._hosts.get(host, (0, -1e18))
+        level = level + 1 if now - last < self.PENALTY_MEMORY_S else 1
+        self._hosts[host] = (level, now)
+
+    def delay(self, host: str) -> float:
+        """Seconds a new connection from `host` waits now (0: none)."""
+        entry = self._hosts.get(host)
+        if entry is None:
+            return 0.0
+        level, last = entry
+        if self.clock() - last >= self.PENALTY_MEMORY_S:
+            self._hosts.pop(host, None)
+            self._locks.pop(host, None)
+            return 0.0
+        return min(self.FIRST_S * 2.0 ** (level - 1), self.PENALTY_MAX_S)
+
+    def lock(self, host: str) -> asyncio.Lock:
+        """Penalised connections of one host pass one at a time."""
+        lk = self._locks.get(host)
+        if lk is None:
+            lk = self._locks[host] = asyncio.Lock()
+        return lk
+
+
+def _remote_host(live) -> str:
+    try:
+        addr = live.remote_address
+        return str(addr[0]) if isinstance(addr, (tuple, list)) else str(addr)
+    except Exception:
+        return "?"
+
+
 class Gate:
     """Installs `decide(client_id, message) -> "ok" | "drop" | "close:<reason>"` in front of
     every viser message handler, and per-socket open/close callbacks."""
 
     def __init__(self, server, decide: Callable[[int, Any], str],
                  on_open: Callable[[int, str | None], None], on_close: Callable[[int], None],
-                 max_message_bytes: int = 1 << 20):
+                 max_message_bytes: int = 64 << 10):
         self.server = server
         self.decide = decide
         self.max_message_bytes = int(max_message_bytes)
@@ -142,6 +202,9 @@ class Gate:
         self._orig_resume: dict[int, Any] = {}
         self._closing: set[int] = set()
         self._verdicts: dict[int, bool] = {}  # id(message) -> allowed (server level, for the client level)
+        self._live: dict[int, Any] = {}  # client id -> websockets connection (its close code at close)
+        self._peer: dict[int, str] = {}  # client id -> remote host
+        self.penalties = Penalties()  # hosts whose clients were closed for a violation
         ws = _ws(server)
         self._orig = ws._handle_incoming_message
 
@@ -158,7 +221,20 @@ class Gate:
         async def opened(conn) -> None:
             cid = conn.client_id
             live = ws._live_connections.get(cid)
-            try:  # client->server messages are small: a huge one closes the socket (1009)
+            host = _remote_host(live)
+            self._live[cid] = live
+            self._peer[cid] = host
+            delay = self.penalties.delay(host)
+            if delay > 0.0:
+                # a host whose client was just closed for a violation waits before its next
+                # connection is served (one at a time): a reconnecting flooder costs the server a
+                # scene replay per back-off period, not one per attempt
+                async with self.penalties.lock(host):
+                    await asyncio.sleep(self.penalties.delay(host))
+            # client->server messages are small (CINEGEN has no upload button, whose 512 KiB parts
+            # are the only big ones viser sends): a bigger frame closes the socket (1009) from its
+            # header, before it is read or decoded
+            try:
                 live.protocol.max_message_size = self.max_message_bytes
             except AttributeError:
                 log.warning("cannot limit the message size of client %s", cid)
@@ -176,6 +252,11 @@ class Gate:
             on_open(cid, request_path(server, cid))
 
         async def closed(conn) -> None:
+            live = self._live.pop(conn.client_id, None)
+            host = self._peer.pop(conn.client_id, None)
+            sent = getattr(getattr(live, "protocol", None), "close_sent", None)
+            if host is not None and getattr(sent, "code", None) in VIOLATION_CODES:
+                self.penalties.violation(host)
             self.connections.pop(conn.client_id, None)
             self._slow_level.pop(conn.client_id, None)
             self._orig_resume.pop(conn.client_id, None)
@@ -234,6 +315,14 @@ class Gate:
             transport.pause_reading()
         except Exception:
             return
+        # asyncio's socket transport reads up to 256 KiB a call (`max_size`, an instance
+        # attribute of the selector transport): a flooder's socket is read 16 KiB at a time from
+        # now on, so each resume decodes ~100 messages instead of ~1,700
+        if getattr(transport, "max_size", 0) > FLOODER_READ_BYTES:
+            try:
+                transport.max_size = FLOODER_READ_BYTES
+            except Exception:
+                pass
         self._paused.add(client_id)
 
         def resume() -> None:

@@ -478,3 +478,49 @@ def test_an_engine_that_cannot_hold_its_rate_lowers_it_and_says_so(monkeypatch):
         eng.stop()
     assert st.rate_now_hz > 20.0  # climbed back (to 40 Hz unless the machine is very busy)
     assert st.rate_now_hz < 40.0 or "cannot hold" not in stats_markdown(st)
+
+
+def test_a_change_that_answers_a_reading_is_urgent_and_other_changes_are_not():
+    """Truth: the subscription contract: a tick whose new q answers a new sensor reading sets
+    the urgent event with the changed one; a tick that keeps converging without a new reading,
+    and set_joint, set only the changed one."""
+    kin = PlanarKin()
+    eng = Engine(kin, GNSolver(kin), rate=100)
+    changed, urgent = threading.Event(), threading.Event()
+    eng.subscribe(changed, urgent)
+    s = Sensor(1)
+    eng.attach(3, s, translation=3, rotation=0)
+    goal = np.eye(4)
+    goal[:3, 3] = planar_pose([0.3, 0.5, -0.2], 3)[:3, 3]
+    s.push(Reading(pose=goal))
+    eng.tick()
+    assert changed.is_set() and urgent.is_set()
+    changed.clear()
+    urgent.clear()
+    eng.tick()  # converging further toward the same target: no new reading
+    assert changed.is_set() and not urgent.is_set()
+    changed.clear()
+    eng.set_joint(2, 0.1)
+    assert changed.is_set() and not urgent.is_set()
+
+
+def test_start_lowers_the_thread_switch_interval_and_never_raises_it():
+    """Truth: the interpreter's sys.getswitchinterval: start() brings Python's 5 ms default down
+    to SWITCH_INTERVAL_S; an interval already below it is left alone."""
+    import sys
+
+    from cinegen_app import engine as E
+
+    before = sys.getswitchinterval()
+    try:
+        sys.setswitchinterval(0.005)
+        eng = Engine(PlanarKin(), StillSolver(), rate=100)
+        eng.start()
+        eng.stop()
+        assert sys.getswitchinterval() == pytest.approx(E.SWITCH_INTERVAL_S)
+        sys.setswitchinterval(E.SWITCH_INTERVAL_S / 2)
+        eng.start()
+        eng.stop()
+        assert sys.getswitchinterval() == pytest.approx(E.SWITCH_INTERVAL_S / 2)
+    finally:
+        sys.setswitchinterval(before)

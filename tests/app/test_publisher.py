@@ -92,3 +92,43 @@ def test_an_added_source_runs_in_every_batch(delta):
             n_after = len(calls)
     app.publish_once()
     assert len(calls) == n_after
+
+
+def test_an_urgent_change_is_published_without_waiting_for_the_display_period(monkeypatch):
+    """Truth: the publisher's schedule, with a display period of 2 s: a change right after a batch
+    waits for the period (no batch within 0.5 s); a change marked urgent (the answer to an
+    operator's input) is published long before the period ends."""
+    import threading
+
+    from cinegen_app.scene import publisher as P
+
+    monkeypatch.setattr(P, "DISPLAY_RATE_HZ", 0.5)
+
+    class Server:
+        def atomic(self):
+            import contextlib
+            return contextlib.nullcontext()
+
+        def flush(self):
+            pass
+
+    batches = []
+    changed, urgent, stop = threading.Event(), threading.Event(), threading.Event()
+    pub = P.Publisher(Server(), changed, stop, threading.RLock(), lambda: [lambda: batches.append(time.monotonic()) or 1],
+                      urgent=urgent)
+    thread = threading.Thread(target=pub.run, daemon=True)
+    thread.start()
+    try:
+        changed.set()  # idle before: at once
+        wait_until(lambda: len(batches) == 1, what="first batch")
+        t1 = batches[0]
+        changed.set()  # within the display period, not urgent: waits for it
+        time.sleep(0.5)
+        assert len(batches) == 1
+        urgent.set()
+        changed.set()
+        wait_until(lambda: len(batches) == 2, timeout=5.0, what="urgent batch")
+        assert batches[1] - t1 < 1.5  # before the 2 s period ended
+    finally:
+        stop.set()
+        thread.join(2.0)

@@ -226,6 +226,32 @@ def test_small_value():
 
 
 # ------------------------------------------------------------------ viser private API (in process)
+def test_reconnect_back_off_doubles_per_violation_and_is_forgotten():
+    """The penalty rule as documented in viser_private.Penalties: 0.5 s after a violation,
+    doubling with each one within a minute, at most 16 s; a minute without one forgets it; other
+    hosts are not affected."""
+    from cinegen_app.scene.viser_private import Penalties
+
+    clock = Clock()
+    p = Penalties(clock)
+    assert p.delay("10.0.0.1") == 0.0
+    p.violation("10.0.0.1")
+    assert p.delay("10.0.0.1") == 0.5
+    delays = []
+    for _ in range(8):
+        clock.t += 5.0
+        p.violation("10.0.0.1")
+        delays.append(p.delay("10.0.0.1"))
+    assert delays == [1.0, 2.0, 4.0, 8.0, 16.0, 16.0, 16.0, 16.0]
+    assert p.delay("10.0.0.2") == 0.0
+    clock.t += 59.0
+    assert p.delay("10.0.0.1") == 16.0
+    clock.t += 1.0
+    assert p.delay("10.0.0.1") == 0.0
+    p.violation("10.0.0.1")  # a fresh start
+    assert p.delay("10.0.0.1") == 0.5
+
+
 def test_private_api_still_works():
     """The gate reads each websocket's request path, sits in front of viser's handlers, sends
     to one client and disconnects one: if a viser upgrade moves any of it, this fails."""
@@ -280,9 +306,23 @@ def test_private_api_still_works():
             assert bad.close_code == 1008
         with Client.connect(url, token=TOKEN) as op2:
             with pytest.raises(ClientError):
-                op2.send({"type": "GuiUpdateMessage", "uuid": "x", "updates": {"value": "x" * (2 << 20)}})
+                op2.send({"type": "GuiUpdateMessage", "uuid": "x", "updates": {"value": "x" * 70_000}})
                 op2.wait_for(lambda: False, 5)
-            assert op2.close_code == 1009  # over the message size
+            assert op2.close_code == 1009  # over the 64 KiB message size limit, even for an operator
+        # two violations from this host: its next connection waits the back-off (1 s) before
+        # it is served, then works as any other
+        gate = session.gate
+        deadline = time.monotonic() + 5.0  # (the server sees the close after the client)
+        while gate.penalties.delay("127.0.0.1") < 1.0 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert gate.penalties.delay("127.0.0.1") == pytest.approx(1.0)
+        t0 = time.monotonic()
+        with Client.connect(url, token=TOKEN) as op3:
+            op3.wait_for_scene()
+            waited = time.monotonic() - t0
+            op3.set_value("s", 6.0)
+            op3.wait_for(lambda: slider.value == 6.0, 5)
+        assert waited >= 0.9
         session.close()
     finally:
         server.stop()

@@ -144,3 +144,22 @@ def test_serve_a_file_whose_loop_cannot_close_prints_the_error_and_exits_2(tmp_p
     assert r.returncode == 2, r.stderr
     assert "loop 3-5" in r.stderr and " mm" in r.stderr, r.stderr
     assert "Traceback" not in r.stderr, r.stderr
+
+
+def test_settle_gc_freezes_what_start_up_built():
+    """Truth: the interpreter's gc module: after settle_gc the objects alive at that point sit in
+    the permanent generation (full collections no longer scan them); a later object does not."""
+    import gc
+
+    from cinegen_app.scene.serve import settle_gc
+
+    built = [[i] for i in range(1000)]
+    try:
+        settle_gc()
+        frozen = gc.get_freeze_count()
+        assert frozen >= len(built)
+        later = [[i] for i in range(10)]
+        assert gc.get_freeze_count() == frozen
+        assert any(later[0] is o for o in gc.get_objects(generation=0))
+    finally:
+        gc.unfreeze()

@@ -187,15 +187,15 @@ def test_malformed_messages_disconnect(roles_server):
         bad.wait_for_scene()
         with pytest.raises(ClientError):
             for _ in range(100):
-                bad.send({"type": "GuiUpdateMessage", "uuid": "x", "updates": {"value": "x" * 100_000}})
+                bad.send({"type": "GuiUpdateMessage", "uuid": "x", "updates": {"value": "x" * 10_000}})
             bad.wait_for(lambda: False, 5)
         assert bad.close_code == 1008, bad.close_reason
     with Client.connect(roles_server.url) as huge:
         huge.wait_for_scene()
         with pytest.raises(ClientError):
-            huge.send({"type": "GuiUpdateMessage", "uuid": "x", "updates": {"value": "x" * (2 << 20)}})
+            huge.send({"type": "GuiUpdateMessage", "uuid": "x", "updates": {"value": "x" * 70_000}})
             huge.wait_for(lambda: False, 5)
-        assert huge.close_code == 1009  # over the message size limit
+        assert huge.close_code == 1009  # over the 64 KiB message size limit
 
 
 # --------------------------------------------------------------------------- a real browser
