@@ -131,8 +131,6 @@ def gizmo_handle(server, name: str):
 #: Close codes the server sends for a client's fault: policy violation (the roles' gate),
 #: message too big (websockets, over `Gate.max_message_bytes`).
 VIOLATION_CODES = (1008, 1009)
-#: Bytes read from a flooding client's socket per read once it has been slowed down.
-FLOODER_READ_BYTES = 16 << 10
 
 
 class Penalties:
@@ -315,14 +313,6 @@ class Gate:
             transport.pause_reading()
         except Exception:
             return
-        # asyncio's socket transport reads up to 256 KiB a call (`max_size`, an instance
-        # attribute of the selector transport): a flooder's socket is read 16 KiB at a time from
-        # now on, so each resume decodes ~100 messages instead of ~1,700
-        if getattr(transport, "max_size", 0) > FLOODER_READ_BYTES:
-            try:
-                transport.max_size = FLOODER_READ_BYTES
-            except Exception:
-                pass
         self._paused.add(client_id)
 
         def resume() -> None:

@@ -38,6 +38,20 @@ def wait_for(cond, timeout=20.0, what="condition"):
     raise AssertionError(f"timed out waiting for {what}")
 
 
+def wait_still(value, quiet=0.3, timeout=10.0, what="value"):
+    """Wait until value() has not changed for `quiet` seconds; returns it."""
+    end = time.monotonic() + timeout
+    last, since = value().copy(), time.monotonic()
+    while time.monotonic() < end:
+        time.sleep(0.02)
+        now = value()
+        if not np.array_equal(now, last):
+            last, since = now.copy(), time.monotonic()
+        elif time.monotonic() - since >= quiet:
+            return last
+    raise AssertionError(f"timed out waiting for {what} to stay still")
+
+
 def recorded_q(k: int, home: np.ndarray) -> np.ndarray:
     """The recorded motion: joint 1 ramps by 0.2 rad, joint 2 swings 0.08 rad (well within the limits)."""
     t = k / RATE
@@ -159,7 +173,9 @@ def test_enable_off_holds_then_follows_within_limits(replay, panda_recording):
         return max(np.max(np.abs(np.array(robot.ghost.handles[nid].position) - ref[nid][:3, 3]))
                    for nid in kin.joints)
 
-    wait_for(lambda: ghost_error() < 1e-9, what="the ghost at the measured pose")
+    # (the publisher re-sends a pose only when it moved by more than POSE_EPS, 1e-7 m: the ghost
+    # may keep a pose up to that far from the robot's last creep toward the recorded end)
+    wait_for(lambda: ghost_error() < 1e-6, what="the ghost at the measured pose")
     for nid in kin.joints:
         assert robot.ghost.handles[nid].name == f"/robots/panda/measured/links/{nid}"
     assert robot.ghost.root == "/robots/panda/measured"
@@ -194,8 +210,9 @@ def test_scrub_jump_is_shaped_and_stop_brakes(replay, panda_recording):
     assert np.all(sent[k_rest - 1][2] == 0.0)
     ticks = k_rest - k_stop  # braking from v0 at AMAX takes v0 / (AMAX dt) ticks of the shaper
     assert ticks <= math.ceil(v0 / (AMAX * 0.01)) + 1, (ticks, v0)
-    time.sleep(0.3)  # the robot settles; the held command is re-synced onto it (docs/robot-link.md)
-    held = sent[-1][1].copy()
+    # the robot settles; the held command is re-synced onto it (docs/robot-link.md), one latency
+    # after the measured state arrives
+    held = wait_still(lambda: sent[-1][1], what="the held command")
     rp.seek(SECONDS)  # the timeline moves: a stopped robot does not
     time.sleep(0.3)
     np.testing.assert_allclose(sent[-1][1], held, atol=1e-12)
