@@ -173,8 +173,8 @@ def test_enable_off_holds_then_follows_within_limits(replay, panda_recording):
         return max(np.max(np.abs(np.array(robot.ghost.handles[nid].position) - ref[nid][:3, 3]))
                    for nid in kin.joints)
 
-    # (the publisher re-sends a pose only when it moved by more than POSE_EPS, 1e-7 m: the ghost
-    # may keep a pose up to that far from the robot's last creep toward the recorded end)
+    # (the ghost is redrawn ~30 times a second from the latest measured q, read apart from it:
+    # while the robot still creeps toward the recorded end the two may differ by a trace)
     wait_for(lambda: ghost_error() < 1e-6, what="the ghost at the measured pose")
     for nid in kin.joints:
         assert robot.ghost.handles[nid].name == f"/robots/panda/measured/links/{nid}"
