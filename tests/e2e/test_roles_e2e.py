@@ -235,6 +235,15 @@ def _open(browser, url: str):
     return pg
 
 
+def _close_notifications(pg) -> None:
+    buttons = pg.locator(".mantine-Notification-closeButton")
+    for k in range(buttons.count()):
+        try:
+            buttons.nth(k).click(timeout=1000)
+        except Exception:
+            pass
+
+
 def _drag_gizmo(pg, c: Client) -> None:
     import browser_helpers as B
 
@@ -289,9 +298,22 @@ def test_browser_operator_url_drags(browser, delta_server):
             time.sleep(1.0)
             assert "View only." not in pg.inner_text("body")
             assert not pg.get_by_role("button", name="Reset to home").is_disabled()
-            _drag_gizmo(pg, watcher)
-            watcher.wait_for(lambda: float((watcher.pose(DELTA_PLATFORM)[:3, 3] - p0[:3, 3]) @ g[:3, 0]) > 0.02,
-                             timeout=5, what="the platform to follow the operator's drag")
+            def followed() -> bool:
+                return float((watcher.pose(DELTA_PLATFORM)[:3, 3] - p0[:3, 3]) @ g[:3, 0]) > 0.02
+
+            # a headless drag sometimes starts beside the arrow's grip (the page's camera still
+            # settling): drag again, up to three times, until the platform follows
+            for _ in range(3):
+                _close_notifications(pg)  # a late toast over the scene would take the drag
+                _drag_gizmo(pg, watcher)
+                try:
+                    watcher.wait_for(followed, timeout=5, what="the platform to follow the operator's drag")
+                    break
+                except ClientError:
+                    continue
+            moved = float((watcher.pose(DELTA_PLATFORM)[:3, 3] - p0[:3, 3]) @ g[:3, 0])
+            assert followed(), (f"the platform did not follow three operator drags (moved {moved * 1e3:.1f} mm); "
+                                f"server: {list(delta_server.lines)[-15:]}")
             pg.get_by_role("button", name="Reset to home").click()
         finally:
             pg.close()
