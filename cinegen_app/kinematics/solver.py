@@ -17,6 +17,11 @@ one arm's singular direction never damps another's. Joint limits are hard (clamp
 without the clamped joints); each step bounds per-joint motion and is rejected (then halved)
 if it makes the loop error, then the target error (level by level), grow. Loops are re-closed after each step by
 a few Newton corrections.
+
+`solve` on one priority level without loops or secondary objective (every serial arm's and tree's
+default) takes the same damped least squares on the normal equations instead of an SVD per
+iteration (`kernels/lean.py`, `solve_normal_equations`), with Levenberg-Marquardt damping on the
+error (`solve_error_damping`).
 """
 
 from __future__ import annotations
