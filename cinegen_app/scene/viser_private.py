@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -145,7 +146,6 @@ class Penalties:
     PENALTY_MEMORY_S = 60.0
 
     def __init__(self, clock: Callable[[], float] | None = None):
-        import time
         self.clock = clock or time.monotonic
         self._hosts: dict[str, tuple[int, float]] = {}  # host -> (level, time of the last violation)
         self._locks: dict[str, asyncio.Lock] = {}
@@ -200,8 +200,8 @@ class Gate:
         self._orig_resume: dict[int, Any] = {}
         self._closing: set[int] = set()
         self._verdicts: dict[int, bool] = {}  # id(message) -> allowed (server level, for the client level)
-        self._live: dict[int, Any] = {}  # client id -> websockets connection (its close code at close)
-        self._peer: dict[int, str] = {}  # client id -> remote host
+        # client id -> (websockets connection, remote host): its close code and host at close
+        self._live: dict[int, tuple[Any, str]] = {}
         self.penalties = Penalties()  # hosts whose clients were closed for a violation
         ws = _ws(server)
         self._orig = ws._handle_incoming_message
@@ -220,8 +220,7 @@ class Gate:
             cid = conn.client_id
             live = ws._live_connections.get(cid)
             host = _remote_host(live)
-            self._live[cid] = live
-            self._peer[cid] = host
+            self._live[cid] = (live, host)
             delay = self.penalties.delay(host)
             if delay > 0.0:
                 # a host whose client was just closed for a violation waits before its next
@@ -250,8 +249,7 @@ class Gate:
             on_open(cid, request_path(server, cid))
 
         async def closed(conn) -> None:
-            live = self._live.pop(conn.client_id, None)
-            host = self._peer.pop(conn.client_id, None)
+            live, host = self._live.pop(conn.client_id, (None, None))
             sent = getattr(getattr(live, "protocol", None), "close_sent", None)
             if host is not None and getattr(sent, "code", None) in VIOLATION_CODES:
                 self.penalties.violation(host)

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import io
 import os
-import sys
 import time
-import warnings
 from dataclasses import dataclass
 from urllib.parse import urlencode
 
@@ -36,15 +34,11 @@ def launch(playwright, extra_args: tuple[str, ...] = ()):
 
 def require_chromium() -> None:
     """Skip the calling test when Debian's Chromium is missing, with a loud warning; under CI=true fail."""
-    import pytest
+    from missing import skip_or_fail
 
     reason = chromium_missing_reason()
     if reason:
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(f"CI=true and {reason}")
-        warnings.warn(reason)
-        print(f"\n*** WARNING: {reason} ***\n", file=sys.stderr)
-        pytest.skip(reason)
+        skip_or_fail(reason)
 
 
 def browser_session(extra_args: tuple[str, ...] = ()):

@@ -2,13 +2,8 @@
 
 from __future__ import annotations
 
-import os
-import sys
-import warnings
-
-import pytest
-
 from e2e_helpers import serving
+from missing import skip_or_fail
 
 from cinegen_app.testing import ServerProcess
 
@@ -18,12 +13,7 @@ def missing_robot_data(reason: str):
     visible warning. The one place every URDF-library test goes through."""
     from cinegen_app.urdf.library import INSTALL_HINT
 
-    reason = f"example-robot-data is not installed ({INSTALL_HINT}): {reason}"
-    if os.environ.get("CI", "").lower() == "true":
-        pytest.fail(f"CI=true and {reason}")
-    warnings.warn(reason)
-    print(f"\n*** WARNING: {reason} ***\n", file=sys.stderr)
-    pytest.skip(reason)
+    skip_or_fail(f"example-robot-data is not installed ({INSTALL_HINT}): {reason}")
 
 
 def library_urdf(name: str):

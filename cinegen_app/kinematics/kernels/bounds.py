@@ -57,6 +57,16 @@ def clamp_at_limits(q, dq, dqn, scale, free, freef, fixed_dq, hit, lo, hi):
 
 
 @kernel
+def minus_fixed(J, v, fixed_dq, out):
+    """out = v - J fixed_dq: what the rows still ask of the free joints once the fixed ones moved."""
+    for i in range(J.shape[0]):
+        acc = v[i]
+        for j in range(J.shape[1]):
+            acc -= J[i, j] * fixed_dq[j]
+        out[i] = acc
+
+
+@kernel
 def apply_fixed(dq, dqn, free, freef, fixed_dq):
     """The fixed joints (unlocked but clamped, freef 0) move by fixed_dq, without null motion."""
     for j in range(dq.shape[0]):

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .bounds import apply_fixed, clamp_at_limits, clip, step_scale
+from .bounds import apply_fixed, clamp_at_limits, clip, minus_fixed, step_scale
 from .fk import fk, sync_mimic
 from .layout import (I_ACCEPTED, I_ITER, I_LOOP_ERR, I_LOOP_ERR_M, I_LOOP_ERR_RAD, I_MERIT, I_NSV,
                      I_STATUS, I_STEP_FRAC, I_TERR_M, I_TERR_RAD, I_WORST_LOOP, O_CLAMP_M, O_CLAMP_RAD,
@@ -81,7 +81,6 @@ def _limited_direction(rb, ws, q, free, mu, G, y, max_step_rad, max_step_m, zero
     clamped onto it and the rest re-solved without them, then scaled uniformly to the per-joint
     step bound. Marks ws.hit; returns whether a limit clamped a joint. zero: a zero vector (n)."""
     n = q.shape[0]
-    m = ws.J2.shape[0]
     J, v, ve, hit = ws.J2, ws.v2, ws.v2e, ws.hit
     lo, hi = rb.lo, rb.hi
     freef = ws.vec[V_FREEF]
@@ -93,11 +92,7 @@ def _limited_direction(rb, ws, q, free, mu, G, y, max_step_rad, max_step_m, zero
         fixed_dq[j] = 0.0
     any_hit = False
     for it in range(n + 1):
-        for i in range(m):
-            acc = v[i]
-            for j in range(n):
-                acc -= J[i, j] * fixed_dq[j]
-            ve[i] = acc
+        minus_fixed(J, v, fixed_dq, ve)
         damped_normal_solve(J, ve, freef, mu, G, y, dq)
         apply_fixed(dq, zero, free, freef, fixed_dq)
         scale = step_scale(dq, zero, rb.revolute, max_step_rad, max_step_m)
@@ -135,7 +130,7 @@ def lean_solve(rb, tg, ws, q0, free, opts):
         q[j] = q0[j]
     clip(q, lo, hi)
     sync_mimic(rb, q)
-    kdim = max(min(m, n), 1) if m <= n else n
+    kdim = max(min(m, n), 1)  # the smaller Gram matrix: m x m or n x n
     G = np.empty((kdim, kdim))
     y = np.empty(kdim)
     max_it = int(opts[O_MAX_ITERATIONS])

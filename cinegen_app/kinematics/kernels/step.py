@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .bounds import apply_fixed, clamp_at_limits, clip, step_scale
+from .bounds import apply_fixed, clamp_at_limits, clip, minus_fixed, step_scale
 from .fk import sync_mimic
 from .layout import (E_LOOP, E_LOOP_M, E_LOOP_RAD, E_MERIT, E_TERR_M, E_TERR_RAD, E_WORST_LOOP,
                      I_ACCEPTED, I_BAD_Q, I_BAD_TARGET, I_ITER, I_LOOP_ERR, I_LOOP_ERR_M, I_LOOP_ERR_RAD,
@@ -53,7 +53,6 @@ def clamp_limits(rb, ws, q, free, opts):
     are clamped onto it and the rest re-solved without them, then the per-joint step bound is
     applied by uniform scaling. Marks ws.hit; returns (number of singular values, any hit)."""
     n = q.shape[0]
-    m1 = ws.J1.shape[0]
     m2 = ws.J2.shape[0]
     J1, v1, J2, v2, v1e, v2e, hit = ws.J1, ws.v1, ws.J2, ws.v2, ws.v1e, ws.v2e, ws.hit
     lo, hi = rb.lo, rb.hi
@@ -77,16 +76,8 @@ def clamp_limits(rb, ws, q, free, opts):
     nsv = 0
     any_hit = False
     for it in range(n + 1):
-        for i in range(m1):
-            acc = v1[i]
-            for j in range(n):
-                acc -= J1[i, j] * fixed_dq[j]
-            v1e[i] = acc
-        for i in range(m2):
-            acc = v2[i]
-            for j in range(n):
-                acc -= J2[i, j] * fixed_dq[j]
-            v2e[i] = acc
+        minus_fixed(J1, v1, fixed_dq, v1e)
+        minus_fixed(J2, v2, fixed_dq, v2e)
         nsv = priority_solve_levels(J1, v1e, J2, v2e, ws.rlev, ws.lm.shape[0], freef, z, opts[O_RANK_TOL],
                                     opts[O_DAMP_EPS], opts[O_LOOP_DAMP_MAX], opts[O_DAMP_MAX], dq, dqn,
                                     ws.sv, lam_err2)
