@@ -5,8 +5,9 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 ROBOT ?= robots/minidelta.raff
 comma := ,
-# CI installs the robots extra too (example-robot-data, ~130 MB): the URDF robot tests need it there
-EXTRAS := test$(if $(filter true,$(CI)),$(comma)robots)
+# CI installs the robots extra too (example-robot-data, ~130 MB): the URDF robot tests need it there;
+# and the reference extra (pinocchio), the URDF kinematics' second reference
+EXTRAS := test$(if $(filter true,$(CI)),$(comma)robots$(comma)reference)
 HOST ?= 127.0.0.1
 PORT ?= 8080
 

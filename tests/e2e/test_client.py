@@ -13,9 +13,9 @@ import time
 import numpy as np
 import pytest
 
-viser = pytest.importorskip("viser")
+import viser
 
-from cinegen_app.client import Client, ClientError, matrix_to_pose, pose_matrix  # noqa: E402
+from cinegen_app.client import Client, ClientError, matrix_to_pose, pose_matrix
 
 
 @pytest.fixture(scope="module")

@@ -110,7 +110,7 @@ def test_panda_urdf_hand_follows_a_50mm_drag(panda_urdf):
 def test_panda_urdf_fingers_move_together(panda_urdf):
     """Moving finger joint 1 to 20 mm (its slider) moves both fingers: each finger's pose relative to the
     hand equals yourdfpy's at finger_joint1 = 0.02 m (finger_joint2 mimics it), to 0.1 mm."""
-    yourdfpy = pytest.importorskip("yourdfpy")
+    import yourdfpy  # the test extra's second reference
     path, srv = panda_urdf
     ids = node_ids(path)
     model = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=True)

@@ -6,6 +6,7 @@ import errno
 import json
 import math
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -205,16 +206,21 @@ def test_start_errors_are_clear(tmp_path, minidelta_source):
     assert p2 != p and p2.exists()
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root ignores directory permissions")
 def test_read_only_directory(tmp_path, minidelta_source):
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o500)
+    """An existing directory where no file can be created: a read-only one, or for root (who
+    ignores permissions) /proc, where the kernel refuses new files to everyone."""
+    if os.geteuid() == 0:
+        ro = Path("/proc")
+    else:
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o500)
     try:
         with pytest.raises(RecordError, match="cannot write a recording"):
             Recorder().start(ro, {"minidelta": minidelta_source})
     finally:
-        ro.chmod(0o700)
+        if ro != Path("/proc"):
+            ro.chmod(0o700)
 
 
 def test_cut_anywhere_reads_a_prefix(tmp_path, minidelta_source):

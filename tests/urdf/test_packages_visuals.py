@@ -113,6 +113,6 @@ def test_unreadable_mesh_gives_no_parts(tmp_path):
 
 
 def test_simplification_library_is_available():
-    pytest.importorskip("fast_simplification")
+    import fast_simplification  # noqa: F401  (a dependency: its absence is a failure)
     m = trimesh.creation.icosphere(subdivisions=5)
     assert len(V._simplify(m, 1000).faces) <= 1000

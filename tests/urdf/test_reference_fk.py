@@ -8,6 +8,7 @@ import yourdfpy
 
 from cinegen_app import load_robot
 from cinegen_app.kinematics.tree import Kinematics
+from missing import skip_or_fail
 
 from .conftest import DATA, joint_values, poses_by_name, random_q
 
@@ -64,7 +65,11 @@ def test_local_files_match_yourdfpy(name):
 
 @pytest.mark.parametrize("rel", ROBOTS[:2])
 def test_every_link_matches_pinocchio(erd, rel):
-    pin = pytest.importorskip("pinocchio", reason="pinocchio (pip: pin) is a second, optional reference")
+    try:
+        import pinocchio as pin
+    except ImportError:
+        skip_or_fail("pinocchio is not installed (pip install 'cinegen_app[reference]'): the second "
+                     "reference NOT run")
     from cinegen_app.urdf.converting import node_names
 
     model = pin.buildModelFromUrdf(str(erd / rel))
