@@ -10,7 +10,7 @@ rotation vectors (axis times angle, rad) in the base frame.
 
 These functions are the readable reference; the solver's hot path uses the
 compiled kernels in `kernels/`, which the tests compare against this file. Rotation
-conversions come from `cinegen_app.rotations` (scipy).
+conversions come from scipy.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from ..rotations import matrix_to_rotvec, rotvec_to_matrix
+from scipy.spatial.transform import Rotation
 
 __all__ = [
     "rot_x", "rot_z", "trans_x", "trans_z", "kk_transform", "kk_transform_batch",
@@ -94,15 +94,16 @@ def inverse(a_T_b: np.ndarray) -> np.ndarray:
 
 
 def so3_exp(omega) -> np.ndarray:
-    """3x3 rotation for a rotation vector (scipy, `rotations.rotvec_to_matrix`)."""
-    return rotvec_to_matrix(omega)
+    """3x3 rotation for a rotation vector (scipy: this file is the reference the kernels and the
+    hand-written `rotations.rotvec_to_matrix` are tested against)."""
+    return Rotation.from_rotvec(np.asarray(omega, dtype=float)).as_matrix()
 
 
 def so3_log(R: np.ndarray) -> np.ndarray:
-    """Rotation vector (axis * angle, angle in [0, pi]) of a 3x3 rotation (scipy,
-    `rotations.matrix_to_rotvec`); the compiled kernels' hand-written scalar version
-    (`kernels.rows._log_rel`) is tested against it near 0 and pi."""
-    return matrix_to_rotvec(R)
+    """Rotation vector (axis * angle, angle in [0, pi]) of a 3x3 rotation (scipy); the compiled
+    kernels' hand-written scalar version (`kernels.rows._log_rel`) and `rotations.matrix_to_rotvec`
+    are tested against it near 0 and pi."""
+    return Rotation.from_matrix(np.asarray(R, dtype=float)).as_rotvec()
 
 
 def pose_error(base_T_current: np.ndarray, base_T_target: np.ndarray) -> np.ndarray:
