@@ -1,5 +1,5 @@
 """Analysis for the GUI: singular values, manipulability, condition number, nearest-singular
-direction and mobility (numpy; display-rate, not the real-time path).
+direction, mobility, and the dragged task's state for the singularity guard and look-ahead.
 
 All task Jacobians here are taken with locked and mimic joints removed and projected on the
 null space of the loop closures (the motions the mechanism can actually make), like the
@@ -9,7 +9,10 @@ from numpy.
 
 from __future__ import annotations
 
+import threading
+import weakref
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -17,7 +20,7 @@ from . import kernels as K
 from .constraints import as_target, pack_loops
 from .kernels.layout import TargetArrays, make_workspace
 
-__all__ = ["TaskAnalysis", "loop_jacobian", "constrained_basis", "task_jacobian", "analyse_task",
+__all__ = ["TaskAnalysis", "loop_jacobian", "constrained_basis", "projected_task_jacobian", "task_state", "TaskState", "task_jacobian", "analyse_task",
            "analyse", "mobility", "manipulability", "condition_number"]
 
 #: Singular values below this count as zero (rank decisions).
@@ -64,15 +67,40 @@ def _free_mask(kin, locked) -> np.ndarray:
     return free
 
 
+class _LoopRows(threading.local):
+    """One robot's packed loops and step buffers, built once per thread (the GUI's look-ahead
+    and the engine's singularity guard call `loop_jacobian` many times a second)."""
+
+    def __init__(self, kin) -> None:
+        self.loops = pack_loops(kin)
+        none = TargetArrays(np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4)), np.zeros(0, dtype=np.int64),
+                            np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+        self.ws = make_workspace(len(kin.nodes), kin.n, self.loops, none)
+        self.Jn = np.zeros((6, kin.n))
+
+
+_LOOP_ROWS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_LOOP_ROWS_LOCK = threading.Lock()
+
+
+def _loop_rows(kin) -> _LoopRows:
+    rows = _LOOP_ROWS.get(kin)
+    if rows is None:
+        with _LOOP_ROWS_LOCK:
+            rows = _LOOP_ROWS.setdefault(kin, _LoopRows(kin))
+    if not hasattr(rows, "ws"):  # first call on this thread
+        _LoopRows.__init__(rows, kin)
+    return rows
+
+
 def loop_jacobian(kin, q) -> np.ndarray:
     """All loop-closure rows stacked, (m, n) (empty without loops)."""
-    loops = pack_loops(kin)
-    none = TargetArrays(np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4)), np.zeros(0, dtype=np.int64),
-                        np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
-    ws = make_workspace(len(kin.nodes), kin.n, loops, none)
-    K.fk(kin.arrays, np.ascontiguousarray(q, dtype=float), ws.T)
-    K.loop_rows(kin.arrays, ws.T, loops, True, ws.J1, ws.v1, ws.lerr, ws.Ja, ws.Jb)
-    return ws.J1
+    rows = _loop_rows(kin)
+    ws, loops = rows.ws, rows.loops
+    q = np.array(q, dtype=float)  # a fresh C array of the bound kernels' type
+    K.call_bound(K.fk, kin.arrays, q, ws.T)
+    K.call_bound(K.loop_rows, kin.arrays, ws.T, loops, True, ws.J1, ws.v1, ws.lerr, ws.Ja, ws.Jb)
+    return ws.J1.copy()
 
 
 def constrained_basis(kin, q, locked=None, tol: float = RANK_TOL) -> np.ndarray:
@@ -86,6 +114,41 @@ def constrained_basis(kin, q, locked=None, tol: float = RANK_TOL) -> np.ndarray:
     rank = int((s > tol).sum())
     N = Vt[rank:].T
     return D @ N
+
+
+class TaskState(NamedTuple):
+    """One task at one configuration (`task_state`)."""
+
+    jacobian: np.ndarray  # (rows, n), base frame, restricted to the constrained motions
+    singular_values: np.ndarray  # its min(rows, n) singular values, largest first
+    pose: np.ndarray  # base_T_node, 4x4
+
+
+def task_state(kin, q, node, rows: int = 6, locked=None, tol: float = RANK_TOL) -> TaskState:
+    """The first `rows` rows of `node`'s base-frame Jacobian restricted to the constrained motions,
+    kin.jacobian(q, node)[:rows] @ B @ B.T with B = constrained_basis(kin, q, locked), its singular
+    values and the node's pose, in one compiled call (`kernels.projected_task_jacobian`): the
+    singularity look-ahead evaluates it dozens of times per refresh, the guard at every tick."""
+    if node not in kin.index:
+        raise ValueError(f"unknown node {node!r}")
+    if not 0 < rows <= 6:
+        raise ValueError(f"rows must be 1..6, not {rows}")
+    r = _loop_rows(kin)
+    ws = r.ws
+    out = np.zeros((rows, kin.n))
+    sv = np.zeros(min(rows, kin.n))
+    k = kin.index[node]
+    freef = _free_mask(kin, locked).astype(float)
+    K.call_bound(K.projected_task_jacobian, kin.arrays, r.loops, np.array(kin._check_q(q)), k, rows, freef,
+                 tol, ws.T, ws.J1, ws.v1, ws.lerr, ws.Ja, ws.Jb, r.Jn, out, sv)
+    pose = np.eye(4)
+    pose[:3] = ws.T[k]
+    return TaskState(out, sv, pose)
+
+
+def projected_task_jacobian(kin, q, node, rows: int = 6, locked=None, tol: float = RANK_TOL) -> np.ndarray:
+    """`task_state(...).jacobian`: J B B^T of one node's first `rows` rows (see there)."""
+    return task_state(kin, q, node, rows, locked, tol).jacobian
 
 
 def mobility(kin, q=None, locked=None, tol: float = RANK_TOL) -> int:

@@ -24,7 +24,7 @@ import threading
 import numpy as np
 
 from ..rotations import matrix_to_rotvec, rotvec_to_matrix
-from .lookahead import sigma_min
+from ..kinematics.analysis import task_state
 from .scaling import MODES, accept_step, pass_through_damping, scale_factor
 
 __all__ = ["SingularityGuard", "DragVelocity", "task_jacobian_base", "V_MAX", "LOWER", "HARD"]
@@ -41,12 +41,7 @@ PASS_MAX_DAMPING = 0.1
 def task_jacobian_base(kin, q, node, rows: int, locked=None) -> np.ndarray:
     """The dragged task's Jacobian in the base frame: the node's first `rows` rows (3:
     position, 6: full pose), for closed loops restricted to the loop-constrained motions."""
-    J = np.asarray(kin.jacobian(q, node), dtype=float)[:rows]
-    if kin.loops:
-        from ..kinematics.analysis import constrained_basis
-        B = constrained_basis(kin, q, locked)
-        J = J @ B @ B.T
-    return J
+    return task_state(kin, q, node, rows, locked).jacobian
 
 
 class SingularityGuard:
@@ -103,8 +98,8 @@ class SingularityGuard:
         if node is None or node not in targets or not near or u is None or u.shape[1] != rows:
             self._restore_damping()
             return targets
-        J = task_jacobian_base(self.kin, q, node, rows)
-        sig = sigma_min(J)
+        task = task_state(self.kin, q, node, rows)
+        sig = float(task.singular_values[-1])
         self._sigma0 = sig
         if self.solver is not None:  # every mode: damping grows below `lower` (no whip)
             damping = max(self._base_damping or 0.0, pass_through_damping(sig, self.lower, PASS_MAX_DAMPING))
@@ -115,7 +110,7 @@ class SingularityGuard:
         f = scale_factor(sig, self.lower, self.hard, self.mode) if approaching else 1.0
         self.factor = f
         raw = targets[node]
-        cur = self.kin.forward(q)[node]
+        cur = task.pose
         T = _as_pose(raw, cur)
         d = np.zeros(rows)
         d[:3] = T[:3, 3] - cur[:3, 3]
@@ -143,7 +138,7 @@ class SingularityGuard:
             node, rows, near = self._node, self._rows, self._near
         if self.mode != MODES[1] or node is None or not near or not np.isfinite(self._sigma0):
             return True
-        after = sigma_min(task_jacobian_base(self.kin, q1, node, rows))
+        after = float(task_state(self.kin, q1, node, rows).singular_values[-1])
         ok = accept_step(self._sigma0, after, self.hard, self.mode)
         return ok
 

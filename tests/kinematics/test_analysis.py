@@ -79,3 +79,57 @@ def test_delta_platform_task_has_three_dof(delta_setup):
     assert np.linalg.norm(a.singular_task_direction[:3]) < 1e-9  # hardest direction: a rotation
     only_pos = analyse_task(kin, q, info["platform"], Target(kin.forward(q)[info["platform"]], 3, 0))
     assert only_pos.rank == 3
+
+
+def _closed(kin, rng, spread=0.15):
+    """A random configuration near home with the loops closed (a solve with no target)."""
+    from cinegen_app.kinematics import Solver
+    return Solver(kin).solve(kin.clip(kin.home() + spread * rng.standard_normal(kin.n)), {}).q
+
+
+@pytest.mark.parametrize("name", ["minidelta.raff:minidelta", "stewart.raff:stewart", "fourbar.raff:fourbar",
+                                  "panda.raff:panda", "twoarm.raff:twoarm"])
+def test_task_state_matches_the_numpy_projection(name):
+    """Truth: numpy: J B B^T with B from constrained_basis (LAPACK's SVD of the loop rows), the SVD
+    of that product and forward(); at random closed configurations, with and without a locked
+    joint (the four-bar's redundant planar loop rows exercise the rank decision)."""
+    from cinegen_app.kinematics.analysis import task_state
+    robot = dict(library_robots())[name]
+    kin = Kinematics(robot)
+    node = robot.sensor_constraints[0].node
+    rng = np.random.default_rng(len(name))
+    for trial in range(8):
+        q = _closed(kin, rng)
+        locked = {kin.joints[trial % kin.n]: 0.0} if trial % 2 else None
+        for rows in (3, 6):
+            B = constrained_basis(kin, q, locked)
+            ref = np.asarray(kin.jacobian(q, node))[:rows] @ B @ B.T
+            st = task_state(kin, q, node, rows, locked)
+            np.testing.assert_allclose(st.jacobian, ref, atol=1e-12)
+            np.testing.assert_allclose(st.singular_values, np.linalg.svd(ref, compute_uv=False), atol=1e-12)
+            np.testing.assert_allclose(st.pose, kin.forward(q)[node], atol=1e-15)
+
+
+def test_task_state_motions_keep_the_loops_closed(delta_setup):
+    """Truth: finite differences: a joint motion dq = pinv(J B B^T) dx moves the tip by dx to first
+    order while the loop residual stays second order."""
+    from cinegen_app.kinematics.analysis import task_state
+    kin, _ = delta_setup
+    q = kin.home()
+    tip = kin.nodes[-1]
+    st = task_state(kin, q, tip, 3)
+    dx = np.array([1e-5, -2e-5, 1.5e-5])
+    dq = np.linalg.pinv(st.jacobian) @ dx
+    assert kin.loop_error(q + dq) < 1e-8
+    moved = kin.forward(q + dq)[tip][:3, 3] - st.pose[:3, 3]
+    np.testing.assert_allclose(moved, dx, atol=1e-8)
+
+
+def test_task_state_refuses_bad_input(panda_kin):
+    from cinegen_app.kinematics.analysis import task_state
+    with pytest.raises(ValueError, match="unknown node"):
+        task_state(panda_kin, panda_kin.home(), 999, 3)
+    with pytest.raises(ValueError, match="rows"):
+        task_state(panda_kin, panda_kin.home(), panda_kin.nodes[-1], 7)
+    with pytest.raises(ValueError):
+        task_state(panda_kin, np.full(panda_kin.n, np.nan), panda_kin.nodes[-1], 3)

@@ -8,14 +8,14 @@ import pytest
 import kinfixtures as fx
 from cinegen_app.kinematics import Kinematics, LoopClosure, Solver, TargetTask
 from cinegen_app.kinematics import kernels
-from cinegen_app.kinematics.kernels import bounds, fk, lean, linalg, rows, step
+from cinegen_app.kinematics.kernels import bounds, fk, lean, linalg, rows, step, task
 from cinegen_app.kinematics.kernels.layout import I_ITER, I_STATUS, O_MAX_ITERATIONS, S_CONVERGED
 
 
 @pytest.fixture
 def plain_python(monkeypatch):
     """Every compiled kernel replaced by its plain-Python function, so they call each other as Python."""
-    for module in (bounds, fk, rows, linalg, lean, step):
+    for module in (bounds, fk, rows, linalg, lean, step, task):
         for name, obj in list(vars(module).items()):
             if hasattr(obj, "py_func"):
                 monkeypatch.setattr(module, name, obj.py_func)
@@ -61,6 +61,24 @@ def test_step_and_solve_as_plain_python(panda_kin, delta_setup, plain_python):
             # round-off may tip the convergence test one iteration earlier or later
             assert abs(ip[I_ITER] - ic[I_ITER]) <= (1 if ic[I_STATUS] == S_CONVERGED else 0)
             assert not np.array_equal(qp, q)  # the step moved
+
+
+def test_task_jacobian_as_plain_python(delta_setup, plain_python):
+    """Truth: the compiled kernel on the same input (the loop projection and singular values)."""
+    from cinegen_app.kinematics.analysis import _free_mask, _loop_rows
+    kin, _ = delta_setup
+    q = kin.home()
+    r = _loop_rows(kin)
+    results = []
+    for fn in (task.projected_task_jacobian, kernels.projected_task_jacobian):
+        ws = r.ws
+        out, sv = np.zeros((3, kin.n)), np.zeros(3)
+        fn(kin.arrays, r.loops, q.copy(), kin.index[kin.nodes[-1]], 3, _free_mask(kin, None).astype(float), 1e-9,
+           ws.T, ws.J1, ws.v1, ws.lerr, ws.Ja, ws.Jb, r.Jn, out, sv)
+        results.append((out, sv))
+    np.testing.assert_allclose(results[0][0], results[1][0], atol=1e-13)
+    np.testing.assert_allclose(results[0][1], results[1][1], atol=1e-13)
+    assert results[1][1][-1] > 0  # a real, non-degenerate projection was compared
 
 
 def test_references_use_no_kernel(delta_setup, panda_kin, monkeypatch):
