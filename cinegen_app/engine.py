@@ -449,9 +449,18 @@ class Engine:
         return self._home.copy()
 
     def poses(self) -> dict[int, np.ndarray]:
-        """{node: base_T_node} at the current q (cached per q change; do not modify)."""
+        """{node: base_T_node} at the current q (cached per q change; do not modify). The forward
+        kinematics runs outside the state lock (q arrays are replaced, never written in place), so
+        the engine thread never waits on a reader computing poses."""
         with self._lock:
-            return dict(self._poses_locked())
+            cache, serial, q = self._poses_cache, self._q_serial, self._q
+            if cache is not None and cache[0] == serial:
+                return dict(cache[1])
+        poses = self.kin.forward(q)
+        with self._lock:
+            if self._q_serial == serial:
+                self._poses_cache = (serial, poses)
+        return dict(poses)
 
     def _poses_locked(self) -> dict[int, np.ndarray]:
         cache = self._poses_cache

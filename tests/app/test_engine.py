@@ -524,3 +524,40 @@ def test_start_lowers_the_thread_switch_interval_and_never_raises_it():
         assert sys.getswitchinterval() == pytest.approx(E.SWITCH_INTERVAL_S / 2)
     finally:
         sys.setswitchinterval(before)
+
+
+class BlockingKin(PlanarKin):
+    """forward() in the thread named "slow reader" waits (up to 5 s) until released."""
+
+    def __init__(self):
+        super().__init__()
+        self.entered = threading.Event()
+        self.release = threading.Event()
+
+    def forward(self, q):
+        if threading.current_thread().name == "slow reader":
+            self.entered.set()
+            self.release.wait(5.0)
+        return super().forward(q)
+
+
+def test_a_reader_computing_poses_does_not_hold_the_state_lock():
+    """While one thread is inside poses()' forward kinematics, the others' state calls (set_joint,
+    q) go through, and the poses it returns are those of the q it read, not cached for a newer q."""
+    kin = BlockingKin()
+    eng = Engine(kin, StillSolver())
+    q0 = eng.q
+    got = {}
+    reader = threading.Thread(target=lambda: got.setdefault("poses", eng.poses()), name="slow reader")
+    reader.start()
+    assert kin.entered.wait(5.0)
+    t0 = time.monotonic()
+    eng.set_joint(kin.joints[0], 0.3)  # needs the state lock
+    q1 = eng.q
+    waited = time.monotonic() - t0
+    kin.release.set()
+    reader.join(5.0)
+    assert waited < 2.0  # did not wait for the 5 s reader
+    assert q1[0] == pytest.approx(0.3)
+    np.testing.assert_allclose(got["poses"][3], planar_pose(q0, len(kin.joints)), atol=1e-12)
+    np.testing.assert_allclose(eng.poses()[3], planar_pose(q1, len(kin.joints)), atol=1e-12)
