@@ -199,8 +199,10 @@ def test_scrub_jump_is_shaped_and_stop_brakes(replay, panda_recording):
     rp.playing = True
     wait_for(lambda: abs(sent[-1][2][0]) > 0.5 * VMAX, what="speed")
     v0 = abs(sent[-1][2][0])
-    k_stop = len(sent)
     rp.panel.stop()
+    # every command from here on was shaped after Stop (one sent while stop() ran may still have
+    # been accelerating: counting from before the call raced with the command thread)
+    k_stop = len(sent)
     assert rp.panel.enable_box.value is False and robot.link.stopped and not rp.playing
     wait_for(lambda: robot.link.shaper.at_rest, what="standstill")
     k_rest = len(sent)

@@ -126,7 +126,8 @@ def test_enable_off_holds_on_reaches_then_lost_and_back_without_jump(setup):
     q1_deg = np.array([-20, 10, 0, -90, 10, 100, 0], float)
     s["procs"].append(robot_sim(s["ep"], q1_deg))
     wait_until(lambda: link.link == LINK_OK, timeout=30, what="link back")
-    assert "link back" in kinds(s["events"])
+    # the event is emitted just after the state changes, outside the link's lock
+    wait_until(lambda: "link back" in kinds(s["events"]), timeout=5, what="the link back event")
     wait_until(lambda: rec.count() > n_lost + 5, timeout=10, what="commands after link back")
     q1 = limits.from_gui(q1_deg)
     first = rec.commands(n_lost)[0][1]
