@@ -12,9 +12,11 @@ Each tick (default 500 Hz):
 4. store the new q (under a lock; the scene reads it at display rate).
 
 When the machine cannot hold the requested rate (more than ADAPT_HIGH of the deadlines missed
-over ADAPT_EVERY_S, e.g. several robots on two cores) the engine lowers its own rate step by step
-to one it can hold, and climbs back when the misses stop; `stats.rate_now_hz` is the rate in use
-and the GUI says so.
+over ADAPT_EVERY_S by ticks whose work took over ADAPT_SLOW_TICK of the period, e.g. several
+robots on two cores) the engine lowers its own rate step by step to one it can hold, and climbs
+back when the misses stop; `stats.rate_now_hz` is the rate in use and the GUI says so. Misses of
+short ticks that woke late (scheduling delay, the interpreter lock) are shown but do not lower
+the rate: a lower rate would not avoid them.
 
 A tick with nothing to solve during a live drag (a reading changed a target in the last
 REHEARSE_WINDOW_S) calls `solver.rehearse()` when the solver has one: the latest step repeated
@@ -51,7 +53,7 @@ from typing import Any
 import numpy as np
 
 from .engine_stats import (  # noqa: F401  (re-exported: the engine's public names)
-    ADAPT_DOWN, ADAPT_HIGH, ADAPT_LOW, ADAPT_UP, IDLE_AFTER_S, MIN_RATE_HZ, STATS_WINDOW,
+    ADAPT_DOWN, ADAPT_HIGH, ADAPT_LOW, ADAPT_SLOW_TICK, ADAPT_UP, IDLE_AFTER_S, MIN_RATE_HZ, STATS_WINDOW,
     EngineStats, TickRecord, adapt_rate)
 from .engine_targets import apply_delta, apply_reading, solver_target  # noqa: F401
 from .engine_types import (  # noqa: F401
@@ -235,16 +237,18 @@ class Engine:
         adapt_at, counted, missed = deadline + STARTUP_GRACE_S + ADAPT_EVERY_S, 0, 0
         while not self._stop.is_set():
             wake.clear()  # a wake() from here on is seen by the wait below
+            start = time.monotonic()
             if self.tick() is None:
                 self._rehearse()
             period = 1.0 / self.rate_now
             deadline += period
             now = time.monotonic()
             if now >= self._grace_until:
+                late = now > deadline
                 with self._lock:
-                    self._record.deadline(now > deadline)
+                    self._record.deadline(late)
                 counted += 1
-                missed += now > deadline
+                missed += late and now - start > ADAPT_SLOW_TICK * period  # the rate's fault
                 if now >= adapt_at:
                     self._adapt(now, counted, missed)
                     adapt_at, counted, missed = now + ADAPT_EVERY_S, 0, 0

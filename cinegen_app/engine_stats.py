@@ -13,14 +13,19 @@ import numpy as np
 STATS_WINDOW = 1000
 #: The engine reports "idle" when no solver step ran for this long, s.
 IDLE_AFTER_S = 0.5
-#: Adaptive rate: every `engine.ADAPT_EVERY_S` the share of missed deadlines since the last check
-#: decides: above ADAPT_HIGH the tick rate drops by ADAPT_DOWN (not below MIN_RATE_HZ), below
-#: ADAPT_LOW it climbs back by ADAPT_UP toward the requested rate.
+#: Adaptive rate: every `engine.ADAPT_EVERY_S` the share of deadlines missed *by the engine's own
+#: work* since the last check decides: above ADAPT_HIGH the tick rate drops by ADAPT_DOWN (not
+#: below MIN_RATE_HZ), below ADAPT_LOW it climbs back by ADAPT_UP toward the requested rate. A miss
+#: counts when the tick's work (step and rehearsal) took more than ADAPT_SLOW_TICK of its period;
+#: a short tick that missed because the thread woke late (the machine's scheduling delay, another
+#: thread holding the interpreter lock) would miss at any rate, and lowering the rate would only
+#: halve the robot's rate for nothing. Every miss is still counted and shown.
 ADAPT_HIGH = 0.05
 ADAPT_LOW = 0.005
 ADAPT_DOWN = 0.8
 ADAPT_UP = 1.1
 MIN_RATE_HZ = 50.0
+ADAPT_SLOW_TICK = 0.5
 
 
 @dataclass(frozen=True)
@@ -51,8 +56,9 @@ class EngineStats:
 
 
 def adapt_rate(rate_now: float, rate: float, counted: int, missed: int) -> float:
-    """The next tick rate from the share of deadlines missed (`missed` of `counted`) since the
-    last check: lower when above ADAPT_HIGH, back toward the requested `rate` below ADAPT_LOW."""
+    """The next tick rate from the share of deadlines missed (`missed` of `counted`, the misses of
+    slow ticks: see ADAPT_SLOW_TICK) since the last check: lower when above ADAPT_HIGH, back
+    toward the requested `rate` below ADAPT_LOW."""
     share = missed / counted if counted else 0.0
     if share > ADAPT_HIGH:
         return max(min(rate, MIN_RATE_HZ), rate_now * ADAPT_DOWN)

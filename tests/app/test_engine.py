@@ -561,3 +561,34 @@ def test_a_reader_computing_poses_does_not_hold_the_state_lock():
     assert q1[0] == pytest.approx(0.3)
     np.testing.assert_allclose(got["poses"][3], planar_pose(q0, len(kin.joints)), atol=1e-12)
     np.testing.assert_allclose(eng.poses()[3], planar_pose(q1, len(kin.joints)), atol=1e-12)
+
+
+class LateWake(threading.Event):
+    """The engine's wake-up event, waking `late` s after each timed wait (a busy machine)."""
+
+    late = 0.003
+
+    def wait(self, timeout=None):
+        woken = super().wait(timeout)
+        if timeout is not None and not woken:
+            time.sleep(self.late)
+        return woken
+
+
+def test_misses_of_short_ticks_that_woke_late_do_not_lower_the_rate(monkeypatch):
+    """Truth: the wall clock. A cheap tick that wakes 3 ms late at 500 Hz (2 ms) misses about every
+    other deadline whatever the rate: every miss is shown, the rate holds (a lower one would not
+    help); the same engine with 8 ms steps still lowers it (the other test above)."""
+    import cinegen_app.engine as engine_mod
+    monkeypatch.setattr(engine_mod, "STARTUP_GRACE_S", 0.0)
+    monkeypatch.setattr(engine_mod, "ADAPT_EVERY_S", 0.1)
+    eng = Engine(PlanarKin(), BusySolver(), rate=500)
+    eng._wake = LateWake()
+    eng.start()
+    try:
+        time.sleep(1.5)
+        st = eng.stats
+    finally:
+        eng.stop()
+    assert st.missed_rate > 0.2  # the late wakes miss, and are counted
+    assert st.rate_now_hz == 500.0
