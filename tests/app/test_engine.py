@@ -417,6 +417,16 @@ def test_idle_ticks_rehearse_only_while_a_drag_is_live_and_stay_out_of_the_stats
         eng.stop()
 
 
+def run_for(eng: Engine, seconds: float):
+    """Run the engine thread for `seconds`; its statistics at the end."""
+    eng.start()
+    try:
+        time.sleep(seconds)
+        return eng.stats
+    finally:
+        eng.stop()
+
+
 class SlowSolver(BusySolver):
     """Every step runs and takes `delay` s."""
 
@@ -459,23 +469,13 @@ def test_an_engine_that_cannot_hold_its_rate_lowers_it_and_says_so(monkeypatch):
     solver = SlowSolver()
     solver.delay = 0.008
     eng = Engine(PlanarKin(), solver, rate=500)
-    eng.start()
-    try:
-        time.sleep(2.0)
-        st = eng.stats
-    finally:
-        eng.stop()
+    st = run_for(eng, 2.0)
     # at most one climb step (ADAPT_UP) above what 8 ms steps can hold: the rate settles there
     assert engine_mod.MIN_RATE_HZ <= st.rate_now_hz <= 125.0 * ADAPT_UP
     assert "cannot hold 500 Hz" in stats_markdown(st)
     eng = Engine(PlanarKin(), SlowSolver(), rate=40)
     eng.rate_now = 10.0
-    eng.start()
-    try:
-        time.sleep(3.0)
-        st = eng.stats
-    finally:
-        eng.stop()
+    st = run_for(eng, 3.0)
     assert st.rate_now_hz > 20.0  # climbed back (to 40 Hz unless the machine is very busy)
     assert st.rate_now_hz < 40.0 or "cannot hold" not in stats_markdown(st)
 
@@ -584,11 +584,6 @@ def test_misses_of_short_ticks_that_woke_late_do_not_lower_the_rate(monkeypatch)
     monkeypatch.setattr(engine_mod, "ADAPT_EVERY_S", 0.1)
     eng = Engine(PlanarKin(), BusySolver(), rate=500)
     eng._wake = LateWake()
-    eng.start()
-    try:
-        time.sleep(1.5)
-        st = eng.stats
-    finally:
-        eng.stop()
+    st = run_for(eng, 1.5)
     assert st.missed_rate > 0.2  # the late wakes miss, and are counted
     assert st.rate_now_hz == 500.0
