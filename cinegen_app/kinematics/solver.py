@@ -405,7 +405,8 @@ class Solver:
         """Iterate steps from q0 until converged or stuck.
 
         avoid (None: as `step`): the iterations are avoiding `step`s from q0 (the whole path
-        keeps every pair outside its margin), until converged, stuck or max_iterations.
+        keeps every pair outside its margin), until converged, stuck or max_iterations; restarts
+        then start from random seeds outside every margin (`_avoid_solve`).
 
         restarts: when a solve is not converged, retry this many times, keeping the best result:
         first from the solution found without revolute limits wrapped by 2 pi into the limits,
@@ -413,7 +414,7 @@ class Solver:
         / 0.1 m otherwise). secondary: use the null-space objective (default options.solve_secondary).
         """
         if self._avoiding(avoid):
-            return self._avoid_solve(q0, targets, locked, max_iterations)
+            return self._avoid_solve(q0, targets, locked, max_iterations, restarts, seed)
         q, free = self._prepare_q(q0, locked)
         # the step's packed targets and workspace when no step runs (the kernel validates the
         # targets), else arrays of its own: solves may run in several threads
@@ -452,11 +453,7 @@ class Solver:
         if restarts and int(best[1][L.I_STATUS]) != L.S_CONVERGED:
             rng = np.random.default_rng(seed)
             ra = self.kin.arrays
-            # seeds: the central 70 % of each limited joint's range, home +- pi (0.1 m) otherwise
-            mid = np.where(np.isfinite(ra.lo + ra.hi), 0.5 * (ra.lo + ra.hi), self._home_q())
-            half = np.where(np.isfinite(ra.hi - ra.lo), 0.35 * (ra.hi - ra.lo),
-                            np.where(ra.revolute, np.pi, 0.1))
-            lo, hi = mid - half, mid + half
+            lo, hi = self._seed_box()
             while tries < restarts:
                 tries += 1
                 if tries == 1 and np.isfinite(ra.lo[ra.revolute]).any():
@@ -473,8 +470,47 @@ class Solver:
         best[1][L.I_ITER] = total_iter
         return self._result(*best, restarts=tries)
 
-    def _avoid_solve(self, q0, targets, locked, max_iterations) -> SolveResult:
-        """`solve` with avoid: avoiding steps until converged or no joint moves."""
+    def _seed_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Where restarts draw their seeds: the central 70 % of each limited joint's range, home
+        +- pi (0.1 m) otherwise."""
+        ra = self.kin.arrays
+        mid = np.where(np.isfinite(ra.lo + ra.hi), 0.5 * (ra.lo + ra.hi), self._home_q())
+        half = np.where(np.isfinite(ra.hi - ra.lo), 0.35 * (ra.hi - ra.lo), np.where(ra.revolute, np.pi, 0.1))
+        return mid - half, mid + half
+
+    def _avoid_solve(self, q0, targets, locked, max_iterations, restarts=0, seed=None) -> SolveResult:
+        """`solve` with avoid: avoiding steps until converged or stuck; when not converged, up to
+        `restarts` more descents from random seeds (`_seed_box`) that keep every checked pair
+        outside the margin (a seed in collision is drawn again, up to 20 draws a restart), the
+        best result kept (converged, else the smallest target error)."""
+        best = self._avoid_descent(q0, targets, locked, max_iterations)
+        if not restarts or best.status == "converged":
+            return best
+        model, o = self.collision_model(), self.options
+        q_start, free = self._prepare_q(q0, locked)
+        rng = np.random.default_rng(seed)
+        lo, hi = self._seed_box()
+        total, tries = best.iterations, 0
+        for _ in range(20 * int(restarts)):
+            qr = rng.uniform(lo, hi)
+            qr[~free] = q_start[~free]
+            qr = model.clip(qr)
+            rows = model.rows_at(qr, o.collision_influence_m, o.collision_margin_m, o.collision_xi_m,
+                                 o.collision_cutoff_m)
+            if rows.dist.size and float(rows.dist.min()) < o.collision_margin_m:
+                continue  # the seed itself is in collision: draw another
+            tries += 1
+            out = self._avoid_descent(qr, targets, locked, max_iterations)
+            total += out.iterations
+            if out.status == "converged" or (best.status != "converged" and out.target_error < best.target_error):
+                best = out
+            if best.status == "converged" or tries >= restarts:
+                break
+        best.iterations, best.restarts = total, tries
+        return best
+
+    def _avoid_descent(self, q0, targets, locked, max_iterations) -> SolveResult:
+        """Avoiding steps from q0 until converged or no joint moves."""
         q = np.array(q0, dtype=float)
         res = None
         for it in range(int(max_iterations or self.options.max_iterations)):

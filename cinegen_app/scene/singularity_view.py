@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
+from ..kinematics import Solver
 from ..rotations import matrix_to_quat_wxyz
 from ..safety import MODES, DragVelocity, SingularityGuard, manipulability_ellipsoid, predict_singularity
 from ..safety.guard import HARD, task_jacobian_base
@@ -81,6 +82,7 @@ class SingularityAheadPanel(Panel):
         self.state: dict[str, tuple] = {}  # robot name -> (guard, history, handles dict)
         self.sphere = _unit_sphere()
         self.radii: dict[tuple[str, str], np.ndarray] = {}  # drawn ellipsoid radii (redrawn on change)
+        self.closers: dict[str, Solver] = {}  # robot name -> the look-ahead's loop-closing solver
 
     def build(self) -> None:
         folder = getattr(self.app.panels.singularity, "folder", None)
@@ -109,6 +111,7 @@ class SingularityAheadPanel(Panel):
             remove_quietly(handles.values())
         self.state.clear()
         self.radii.clear()
+        self.closers.clear()
         for r in list(self.app.robots):
             guard = SingularityGuard(r.kin, r.engine.solver, mode=self.mode, period=r.engine.period)
             r.engine.set_step_guard(guard)
@@ -145,7 +148,10 @@ class SingularityAheadPanel(Panel):
         xdot = history.velocity(rows)
         correct = None
         if r.kin.loops:
-            solver = r.engine.solver
+            # a solver of its own: the engine's keeps its packed targets and workspace for its step
+            solver = self.closers.get(r.name)
+            if solver is None or solver.kin is not r.kin:
+                solver = self.closers[r.name] = Solver(r.kin)
             correct = lambda x: solver.solve(x, {}, max_iterations=5, avoid=False).q  # noqa: E731
         pred = predict_singularity(jac, q, xdot, guard.hard, horizon=HORIZON_S, steps=10, damping=0.05,
                                    correct=correct)

@@ -128,3 +128,30 @@ def test_random_drags_through_the_solver_never_penetrate(panda, seed):
             # no pair ends inside the margin unless it started there (then it may not approach)
             assert np.all(d >= np.minimum(start, MARGIN) - 1e-3)
             assert d.min() > 0.0
+
+
+def test_avoiding_solve_restarts_from_collision_free_seeds(panda):
+    """Truth: forward kinematics and the independent numpy distances (`distances_reference`). On
+    random targets (poses of random configurations, some behind the box), restarts converge on
+    more of them than a single descent; every converged answer reaches its target within the
+    limits and keeps every checked pair outside the margin."""
+    _, kin, _, _, _ = panda
+    solver = _solver(kin)
+    model = solver.collision_model()
+    arrays = pack(kin, model.shapes, [BOX], model.matrix.checked)
+    rng = np.random.default_rng(7)
+    lo, hi = kin.limits[:, 0], kin.limits[:, 1]
+    plain = restarted = 0
+    for i in range(12):
+        goal = kin.forward(rng.uniform(lo, hi))[9]
+        one = solver.solve(kin.home(), {9: goal}, avoid=True)
+        res = solver.solve(kin.home(), {9: goal}, avoid=True, restarts=8, seed=i)
+        plain += one.status == "converged"
+        restarted += res.status == "converged"
+        assert res.restarts <= 8 and (res.restarts == 0) == (one.status == "converged")
+        if res.status == "converged":
+            assert np.all(res.q >= lo - 1e-12) and np.all(res.q <= hi + 1e-12)
+            np.testing.assert_allclose(kin.forward(res.q)[9][:3, 3], goal[:3, 3], atol=2e-6)
+            dist, _ = distances_reference(kin, res.q, arrays)
+            assert dist.min() >= MARGIN - 1e-6
+    assert restarted > plain
