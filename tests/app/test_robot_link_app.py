@@ -19,6 +19,7 @@ from cinegen_app import load_raff
 from cinegen_app.client import Client
 from cinegen_app.kinematics import Kinematics
 from cinegen_app.robot import joint_limits, make_link
+from cinegen_app.robot.link import LINK_OK
 from cinegen_app.scene import ghost as G
 from cinegen_app.scene.app import App, Source
 
@@ -105,6 +106,9 @@ def test_deadman_key_enables_while_held(session):
     """Key 5 held on the robot's 6-dof device: motion on; released: off."""
     app, r, link, _ = session
     link.disable()
+    # enabling is refused unless the link is ok: on a busy machine the simulated robot's state can
+    # be late for a moment
+    polling.wait_until(lambda: link.link == LINK_OK, 10, "the link ok")
     panel = app.panels.robot
     row = panel.rows[0]
     device = types.SimpleNamespace(mapping=types.SimpleNamespace(_pressed=frozenset({5})))

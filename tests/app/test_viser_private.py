@@ -11,6 +11,8 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+
+import polling
 import pytest
 import viser
 
@@ -96,8 +98,9 @@ def test_the_publisher_uses_the_fast_path(server):
         app.publish_once()
         fastpose.counts.reset()
         r.engine.set_q(r.engine.q + 0.05)
-        assert app.publish_once() > 0
-        assert fastpose.counts.fast > 0 and fastpose.counts.fallback == 0, fastpose.counts
+        app.publish_once()  # or the app's publisher thread, woken by the change, got there first
+        polling.wait_until(lambda: fastpose.counts.fast > 0, 5, "the moved nodes published")
+        assert fastpose.counts.fallback == 0, fastpose.counts
         poses = r.engine.poses()
         for nid, h in r.view.node_handles.items():
             np.testing.assert_allclose(h.position, poses[nid][:3, 3], atol=1e-12)
