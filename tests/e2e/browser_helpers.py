@@ -177,6 +177,16 @@ def screenshot_array(page, path=None) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
 
 
+def close_notifications(page) -> None:
+    """Close the page's notifications (a late toast over the scene would take a drag)."""
+    buttons = page.locator(".mantine-Notification-closeButton")
+    for k in range(buttons.count()):
+        try:
+            buttons.nth(k).click(timeout=1000)
+        except Exception:
+            pass
+
+
 def mouse_drag(page, start, end, steps: int = 20, dt: float = 0.03, on_step=None) -> None:
     """Press at `start`, move to `end` in `steps` moves `dt` s apart, release. on_step(i) after each move."""
     page.mouse.move(*start)

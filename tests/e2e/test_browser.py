@@ -110,24 +110,30 @@ def test_mouse_drag_on_gizmo_moves_the_robot(page, client, artifacts):
     """Press the mouse on the platform gizmo's x arrow (aimed by projecting the arrow with the camera the
     page reported to the server) and drag 40 mm along it: the server receives the browser's drag (an independent client sees
     the gizmo move while the button is down) and the platform's published pose moves along x."""
-    client.press("Reset to home")
-    time.sleep(0.8)
-    g = client.pose(GIZMO)
-    scale = float(client.node(GIZMO).props["scale"])
-    p0 = client.pose(PLATFORM)
-    grip = B.gizmo_arrow_grip(g, scale, axis=0)
-    start = _px(page, grip)
-    end = _px(page, grip + 0.04 * g[:3, 0])
-    k0 = client.pose_updates(GIZMO)
-    seen = []
+    # a headless, software-rendered drag sometimes starts beside the arrow's grip or under a late
+    # toast: from home again, up to three times, until the server sees the gizmo move
+    for _ in range(3):
+        client.press("Reset to home")
+        time.sleep(0.8)
+        B.close_notifications(page)
+        g = client.pose(GIZMO)
+        scale = float(client.node(GIZMO).props["scale"])
+        p0 = client.pose(PLATFORM)
+        grip = B.gizmo_arrow_grip(g, scale, axis=0)
+        start = _px(page, grip)
+        end = _px(page, grip + 0.04 * g[:3, 0])
+        k0 = client.pose_updates(GIZMO)
+        seen = []
 
-    def on_step(i):
-        seen.append(client.pose(GIZMO)[:3, 3].copy())
-        if i == 10:
-            B.screenshot_array(page, artifacts / "browser_drag_mid.png")
+        def on_step(i):
+            seen.append(client.pose(GIZMO)[:3, 3].copy())
+            if i == 10:
+                B.screenshot_array(page, artifacts / "browser_drag_mid.png")
 
-    B.mouse_drag(page, start, end, steps=20, dt=0.04, on_step=on_step)
-    moved_gizmo = max(float(np.linalg.norm(s - g[:3, 3])) for s in seen)
+        B.mouse_drag(page, start, end, steps=20, dt=0.04, on_step=on_step)
+        moved_gizmo = max(float(np.linalg.norm(s - g[:3, 3])) for s in seen)
+        if client.pose_updates(GIZMO) > k0 and moved_gizmo > 0.005:
+            break
     assert client.pose_updates(GIZMO) > k0 and moved_gizmo > 0.005, (
         f"the server did not broadcast a browser drag of the gizmo (moved {moved_gizmo * 1e3:.2f} mm); "
         f"aimed at {start} -> {end}"

@@ -235,15 +235,6 @@ def _open(browser, url: str):
     return pg
 
 
-def _close_notifications(pg) -> None:
-    buttons = pg.locator(".mantine-Notification-closeButton")
-    for k in range(buttons.count()):
-        try:
-            buttons.nth(k).click(timeout=1000)
-        except Exception:
-            pass
-
-
 def _drag_gizmo(pg, c: Client) -> None:
     import browser_helpers as B
 
@@ -304,7 +295,8 @@ def test_browser_operator_url_drags(browser, delta_server):
             # a headless drag sometimes starts beside the arrow's grip (the page's camera still
             # settling): drag again, up to three times, until the platform follows
             for _ in range(3):
-                _close_notifications(pg)  # a late toast over the scene would take the drag
+                import browser_helpers as B
+                B.close_notifications(pg)  # a late toast over the scene would take the drag
                 _drag_gizmo(pg, watcher)
                 try:
                     watcher.wait_for(followed, timeout=5, what="the platform to follow the operator's drag")

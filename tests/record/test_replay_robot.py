@@ -119,9 +119,10 @@ def replay(panda_recording):
 
 def assert_within_limits(sent, start=0):
     """Every consecutive pair of commands: |dq| <= vmax dt and |dv| <= amax dt (dt from the stamps)."""
-    st = np.array([s for s, _, _ in sent[start:]])
-    p = np.array([q for _, q, _ in sent[start:]])
-    v = np.array([w for _, _, w in sent[start:]])
+    rows = list(sent[start:])  # one snapshot: the command thread appends meanwhile
+    st = np.array([s for s, _, _ in rows])
+    p = np.array([q for _, q, _ in rows])
+    v = np.array([w for _, _, w in rows])
     dt = np.diff(st)[:, None]
     assert np.all(dt > 0)
     assert np.all(np.abs(v) <= VMAX * (1 + 1e-12))
