@@ -20,7 +20,7 @@ from . import kernels as K
 from .constraints import as_target, pack_loops
 from .kernels.layout import TargetArrays, make_workspace
 
-__all__ = ["TaskAnalysis", "loop_jacobian", "constrained_basis", "projected_task_jacobian", "task_state", "TaskState", "task_jacobian", "analyse_task",
+__all__ = ["TaskAnalysis", "loop_jacobian", "constrained_basis", "task_state", "TaskState", "task_jacobian", "analyse_task",
            "analyse", "mobility", "manipulability", "condition_number"]
 
 #: Singular values below this count as zero (rank decisions).
@@ -67,9 +67,9 @@ def _free_mask(kin, locked) -> np.ndarray:
     return free
 
 
-class _LoopRows(threading.local):
-    """One robot's packed loops and step buffers, built once per thread (the GUI's look-ahead
-    and the engine's singularity guard call `loop_jacobian` many times a second)."""
+class _LoopRows:
+    """One robot's packed loops and step buffers for the compiled calls below, one set per thread
+    (the GUI's look-ahead and the engine's singularity guard call them many times a second)."""
 
     def __init__(self, kin) -> None:
         self.loops = pack_loops(kin)
@@ -79,17 +79,17 @@ class _LoopRows(threading.local):
         self.Jn = np.zeros((6, kin.n))
 
 
-_LOOP_ROWS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-_LOOP_ROWS_LOCK = threading.Lock()
+# per thread: {kin: _LoopRows}, weak on the robot (a reloaded robot's buffers go with it)
+_PER_THREAD = threading.local()
 
 
 def _loop_rows(kin) -> _LoopRows:
-    rows = _LOOP_ROWS.get(kin)
+    cache = getattr(_PER_THREAD, "rows", None)
+    if cache is None:
+        cache = _PER_THREAD.rows = weakref.WeakKeyDictionary()
+    rows = cache.get(kin)
     if rows is None:
-        with _LOOP_ROWS_LOCK:
-            rows = _LOOP_ROWS.setdefault(kin, _LoopRows(kin))
-    if not hasattr(rows, "ws"):  # first call on this thread
-        _LoopRows.__init__(rows, kin)
+        rows = cache[kin] = _LoopRows(kin)
     return rows
 
 
@@ -144,11 +144,6 @@ def task_state(kin, q, node, rows: int = 6, locked=None, tol: float = RANK_TOL) 
     pose = np.eye(4)
     pose[:3] = ws.T[k]
     return TaskState(out, sv, pose)
-
-
-def projected_task_jacobian(kin, q, node, rows: int = 6, locked=None, tol: float = RANK_TOL) -> np.ndarray:
-    """`task_state(...).jacobian`: J B B^T of one node's first `rows` rows (see there)."""
-    return task_state(kin, q, node, rows, locked, tol).jacobian
 
 
 def mobility(kin, q=None, locked=None, tol: float = RANK_TOL) -> int:

@@ -35,9 +35,9 @@ def prepare(progress: Progress | None = None) -> float:
         state["kin"].forward(state["q"])
 
     def jacobian():
-        from .analysis import projected_task_jacobian
+        from .analysis import task_state
         state["kin"].jacobian(state["q"], 5)
-        projected_task_jacobian(state["kin"], state["q"], 5, 3)  # the singularity look-ahead's
+        task_state(state["kin"], state["q"], 5, 3)  # the singularity guard's and look-ahead's
 
     def step():
         kin, q = state["kin"], state["q"]
