@@ -177,6 +177,33 @@ def screenshot_array(page, path=None) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
 
 
+def stable_screenshot(page, at_least: float = 1.0, timeout: float = 15.0, region=None,
+                      changed: float = 0.002, path=None) -> np.ndarray:
+    """A screenshot once the picture stopped changing: after `at_least` s, screenshots 0.5 s apart until
+    two in a row differ in under `changed` of the pixels of `region` (a column slice; default all) and
+    no notification is open (software WebGL draws a new state over several frames, and a late toast
+    covers the scene). Gives the last one at `timeout`; optionally saved to `path`."""
+    time.sleep(at_least)
+    close_notifications(page)
+    last = screenshot_array(page)
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        time.sleep(0.5)
+        open_toasts = page.locator(".mantine-Notification-closeButton").count()
+        if open_toasts:
+            close_notifications(page)
+        img = screenshot_array(page)
+        a, b = (last, img) if region is None else (last[:, region], img[:, region])
+        last = img
+        if not open_toasts and (np.abs(a - b).max(axis=2) > 40).mean() < changed:
+            break
+    if path is not None:
+        from PIL import Image
+
+        Image.fromarray(last.astype(np.uint8)).save(str(path))
+    return last
+
+
 def close_notifications(page) -> None:
     """Close the page's notifications (a late toast over the scene would take a drag)."""
     buttons = page.locator(".mantine-Notification-closeButton")

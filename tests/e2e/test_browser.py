@@ -83,16 +83,15 @@ def test_canvas_shows_the_robot(page, client, artifacts):
     pixels change when the meshes and generated geometry are hidden (through the GUI), while a strip of
     the canvas far from the robot changes in fewer than 0.5 % of its pixels."""
     client.press("Reset to home")
-    time.sleep(0.8)
-    shown = B.screenshot_array(page, artifacts / "browser_minidelta.png")
+    shown = B.stable_screenshot(page, 0.8, region=slice(0, 900), path=artifacts / "browser_minidelta.png")
     pts = np.array([_px(page, t[:3, 3]) for n, t in client.poses().items() if n.startswith(f"{ROOT}/links/") and n.count("/") == 4])
     x0, y0 = np.clip(pts.min(axis=0) - 20, 0, [W - 1, H - 1]).astype(int)
     x1, y1 = np.clip(pts.max(axis=0) + 20, 0, [W - 1, H - 1]).astype(int)
     try:
         client.set_value("Show meshes", False)
         client.set_value("Show generated geometry", False)
-        time.sleep(1.0)
-        hidden = B.screenshot_array(page, artifacts / "browser_minidelta_hidden.png")
+        hidden = B.stable_screenshot(page, 0.5, region=slice(0, 900),
+                                     path=artifacts / "browser_minidelta_hidden.png")
     finally:
         client.set_value("Show meshes", True)
         client.set_value("Show generated geometry", True)

@@ -10,7 +10,6 @@ Regenerate the picture: `pytest tests/e2e/test_urdf_browser.py` (it is rewritten
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -33,9 +32,9 @@ def browser():
     yield from B.browser_session()
 
 
-def _settle(page, seconds: float = 2.0):
-    time.sleep(seconds)  # software WebGL: a few frames to draw the new state
-    return B.screenshot_array(page)
+def _settle(page, seconds: float = 1.0):
+    # the 3D view left of viser's control panel (its text changes at the GUI rate)
+    return B.stable_screenshot(page, at_least=seconds, region=slice(0, W - PANEL))
 
 
 def test_panda_urdf_renders_with_its_meshes(browser, panda_urdf):
@@ -45,7 +44,7 @@ def test_panda_urdf_renders_with_its_meshes(browser, panda_urdf):
         B.open_app(page, srv.url)
         with Client.connect(srv.url) as c:
             c.wait_for_scene()
-            meshes = _settle(page, 4.0)
+            meshes = _settle(page, 2.0)
             c.set_value("Show meshes", False)
             generated = _settle(page)
             c.set_value("Show meshes", True)
@@ -53,10 +52,6 @@ def test_panda_urdf_renders_with_its_meshes(browser, panda_urdf):
             # the documentation's picture: the meshes alone (the tool frame and the fingers' joint
             # nodes have no <visual>, so they would show generated geometry)
             c.set_value("Show generated geometry", False)
-            try:  # viser's "software WebGL" notification, when it came after open_app closed it
-                page.locator(".mantine-Notification-closeButton").first.click(timeout=2000)
-            except Exception:
-                pass
             _settle(page)
             page.screenshot(path=str(SHOT))
     finally:
