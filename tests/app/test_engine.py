@@ -566,7 +566,7 @@ def test_a_reader_computing_poses_does_not_hold_the_state_lock():
 class LateWake(threading.Event):
     """The engine's wake-up event, waking `late` s after each timed wait (a busy machine)."""
 
-    late = 0.003
+    late = 0.008
 
     def wait(self, timeout=None):
         woken = super().wait(timeout)
@@ -576,14 +576,16 @@ class LateWake(threading.Event):
 
 
 def test_misses_of_short_ticks_that_woke_late_do_not_lower_the_rate(monkeypatch):
-    """Truth: the wall clock. A cheap tick that wakes 3 ms late at 500 Hz (2 ms) misses about every
-    other deadline whatever the rate: every miss is shown, the rate holds (a lower one would not
-    help); the same engine with 8 ms steps still lowers it (the other test above)."""
+    """Truth: the wall clock. A cheap tick that wakes 8 ms late at 200 Hz (5 ms) misses its deadline
+    whatever the rate: every miss is shown, the rate holds (a lower one would not help); the same
+    engine with 8 ms steps at 500 Hz still lowers it (the other test above). At 200 Hz a tick's own
+    work would have to take 2.5 ms (ADAPT_SLOW_TICK of the period) to count against the rate,
+    which a loaded machine's hiccups do not reach (at 500 Hz, 1 ms, they did)."""
     import cinegen_app.engine as engine_mod
     monkeypatch.setattr(engine_mod, "STARTUP_GRACE_S", 0.0)
-    monkeypatch.setattr(engine_mod, "ADAPT_EVERY_S", 0.1)
-    eng = Engine(PlanarKin(), BusySolver(), rate=500)
+    monkeypatch.setattr(engine_mod, "ADAPT_EVERY_S", 0.25)
+    eng = Engine(PlanarKin(), BusySolver(), rate=200)
     eng._wake = LateWake()
-    st = run_for(eng, 1.5)
+    st = run_for(eng, 2.0)
     assert st.missed_rate > 0.2  # the late wakes miss, and are counted
-    assert st.rate_now_hz == 500.0
+    assert st.rate_now_hz == 200.0
