@@ -172,7 +172,8 @@ def thread_rate(rate: float = 500.0, seconds: float = 2.0) -> str:
     st = eng.stats
     return (f"engine thread at {rate:.0f} Hz for {seconds:.1f} s: {st.rate_hz:.1f} Hz achieved, "
             f"{st.ticks} ticks, tick median {st.step_median_us:.1f} us / p99 {st.step_p99_us:.1f} us, "
-            f"CPU {cpu / wall:.2f} of wall time, missed deadlines {st.missed_rate * 100:.1f} % of ticks "
+            f"CPU {cpu / wall:.2f} of wall time, missed deadlines {st.missed_rate * 100:.1f} % of ticks, "
+            f"{st.missed_late_rate * 100:.1f} % by short ticks that woke late "
             "(a solver that costs nothing: the machine's own scheduling delay)")
 
 
@@ -181,7 +182,8 @@ def run(quick: bool = False) -> str:
     seconds = 1.5 if quick else 4.0
     out = ["engine during a scripted gizmo drag (engine thread 500 Hz, in-process, no viser): "
            "engine.stats as the GUI shows them (idle ticks rehearse the latest step); hot = Solver.step back "
-           "to back; ratio = engine step median / hot step median; missed = share of the last 1000 ticks"]
+           "to back; ratio = engine step median / hot step median; missed = share of the last 1000 ticks "
+           "(in brackets: missed by short ticks that woke late)"]
     out.append(f"{'robot':<10} {'updates':>8} {'record':>6} | {'rate Hz':>7} {'tick med us':>11} {'p99 us':>7} | "
                f"{'step med us':>11} {'p99 us':>7} {'steps':>6} {'rehearsed':>9} | {'hot step med us':>15} "
                f"{'p99 us':>7} | {'ratio':>5} | {'missed':>6}")
@@ -195,7 +197,8 @@ def run(quick: bool = False) -> str:
                        f"{st.rate_hz:>7.1f} {st.step_median_us:>11.1f} "
                        f"{st.step_p99_us:>7.1f} | {st.solve_median_us:>11.1f} {st.solve_p99_us:>7.1f} "
                        f"{st.solve_count:>6} {st.rehearsals:>9} | {np.median(hot):>15.1f} {np.percentile(hot, 99):>7.1f} | "
-                       f"{st.solve_median_us / np.median(hot):>4.1f}x | {st.missed_rate * 100:>5.1f}%")
+                       f"{st.solve_median_us / np.median(hot):>4.1f}x | {st.missed_rate * 100:>5.1f}% "
+                       f"({st.missed_late_rate * 100:.1f}%)")
     stats = several(REPO / "robots" / "fourarm.raff", 0.016, seconds)
     out.append("four robots in one scene (robots/fourarm.raff, one engine each at 500 Hz, all dragged, 16 ms): "
                + "; ".join(f"arm{k + 1} {st.rate_hz:.0f} Hz, step med {st.solve_median_us:.0f} us, missed "

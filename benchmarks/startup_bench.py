@@ -65,10 +65,12 @@ def _settle(c: Client, quiet: float = 0.5, timeout: float = 20.0) -> None:
 
 
 def _missed_rate(c: Client) -> str:
+    """The GUI's missed-deadline rate, with the part missed by short ticks that woke late."""
     for text in c.gui_texts():
         m = re.search(r"missed deadlines ([0-9.]+) % of ticks", str(text))
         if m:
-            return f"{float(m.group(1)):.2f} %"
+            late = re.search(r"([0-9.]+) % by short ticks that woke late", str(text))
+            return f"{float(m.group(1)):.2f} %" + (f" ({float(late.group(1)):.2f} % woke late)" if late else "")
     return "?"
 
 
@@ -158,7 +160,7 @@ def run(quick: bool = False) -> str:
     drag_s = 2.5 if quick else DRAG_S
     out = ["start-up: `cinegen serve robots/minidelta.raff` (subprocess) to an interactive page; first gizmo "
            "update -> first published platform pose; later updates every 16 ms; missed = the GUI's engine line "
-           "at the end of the drag (last 1000 ticks at 500 Hz)"]
+           "at the end of the drag (last 1000 ticks at 500 Hz; in brackets the part missed by short ticks that woke late)"]
     out.append(f"{'kernel cache':<14} | {'page s':>7} {'solver ready s':>14} | {'first drag ms':>13} "
                f"{'later drags med ms':>18} {'updates':>7} | {'missed':>7}")
     with tempfile.TemporaryDirectory(prefix="cinegen-cache-") as cache:

@@ -15,8 +15,8 @@ When the machine cannot hold the requested rate (more than ADAPT_HIGH of the dea
 over ADAPT_EVERY_S by ticks whose work took over ADAPT_SLOW_TICK of the period, e.g. several
 robots on two cores) the engine lowers its own rate step by step to one it can hold, and climbs
 back when the misses stop; `stats.rate_now_hz` is the rate in use and the GUI says so. Misses of
-short ticks that woke late (scheduling delay, the interpreter lock) are shown but do not lower
-the rate: a lower rate would not avoid them.
+short ticks that woke late (scheduling delay, the interpreter lock) are shown, as their own share
+`stats.missed_late_rate`, but do not lower the rate: a lower rate would not avoid them.
 
 A tick with nothing to solve during a live drag (a reading changed a target in the last
 REHEARSE_WINDOW_S) calls `solver.rehearse()` when the solver has one: the latest step repeated
@@ -245,10 +245,11 @@ class Engine:
             now = time.monotonic()
             if now >= self._grace_until:
                 late = now > deadline
+                slow = now - start > ADAPT_SLOW_TICK * period  # the tick's own work was long
                 with self._lock:
-                    self._record.deadline(late)
+                    self._record.deadline(late, woke_late=not slow)
                 counted += 1
-                missed += late and now - start > ADAPT_SLOW_TICK * period  # the rate's fault
+                missed += late and slow  # the rate's fault
                 if now >= adapt_at:
                     self._adapt(now, counted, missed)
                     adapt_at, counted, missed = now + ADAPT_EVERY_S, 0, 0

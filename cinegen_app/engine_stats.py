@@ -51,6 +51,9 @@ class EngineStats:
     target_error: float | None
     running: bool
     missed_rate: float = 0.0  # share of the last STATS_WINDOW thread ticks that missed their deadline
+    # the part of missed_rate whose tick's own work was short (at most ADAPT_SLOW_TICK of the
+    # period): the thread woke late (the machine or another thread was busy), not a heavy tick
+    missed_late_rate: float = 0.0
     rate_now_hz: float = 0.0  # the adaptive tick rate in use (target_rate_hz when it holds)
     rehearsals: int = 0  # rehearsed steps (not in the solve_* figures)
 
@@ -75,8 +78,10 @@ class TickRecord:
         self.step_times: collections.deque[float] = collections.deque(maxlen=STATS_WINDOW)
         self.solve_times: collections.deque[float] = collections.deque(maxlen=STATS_WINDOW)
         self.tick_stamps: collections.deque[float] = collections.deque(maxlen=STATS_WINDOW)
-        # per thread tick checked against its deadline (after the grace period): missed or not
+        # per thread tick checked against its deadline (after the grace period): missed or not,
+        # and missed although its own work was short (it woke late)
         self.missed_flags: collections.deque[bool] = collections.deque(maxlen=STATS_WINDOW)
+        self.late_flags: collections.deque[bool] = collections.deque(maxlen=STATS_WINDOW)
         self.ticks = 0
         self.steps = 0
         self.missed = 0
@@ -97,9 +102,11 @@ class TickRecord:
         self.solve_times.append(dt)
         self.last_step_at = time.monotonic()
 
-    def deadline(self, missed: bool) -> None:
-        """A thread tick was checked against its deadline (outside the start-up grace)."""
+    def deadline(self, missed: bool, woke_late: bool = False) -> None:
+        """A thread tick was checked against its deadline (outside the start-up grace); `woke_late`:
+        it missed although its own work was short (see ADAPT_SLOW_TICK)."""
         self.missed_flags.append(missed)
+        self.late_flags.append(missed and woke_late)
         if missed:
             self.missed += 1
 
@@ -114,12 +121,13 @@ class TickRecord:
         self.tick_stamps.clear()
         self.missed = 0
         self.missed_flags.clear()
+        self.late_flags.clear()
         self.last_step_at = None
 
     def copy(self) -> TickRecord:
         out = TickRecord.__new__(TickRecord)
         out.__dict__.update(self.__dict__)
-        for k in ("step_times", "solve_times", "tick_stamps", "missed_flags"):
+        for k in ("step_times", "solve_times", "tick_stamps", "missed_flags", "late_flags"):
             setattr(out, k, list(getattr(self, k)))
         return out
 
@@ -127,7 +135,7 @@ class TickRecord:
         """The statistics of this record (a `copy()`; medians and percentiles cost time)."""
         times = np.array(self.step_times) if self.step_times else np.zeros(0)
         solves = np.array(self.solve_times) if self.solve_times else np.zeros(0)
-        stamps, flags = self.tick_stamps, self.missed_flags
+        stamps, flags, late = self.tick_stamps, self.missed_flags, self.late_flags
         idle = self.last_step_at is None or time.monotonic() - self.last_step_at > IDLE_AFTER_S
         measured = 0.0
         if len(stamps) >= 2 and stamps[-1] > stamps[0]:
@@ -146,7 +154,8 @@ class TickRecord:
             steps=self.steps, status=getattr(result, "status", None),
             loop_error=_float(getattr(result, "loop_error", None)),
             target_error=_float(getattr(result, "target_error", None)), running=running,
-            missed_rate=sum(flags) / len(flags) if flags else 0.0, rehearsals=self.rehearsals)
+            missed_rate=sum(flags) / len(flags) if flags else 0.0,
+            missed_late_rate=sum(late) / len(late) if late else 0.0, rehearsals=self.rehearsals)
 
 
 def _float(x: Any) -> float | None:

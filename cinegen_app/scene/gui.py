@@ -69,7 +69,7 @@ def joint_table(rows: list[tuple[int, str, float, bool, bool]]) -> str:
 def stats_markdown(stats) -> str:
     """The engine line of the status panel (`stats`: an `engine.EngineStats`). The warm-up
     step is not in the statistics (the engine drops it) and missed deadlines are counted from
-    one second after start."""
+    one second after start, with the share missed by short ticks that woke late."""
     n_ticks, n_steps = int(stats.tick_count), int(stats.solve_count)
     head = (f"**Engine** {stats.rate_hz:.0f} / {stats.target_rate_hz:.0f} Hz"
             f" · tick median {stats.step_median_us:.0f} µs · p99 {stats.step_p99_us:.0f} µs"
@@ -86,7 +86,9 @@ def stats_markdown(stats) -> str:
     else:
         solve = "solver idle (no step since start)"
     rate = float(getattr(stats, "missed_rate", 0.0) or 0.0)
-    tail = (f"missed deadlines {rate * 100:.2f} % of ticks (last {n_ticks}) · {stats.missed} since start"
+    late = float(getattr(stats, "missed_late_rate", 0.0) or 0.0)
+    why = f", {late * 100:.2f} % by short ticks that woke late" if rate > 0 else ""
+    tail = (f"missed deadlines {rate * 100:.2f} % of ticks (last {n_ticks}{why}) · {stats.missed} since start"
             f" · errors {stats.errors}")
     out = f"{head}\n\n{solve}\n\n{tail}"
     if stats.last_error:

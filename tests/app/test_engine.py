@@ -454,7 +454,10 @@ def test_missed_rate_is_missed_over_counted_ticks(monkeypatch):
         eng.stop()
     st = eng.stats
     assert st.missed >= 5 and st.missed_rate == pytest.approx(1.0)
+    # every tick's own work (20 ms) is over half its period: none of them woke late
+    assert st.missed_late_rate == 0.0
     assert "missed deadlines 100.00 % of ticks" in stats_markdown(st)
+    assert "0.00 % by short ticks that woke late" in stats_markdown(st)
 
 
 def test_an_engine_that_cannot_hold_its_rate_lowers_it_and_says_so(monkeypatch):
@@ -589,3 +592,7 @@ def test_misses_of_short_ticks_that_woke_late_do_not_lower_the_rate(monkeypatch)
     st = run_for(eng, 2.0)
     assert st.missed_rate > 0.2  # the late wakes miss, and are counted
     assert st.rate_now_hz == 200.0
+    # and they are told apart from heavy ticks: (nearly) every miss was a short tick that woke late
+    assert st.missed_late_rate >= 0.9 * st.missed_rate
+    from cinegen_app.scene.gui import stats_markdown
+    assert f"{st.missed_late_rate * 100:.2f} % by short ticks that woke late" in stats_markdown(st)
