@@ -51,7 +51,7 @@ class EngineStats:
     target_error: float | None
     running: bool
     missed_rate: float = 0.0  # share of the last STATS_WINDOW thread ticks that missed their deadline
-    # the part of missed_rate whose tick's own work was short (at most ADAPT_SLOW_TICK of the
+    # the part of missed_rate whose tick was short (start to end at most ADAPT_SLOW_TICK of the
     # period): the thread woke late (the machine or another thread was busy), not a heavy tick
     missed_late_rate: float = 0.0
     rate_now_hz: float = 0.0  # the adaptive tick rate in use (target_rate_hz when it holds)
