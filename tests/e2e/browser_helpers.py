@@ -189,9 +189,7 @@ def stable_screenshot(page, at_least: float = 1.0, timeout: float = 15.0, region
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         time.sleep(0.5)
-        open_toasts = page.locator(".mantine-Notification-closeButton").count()
-        if open_toasts:
-            close_notifications(page)
+        open_toasts = close_notifications(page)
         img = screenshot_array(page)
         a, b = (last, img) if region is None else (last[:, region], img[:, region])
         last = img
@@ -204,14 +202,17 @@ def stable_screenshot(page, at_least: float = 1.0, timeout: float = 15.0, region
     return last
 
 
-def close_notifications(page) -> None:
-    """Close the page's notifications (a late toast over the scene would take a drag)."""
+def close_notifications(page) -> int:
+    """Close the page's notifications (a late toast over the scene would take a drag); how many
+    were open."""
     buttons = page.locator(".mantine-Notification-closeButton")
-    for k in range(buttons.count()):
+    n = buttons.count()
+    for k in range(n):
         try:
             buttons.nth(k).click(timeout=1000)
         except Exception:
             pass
+    return n
 
 
 def mouse_drag(page, start, end, steps: int = 20, dt: float = 0.03, on_step=None) -> None:

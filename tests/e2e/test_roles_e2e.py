@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from pathlib import Path
 
+import browser_helpers as B
 from e2e_helpers import serving, settled
 
 from cinegen_app.client import Client, ClientError
@@ -206,8 +207,6 @@ DELTA_PLATFORM = f"{DELTA}/links/30"
 
 @pytest.fixture(scope="module")
 def browser():
-    import browser_helpers as B
-
     yield from B.browser_session(("--disable-gpu",))
 
 
@@ -221,8 +220,6 @@ def delta_server():
 
 
 def _open(browser, url: str):
-    import browser_helpers as B
-
     pg = browser.new_page(viewport={"width": 1280, "height": 800})
     pg.camera = B.ViewerCamera(pg)
     pg.goto(url)
@@ -236,8 +233,6 @@ def _open(browser, url: str):
 
 
 def _drag_gizmo(pg, c: Client) -> None:
-    import browser_helpers as B
-
     g = c.pose(DELTA_GIZMO)
     scale = float(c.node(DELTA_GIZMO).props["scale"])
     grip = B.gizmo_arrow_grip(g, scale, axis=0)
@@ -295,7 +290,6 @@ def test_browser_operator_url_drags(browser, delta_server):
             # a headless drag sometimes starts beside the arrow's grip (the page's camera still
             # settling): drag again, up to three times, until the platform follows
             for _ in range(3):
-                import browser_helpers as B
                 B.close_notifications(pg)  # a late toast over the scene would take the drag
                 _drag_gizmo(pg, watcher)
                 try:
