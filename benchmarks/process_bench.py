@@ -1,9 +1,13 @@
 """Missed deadlines of the served app's engine beside an engine in a process of its own, at the same time.
 
 `cinegen serve robots/minidelta.raff` runs as a subprocess and a headless client drags its
-platform gizmo (one update every 16 ms); meanwhile this process runs a second MiniDelta engine
-(`engine_bench.drag`: the engine thread at 500 Hz, a gizmo pose every 16 ms, no viser) on the
-same loaded machine. "served" is the rate the app's GUI engine line shows at the end of the
+platform gizmo on a 10 mm circle in the base plane (one update every 16 ms, as `startup_bench`);
+meanwhile this process runs a second MiniDelta engine (`engine_bench.drag`: the engine thread at
+500 Hz, a gizmo pose every 16 ms along `engine_bench.circle`, the same circle with +-3 mm of
+height, no viser) on the same loaded machine. The served drag stays in the plane on purpose:
+along `engine_bench.circle` the served app works much harder (both engines then missed 15-26 %,
+the machine's two cores saturated), and the comparison would measure that load instead of the
+interpreter lock. "served" is the rate the app's GUI engine line shows at the end of the
 drag (last 1000 ticks), "own process" the second engine's `stats`; each with the part missed by
 short ticks that woke late. The two share the machine's cores but not an interpreter lock: the
 difference is what the served app's other threads (viser's event loop, the publisher, the GUI)
@@ -53,7 +57,7 @@ def run(quick: bool = False) -> str:
     engine_bench.warmup()
     env = dict(os.environ, PYTHONPATH=str(REPO), NUMBA_NUM_THREADS="1")
     out = ["the served app's engine (MiniDelta, a client dragging every 16 ms) and, at the same time on the same "
-           "machine, a MiniDelta engine in a process of its own (no viser), dragged the same way; missed = share of "
+           "machine, a MiniDelta engine in a process of its own (no viser, engine_bench's drag); missed = share of "
            "the last 1000 ticks at 500 Hz (in brackets: by short ticks that woke late)"]
     with ServerProcess([REPO / "robots" / "minidelta.raff"], startup=600.0, env=env) as srv:
         with Client.connect(srv.url) as c:
