@@ -10,6 +10,7 @@ import time
 import numpy as np
 
 from cinegen_app.client import Client
+from cinegen_app.rotations import matrix_to_quat_wxyz
 from scene_sessions import barrier, delta, delta_app, fb, wait_until  # noqa: F401 (fixtures)
 
 
@@ -26,8 +27,12 @@ def test_late_gizmo_update_after_remove_does_not_reattach(fb):
     v.remove_constraint(4)
     assert 4 not in v.engine.attachments()
     pose[:3, 3] += [0.01, 0.0, 0.0]
-    cl.drag_update(name, pose)
-    cl.drag_end(name)
+    # sent as the browser would, its gizmo still on screen (this client may already have
+    # received the removal, and its drag_update / drag_end look the gizmo up)
+    wxyz = [float(x) for x in matrix_to_quat_wxyz(pose[:3, :3])]
+    cl.send({"type": "TransformControlsUpdateMessage", "name": name, "wxyz": wxyz,
+             "position": [float(x) for x in pose[:3, 3]], "owner": ""})
+    cl.send({"type": "TransformControlsDragEndMessage", "name": name, "owner": ""})
     barrier(app, cl)
     assert 4 not in v.constraints
     assert 4 not in v.engine.attachments()

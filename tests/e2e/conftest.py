@@ -11,9 +11,8 @@ from pathlib import Path
 
 import pytest
 
-import truth
 import urdf_helpers
-from e2e_helpers import serving
+from e2e_helpers import joint_values_from_poses, serving
 
 from cinegen_app.testing import ServerProcess
 
@@ -62,30 +61,6 @@ def ur5_urdf():
 def artifacts() -> Path:
     ARTIFACTS.mkdir(exist_ok=True)
     return ARTIFACTS
-
-
-# ----------------------------------------------------------------------------- independent truth
-# Khalil-Kleinfinger (modified DH with the gamma/epsilon pre-transform), written from the definition
-# in tests/truth.py, not imported from cinegen_app.kinematics: i_T_j = Rz(gamma) Tz(epsilon) Rx(alpha)
-# Tx(d) Rz(theta) Tz(r). The RAFF file (through the parser) only provides the numbers.
-
-
-def joint_values_from_poses(robot, world_poses: dict, root: str) -> dict:
-    """Joint values (rad / m) of every movable link, recovered from published world poses of
-    `{root}/links/<id>` and `{root}/base`: A = Rz(g) Tz(e) Rx(a) Tx(d) is constant, so
-    A^-1 pred_T_link = Rz(theta) Tz(r) gives theta (revolute) or r (prismatic)."""
-    import numpy as np
-
-    out = {}
-    for jid, link in robot.links.items():
-        if link.joint == "fixed":
-            continue
-        pred = f"{root}/base" if link.pred == 0 else f"{root}/links/{link.pred}"
-        rel = np.linalg.inv(world_poses[pred]) @ world_poses[f"{root}/links/{jid}"]
-        a = truth.kk_constant(link)
-        m = np.linalg.inv(a) @ rel
-        out[jid] = float(np.arctan2(m[1, 0], m[0, 0])) if link.joint == "revolute" else float(m[2, 3])
-    return out
 
 
 @pytest.fixture(scope="session")

@@ -1,4 +1,4 @@
-"""End-to-end test helpers: a served `cinegen serve` stopped with a warning, waiting for a node to settle."""
+"""End-to-end test helpers: a served `cinegen serve` stopped with a warning, waiting for a node to settle, joints from poses."""
 
 from __future__ import annotations
 
@@ -6,6 +6,8 @@ import signal
 import time
 
 import numpy as np
+
+import truth
 
 
 def serving(srv, what: str):
@@ -32,3 +34,25 @@ def settled(c, name: str, quiet: float = 0.3, timeout: float = 5.0) -> np.ndarra
         elif time.monotonic() - since >= quiet:
             return now
     raise AssertionError(f"{name} still moving after {timeout} s")
+
+
+# ----------------------------------------------------------------------------- independent truth
+# Khalil-Kleinfinger (modified DH with the gamma/epsilon pre-transform), written from the definition
+# in tests/truth.py, not imported from cinegen_app.kinematics: i_T_j = Rz(gamma) Tz(epsilon) Rx(alpha)
+# Tx(d) Rz(theta) Tz(r). The RAFF file (through the parser) only provides the numbers.
+
+
+def joint_values_from_poses(robot, world_poses: dict, root: str) -> dict:
+    """Joint values (rad / m) of every movable link, recovered from published world poses of
+    `{root}/links/<id>` and `{root}/base`: A = Rz(g) Tz(e) Rx(a) Tx(d) is constant, so
+    A^-1 pred_T_link = Rz(theta) Tz(r) gives theta (revolute) or r (prismatic)."""
+    out = {}
+    for jid, link in robot.links.items():
+        if link.joint == "fixed":
+            continue
+        pred = f"{root}/base" if link.pred == 0 else f"{root}/links/{link.pred}"
+        rel = np.linalg.inv(world_poses[pred]) @ world_poses[f"{root}/links/{jid}"]
+        a = truth.kk_constant(link)
+        m = np.linalg.inv(a) @ rel
+        out[jid] = float(np.arctan2(m[1, 0], m[0, 0])) if link.joint == "revolute" else float(m[2, 3])
+    return out

@@ -14,9 +14,11 @@ import time
 import numpy as np
 import pytest
 
-from e2e_helpers import settled
+from e2e_helpers import joint_values_from_poses, settled
 
+from cinegen_app import load_raff
 from cinegen_app.client import Client, ClientError
+from cinegen_app.library import robots_dir
 
 pytestmark = pytest.mark.e2e
 
@@ -25,10 +27,35 @@ GIZMO = f"{ROOT}/gizmos/8"
 FLANGE = f"{ROOT}/links/8"
 
 
-def _home(c: Client) -> None:
-    """Press "Reset to home" and wait until the flange is back where the file's home puts it."""
-    c.press("Reset to home")
-    c.press("free")
+def robot_file(name: str):
+    return robots_dir() / f"{name}.raff"
+
+
+def _home(c: Client, timeout: float = 30.0) -> None:
+    """Press "Reset to home" (and "free") until every joint recovered from the published poses is
+    the file's home value (a server still working through a flooding client's backlog may move
+    the robot again after a press)."""
+    robot = next(iter(load_raff(robot_file("panda")).robots.values()))
+    home = {j: (link.theta if link.joint == "revolute" else link.r) for j, link in robot.links.items()
+            if link.joint != "fixed"}
+
+    def at_home() -> bool:
+        try:
+            q = joint_values_from_poses(robot, c.poses(), ROOT)
+        except KeyError:
+            return False
+        return all(abs(q[j] - v) < 1e-6 for j, v in home.items())
+
+    deadline = time.monotonic() + timeout
+    while True:
+        c.press("Reset to home")
+        c.press("free")
+        try:
+            c.wait_for(at_home, timeout=2.0)
+            return
+        except ClientError:
+            if time.monotonic() > deadline:
+                raise AssertionError(f"the Panda is not back home {timeout} s after Reset to home") from None
 
 
 def _wait_near(c: Client, name: str, target: np.ndarray, tol: float = 1e-3, timeout: float = 10.0) -> None:

@@ -111,6 +111,9 @@ def test_damped_normal_solve_matches_the_svd_formula(seed, m, n, mu):
     G, y, dq = np.empty((k, k)), np.empty(k), np.empty(n)
     K.damped_normal_solve(A, v, freef, mu, G, y, dq)
     U, s, Vt = np.linalg.svd(A * freef, full_matrices=False)
+    # the rank deficiency is exact by construction: numpy's round-off singular values (~1e-16) are
+    # zeros, or with mu = 1e-8 they would add s / mu ~ 1e-8 of noise directions to the reference
+    s = np.where(s > 1e-12 * max(1.0, s.max()), s, 0.0)
     ref = Vt.T @ ((s / (s ** 2 + mu)) * (U.T @ v))
     assert np.allclose(dq, ref, atol=1e-9 * max(1.0, np.abs(ref).max()))
     assert np.all(dq[freef == 0.0] == 0.0)
