@@ -44,6 +44,7 @@ singularity guard of `safety.guard`).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import sys
 import threading
@@ -475,6 +476,12 @@ class Engine:
         self._poses_cache = (self._q_serial, poses)
         return poses
 
+    def snapshot(self) -> tuple[np.ndarray, dict[int, Attachment], dict[int, float]]:
+        """(q, {node: a copy of its Attachment}, locks), taken together under the state lock."""
+        with self._lock:
+            atts = {n: dataclasses.replace(a, target=a.target.copy()) for n, a in self._attachments.items()}
+            return self._q.copy(), atts, dict(self._locks)
+
     @property
     def last_result(self) -> StepResult | None:
         with self._lock:
@@ -616,6 +623,10 @@ class Engine:
         if not dragged or len(dragged) == len(active):
             return {n: solver_target(a) for n, a in active.items()}
         return {n: solver_target(a, 1 if n in dragged else 0) for n, a in active.items()}
+
+    def record_error(self, exc: BaseException, where: str) -> None:
+        """Count an error of `where` in the statistics and log it (at most one traceback a second)."""
+        self._record_error(exc, where)
 
     def _record_error(self, exc: BaseException, where: str = "step") -> None:
         msg = f"{where}: {type(exc).__name__}: {exc}"

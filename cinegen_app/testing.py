@@ -65,7 +65,7 @@ class ServerProcess:
 
     def _read(self) -> None:
         assert self.proc.stdout is not None
-        pat = re.compile(rf"(http|ws)://[^\s]*:{self.port}\b")
+        pat = re.compile(rf"CINEGEN serving .* at http://[^\s]*:{self.port}\b")  # the app is ready
         for line in self.proc.stdout:
             self.lines.append(line.rstrip("\n"))
             if pat.search(line):

@@ -65,11 +65,13 @@ class SingularityGuard:
         self._sigma0 = np.inf
         self._base_damping = None if solver is None else float(solver.options.max_damping)
         self.factor = 1.0  # the latest factor (display)
+        self.revision = 0  # bumped by every update() (an engine in another process copies the state)
 
     # -- GUI thread ---------------------------------------------------------------------------
     def update(self, node: int | None, prediction=None, rows: int = 3) -> None:
         """The latest prediction for the dragged `node` (None: nothing dragged)."""
         with self._lock:
+            self.revision += 1
             self._node = node
             self._rows = int(rows)
             if prediction is None:
@@ -85,6 +87,18 @@ class SingularityGuard:
             self._dir = np.stack([basis[:, k] * signs[k] for k in keep])
             self._approaching = bool(prediction.approaching)
             self._near = prediction.sigma_min < self.lower * 1.5 or prediction.time < self.warn_time
+
+    def snapshot(self) -> tuple:
+        """What `update` left (node, rows, directions, approaching, near), for `restore`."""
+        with self._lock:
+            return (self._node, self._rows, None if self._dir is None else self._dir.copy(),
+                    self._approaching, self._near)
+
+    def restore(self, state: tuple) -> None:
+        """Take another guard's `snapshot` (the guard of an engine in another process)."""
+        with self._lock:
+            self.revision += 1
+            self._node, self._rows, self._dir, self._approaching, self._near = state
 
     # -- engine thread ------------------------------------------------------------------------
     def filter(self, q, targets):

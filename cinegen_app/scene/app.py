@@ -36,7 +36,7 @@ from ..record.recorder import RecordError
 from ..record.session import DEFAULT_DIRECTORY, SessionRecorder
 from .camera import Camera
 from .constraints import Constraint
-from .live import LiveRobot
+from .live import ENGINE_KINDS, LiveRobot
 from .panels import GUI_RATE_HZ, Panels
 from .placement import place
 from .plots_panel import PlotsPanel
@@ -56,12 +56,16 @@ class App:
 
     def __init__(self, server: viser.ViserServer, sources: list[Source], rate: float = 500.0,
                  watch: bool = True, record_dir: str | None = None, record_format: str = "json",
-                 record_on_start: bool = False, links: dict | None = None, deadman_button=None):
+                 record_on_start: bool = False, links: dict | None = None, deadman_button=None,
+                 engine: str = "thread"):
         if not sources:
             raise ValueError("no robot to show")
         self.server = server
         self.sources = sources
         self.rate = rate
+        if engine not in ENGINE_KINDS:
+            raise ValueError(f"engine must be one of {ENGINE_KINDS}, not {engine!r}")
+        self.engine_kind = engine  # "process": each robot's engine in a process of its own
         self.watch = watch
         self.robots: list[LiveRobot] = []
         self.current: Source | None = None
@@ -194,7 +198,7 @@ class App:
             for p in placements:
                 prefix = f"{safe_name(p.robot.name)} " if several else ""
                 r = LiveRobot(self.server, doc, p.robot, p.offset, prefix, p.extent, self.rate,
-                              self.changed, self.notes, self.urgent)
+                              self.changed, self.notes, self.urgent, engine=self.engine_kind)
                 self._wire(r)
                 r.build()
                 r.view.apply_visibility(self.show_frames, self.show_meshes, self.show_geom)

@@ -23,13 +23,16 @@ from .status import Singularity, constraint_level, task_singular_values, warning
 
 log = logging.getLogger(__name__)
 
+#: Where a robot's engine runs: "thread" (in the app's process) or "process" (`engine_remote`).
+ENGINE_KINDS = ("thread", "process")
+
 
 class LiveRobot:
     """One robot driven on the server (kinematics, engine, sensors, nodes, gizmos)."""
 
     def __init__(self, server: viser.ViserServer, doc, robot, offset: np.ndarray, label_prefix: str,
                  extent: float, rate: float, changed: threading.Event, notes: list[str],
-                 urgent: threading.Event | None = None):
+                 urgent: threading.Event | None = None, engine: str = "thread"):
         from .. import Kinematics
 
         self.server = server
@@ -41,7 +44,11 @@ class LiveRobot:
         self.changed = changed  # set when something must be published
         self.notes = notes
         self.kin = Kinematics(robot)
-        self.engine = Engine(self.kin, rate=rate)
+        if engine == "process":  # the fixed-rate thread away from viser's interpreter lock
+            from ..engine_remote import ProcessEngine
+            self.engine: Engine = ProcessEngine(self.kin, robot, rate=rate)
+        else:
+            self.engine = Engine(self.kin, rate=rate)
         self.engine.subscribe(changed, urgent)  # urgent: the answer to an operator's input
         self.offset = np.asarray(offset, dtype=float)
         self.extent = extent

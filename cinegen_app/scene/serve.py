@@ -150,6 +150,10 @@ def main(args) -> int:
 
     from .preparing import Preparation
     preparation = Preparation().start()  # in parallel with parsing and viser's start
+    engine_kind = getattr(args, "engine", "process")
+    if engine_kind == "process":
+        from ..engine_remote import prestart
+        prestart()  # the first robot's engine process imports meanwhile (it ends when we exit)
 
     # 1. robots: explicit files must all load; the library skips bad files with a warning
     sources: list[Source] = []
@@ -238,7 +242,8 @@ def main(args) -> int:
             return 0
         app = App(server, sources, rate=rate, record_dir=record_dir,
                   record_format=getattr(args, "record_format", "json"), record_on_start=bool(record_dir),
-                  links=links, deadman_button=deadman_key(getattr(args, "deadman_button", None)))
+                  links=links, deadman_button=deadman_key(getattr(args, "deadman_button", None)),
+                  engine=engine_kind)
         if links:  # a change of controller while robot commands are enabled stops the robots first
             roles.roles.set_robot_stop(app.stop_all_robots,
                                        lambda: any(link.enabled for link in links.values()))
@@ -261,6 +266,9 @@ def main(args) -> int:
                 log.exception("robot link shutdown")
         if app is not None:
             app.close()
+        if engine_kind == "process":
+            from ..engine_remote import close_spares
+            close_spares()
         roles.close()
         server.stop()
         # stopped: the process is about to exit, and interpreter shutdown would put the default

@@ -163,3 +163,50 @@ def test_settle_gc_freezes_what_start_up_built():
         assert any(later[0] is o for o in gc.get_objects(generation=0))
     finally:
         gc.unfreeze()
+
+
+def _engine_hosts(parent: int) -> set[int]:
+    """Truth: the operating system's process table: the engine processes whose parent is `parent`."""
+    out = set()
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            cmd = (d / "cmdline").read_bytes().split(b"\0")
+            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == parent and b"cinegen_app.engine_host" in cmd:
+            out.add(int(d.name))
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux's /proc")
+def test_each_robot_engine_runs_in_a_process_of_its_own_that_ends_with_the_app():
+    """`cinegen serve` (default `--engine process`): the four-bar's engine runs in an engine process,
+    plus one spare; Ctrl-C ends them with the app. `--engine thread`: none."""
+    p, url = start_fourbar()
+    try:
+        assert url, p.stderr.read() if p.poll() is not None else "no URL printed"
+        hosts = _engine_hosts(p.pid)
+        assert len(hosts) == 2, hosts  # the robot's and the spare
+        p.send_signal(signal.SIGINT)
+        assert p.wait(timeout=20) == 0
+    finally:
+        stop(p)
+    for pid in hosts:
+        deadline = time.monotonic() + 10
+        while Path(f"/proc/{pid}").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not Path(f"/proc/{pid}").exists() or "Z" in Path(f"/proc/{pid}/stat").read_text().split()[2]
+    p = subprocess.Popen([sys.executable, "-m", "cinegen_app.cli", "serve", "robots/fourbar.raff", "--port", "0",
+                          "--engine", "thread"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        t_end = time.monotonic() + 60
+        while time.monotonic() < t_end and "CINEGEN" not in (p.stdout.readline() or "CINEGEN"):
+            pass
+        assert p.poll() is None and _engine_hosts(p.pid) == set()
+    finally:
+        p.send_signal(signal.SIGINT)
+        p.wait(timeout=20)
+        stop(p)

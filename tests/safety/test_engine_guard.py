@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from cinegen_app.engine import Engine
+from cinegen_app.engine_remote import ProcessEngine
 from cinegen_app.kinematics import Kinematics, Solver
 from cinegen_app.raff.parser import load_raff
 from cinegen_app.rotations import rotvec_to_matrix
@@ -28,10 +29,20 @@ class _Still:
         return None
 
 
-def _drag(mode: str | None, ticks: int = 900):
-    kin = Kinematics(load_raff(ROBOTS / "puma560.raff").robots["puma560"])
+def _drag(mode: str | None, ticks: int = 900, process: bool = False):
+    robot = load_raff(ROBOTS / "puma560.raff").robots["puma560"]
+    kin = Kinematics(robot)
+    if process:  # the engine and the guard's filter in an engine process, the guard's updates here
+        engine = ProcessEngine(kin, robot, rate=1 / PERIOD)
+        try:
+            return _drag_with(kin, engine, engine.solver, mode, ticks)
+        finally:
+            engine.stop()
     solver = Solver(kin)
-    engine = Engine(kin, solver, rate=1 / PERIOD)
+    return _drag_with(kin, Engine(kin, solver, rate=1 / PERIOD), solver, mode, ticks)
+
+
+def _drag_with(kin, engine, solver, mode, ticks):
     engine.attach(6, _Still())
     guard = SingularityGuard(kin, solver, mode=mode or MODES[0], period=PERIOD)
     if mode is not None:
@@ -70,6 +81,16 @@ def test_without_the_guard_the_drag_crosses_the_threshold_after_the_warning():
     warned, crossed, _, _ = _drag(None)
     assert warned is not None and crossed is not None
     assert crossed - warned > 0.3  # announced well ahead
+
+
+def test_the_guard_of_an_engine_process_gives_the_same_drag():
+    """Truth: the same drag with the engine in this process (the guard is rebuilt in the engine
+    process from its settings, and every `update` made here is copied there before the tick)."""
+    here = _drag("stop at the threshold", ticks=400)
+    there = _drag("stop at the threshold", ticks=400, process=True)
+    assert np.array_equal(here[3], there[3])
+    assert here[:3] == there[:3]
+    assert not np.array_equal(here[3], _drag(None, ticks=400)[3])  # the guard did act in these ticks
 
 
 def test_stop_at_the_threshold_never_crosses_and_joints_stay_bounded():

@@ -1,0 +1,530 @@
+"""The app's side of an engine process: `ProcessEngine`, an `Engine` whose fixed-rate thread runs in `engine_host`.
+
+In the served app the engine thread shared one interpreter lock with viser's event loop, the
+publisher and the GUI; a tick woken on time then often waited for the lock and missed its 2 ms
+deadline. `ProcessEngine` keeps the same API and contracts as `Engine` (it is one) but runs the
+solver, its fixed-rate thread, the singularity guard's filter and collision avoidance in a
+process of its own (`python -m cinegen_app.engine_host`), over a socket pair:
+
+- Every method that changes the state (attach, set_target, set_lock, set_joint, set_q, reset,
+  ...) is applied here at once, as `Engine` does (so a caller reads its effect back at once, and
+  errors are raised here), then sent to the process, which applies it to its own engine.
+- The process sends every stored step (q, result, targets, locks) and, after each command, its
+  state. They replace the copy here unless a newer command is still on its way (`applied` below
+  the seq of the last command sent): q listeners, q sinks (a robot link) and `on_step` (the
+  recorder) are called here, on the receiving thread, as the engine thread calls them.
+- Sensors stay here. `wake()` (a gizmo's new pose) and a poller every POLL_S (serial devices)
+  read them and send the readings; the process pushes them into stand-in sensors.
+- `solver` is a local `Solver` for what the app reads (options, the collision model's shapes);
+  setting an option or the obstacles through it reaches the process too. A step guard given to
+  `set_step_guard` is rebuilt in the process and its GUI state (`update`) copied there.
+- If the process ends unexpectedly, the error is counted, the robot holds (no new q), and a new
+  process is started with the state kept here (q, attachments and targets, locks, options,
+  obstacles, guard) after RESTART_DELAY_S.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .engine import Engine
+from .engine_stats import EngineStats
+from .sensors.base import Sensor
+
+log = logging.getLogger(__name__)
+
+#: Sensors that do not call `wake()` (serial devices) are read this often, s.
+POLL_S = 0.004
+#: A process that ended unexpectedly is restarted after this long, s.
+RESTART_DELAY_S = 0.5
+#: How long `warmup()` waits for a new process (imports, loading or compiling the kernels), s.
+START_TIMEOUT_S = 300.0
+#: How long `tick()` waits for the process's answer, s.
+CALL_TIMEOUT_S = 30.0
+#: The name of the thread receiving a process's steps (it calls the listeners).
+RECEIVER = "cinegen-engine-receiver"
+#: How long `stats` waits for the process's answer before it gives the latest it sent, s.
+STATS_TIMEOUT_S = 1.0
+
+
+_spares: list[tuple[subprocess.Popen, Connection]] = []  # started hosts waiting for a robot
+_spares_lock = threading.Lock()
+_keep_spare = False
+
+
+def _start_host() -> tuple[subprocess.Popen, Connection]:
+    """An engine process (`engine_host`) and our end of its socket; it imports and waits for a robot."""
+    ours, theirs = socket.socketpair()
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parent.parent)  # cinegen_app importable from anywhere
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    proc = subprocess.Popen([sys.executable, "-m", "cinegen_app.engine_host", str(theirs.fileno())],
+                            pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, env=env)
+    theirs.close()
+    return proc, Connection(ours.detach())
+
+
+def prestart(keep: bool = True) -> None:
+    """Start an engine process now, to be given the next robot: its imports (over a second) run
+    while the app starts. keep: after one is taken, start the next spare (robots loaded later)."""
+    global _keep_spare
+    with _spares_lock:
+        _keep_spare = keep
+        _spares.append(_start_host())
+
+
+def _take_host() -> tuple[subprocess.Popen, Connection]:
+    with _spares_lock:
+        while _spares:
+            proc, conn = _spares.pop(0)
+            if proc.poll() is None:
+                if _keep_spare:
+                    _spares.append(_start_host())
+                return proc, conn
+            conn.close()
+    return _start_host()
+
+
+def close_spares() -> None:
+    """End the spare engine processes (the app is closing)."""
+    global _keep_spare
+    with _spares_lock:
+        _keep_spare = False
+        spares = list(_spares)
+        _spares.clear()
+    for proc, conn in spares:
+        conn.close()  # the host ends on end of file
+        try:
+            proc.wait(2.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+class SolverRelay:
+    """The app's solver: reads go to a local `Solver`; `options.X = v` and the collision model's
+    `set_obstacles` also reach the engine process."""
+
+    def __init__(self, local, engine: "ProcessEngine"):
+        self._local = local
+        self._engine = engine
+        self.options = _OptionsRelay(local.options, engine)
+
+    def collision_model(self):
+        return _ModelRelay(self._local.collision_model(), self._engine)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._local, name)
+
+
+class _OptionsRelay:
+    def __init__(self, options, engine: "ProcessEngine"):
+        object.__setattr__(self, "_options", options)
+        object.__setattr__(self, "_engine", engine)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._options, name)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        setattr(self._options, name, value)
+        self._engine._set_option(name, value)
+
+
+class _ModelRelay:
+    def __init__(self, model, engine: "ProcessEngine"):
+        self._model = model
+        self._engine = engine
+
+    def set_obstacles(self, obstacles) -> None:
+        obstacles = list(obstacles)
+        self._model.set_obstacles(obstacles)
+        self._engine._set_obstacles(obstacles)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._model, name)
+
+
+class ProcessEngine(Engine):
+    """An `Engine` for `robot` (its model, as `Kinematics(robot)` takes it) whose thread runs in
+    an engine process (see the module). `kin` is the app's own kinematics of the same robot."""
+
+    def __init__(self, kin, robot, rate: float = 500.0, solver=None):
+        from .kinematics.solver import Solver
+        super().__init__(kin, solver if solver is not None else Solver(kin), rate)
+        self.solver = SolverRelay(self.solver, self)
+        self._robot = robot
+        self._send_lock = threading.RLock()  # seq order == send order; a restart's replay is whole
+        self._seq = 0
+        self._mirror_seq = 0  # seq of the last command that changed q, targets or locks
+        self._conn: Connection | None = None
+        self._proc: subprocess.Popen | None = None
+        self._hello = threading.Event()
+        self._failed: str | None = None
+        self._child_stats: EngineStats | None = None
+        self._calls = threading.Condition()
+        self._call_id = 0
+        self._replies: dict[int, Any] = {}
+        self._started = False
+        self._closing = False
+        self.restarts = 0  # processes started after one ended unexpectedly
+        self._fwd_lock = threading.Lock()
+        self._sensors_dragging: dict[int, bool] = {}
+        self._fresh = False  # a reading was sent since the last step came back
+        self._options: dict[str, Any] = {}
+        self._obstacles: list | None = None
+        self._guard_spec: dict | None = None
+        self._guard_sent: tuple | None = None
+        self._poll_stop = threading.Event()
+        self._poller: threading.Thread | None = None
+        self._spawn()
+
+    # -- the process ----------------------------------------------------------------------------
+    def _spawn(self) -> None:
+        """Start an engine process (a spare one when `prestart` left one) and its receiving
+        thread; the robot goes first."""
+        proc, conn = _take_host()
+        self._hello.clear()
+        self._failed = None
+        self._closing = False
+        self._conn, self._proc = conn, proc
+        conn.send((self._robot, self.rate))
+        threading.Thread(target=self._receive, args=(conn, proc), name=RECEIVER, daemon=True).start()
+
+    def _send(self, name: str, *args: Any, mirror: bool = False) -> int:
+        """Send one command; `mirror`: it changes q, targets or locks (see `_apply`)."""
+        with self._send_lock:
+            self._seq += 1
+            if mirror:
+                self._mirror_seq = self._seq
+            conn = self._conn
+            if conn is not None:
+                try:
+                    conn.send((self._seq, name, args))
+                except (OSError, ValueError):  # the process ended: a restart replays the state
+                    pass
+            return self._seq
+
+    def _receive(self, conn: Connection, proc: subprocess.Popen) -> None:
+        while True:
+            try:
+                batch = conn.recv()
+            except (EOFError, OSError):
+                break
+            except Exception as exc:  # a message that does not unpickle: counted, the link stays
+                self._record_error(exc, "engine process message")
+                continue
+            for msg in batch:
+                try:
+                    self._dispatch(msg)
+                except Exception as exc:
+                    self._record_error(exc, f"engine process message {msg[0]!r}")
+        try:
+            code = proc.wait(2.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            code = proc.wait()
+        with self._calls:
+            self._calls.notify_all()
+        if self._closing or conn is not self._conn:
+            return
+        self._record_error(RuntimeError(f"the engine process ended (exit status {code}); the robot holds "
+                                        f"and a new one starts"), "engine process")
+        self._hello.set()  # whoever waits for this process stops waiting
+        time.sleep(RESTART_DELAY_S)
+        if not self._closing and conn is self._conn:
+            self._restart()
+
+    def _restart(self) -> None:
+        """A new process with the state kept here (see the module)."""
+        with self._send_lock:
+            self.restarts += 1
+            self._spawn()
+            self._replay()
+            if self._started:
+                self._send("call", -1, "warmup")
+                self._send("start")
+
+    def _replay(self) -> None:  # caller holds self._send_lock
+        q, atts, locks = self.snapshot()
+        self._send("set_q", q, False, mirror=True)
+        for name, value in self._options.items():
+            self._send("option", name, value)
+        if self._obstacles is not None:
+            self._send("obstacles", self._obstacles)
+        self._send("step_options", dict(self._step_kwargs))
+        self._send("guard", self._guard_spec)
+        self._guard_sent = None
+        self._sync_guard()
+        for n, a in atts.items():
+            self._send("attach", n, id(a.sensor), a.sensor.name, a.translation, a.rotation, mirror=True)
+            self._send("restore", n, a.target, a.passive, mirror=True)
+        for j, v in locks.items():
+            self._send("set_lock", j, v, mirror=True)
+
+    def _dispatch(self, msg: tuple) -> None:
+        kind = msg[0]
+        if kind in ("step", "state"):
+            self._apply(*msg[1:])
+        elif kind == "stats":
+            self._child_stats = msg[1]
+            self.rate_now = msg[1].rate_now_hz or self.rate_now
+        elif kind == "reply":
+            with self._calls:
+                self._replies[msg[1]] = msg[2]
+                self._calls.notify_all()
+        elif kind == "hello":
+            self._hello.set()
+        elif kind == "failed":
+            self._failed = msg[1]
+            self._record_error(RuntimeError(msg[1]), "engine process start")
+            self._closing = True  # the same robot would fail again: no restart
+            self._hello.set()
+
+    def _apply(self, applied: int, q: np.ndarray, result, targets: dict, passive: dict, moved_at: dict,
+               locks: dict) -> None:
+        """A step or state of the process: stored unless a newer command is on its way."""
+        listener = atts = None
+        with self._lock:
+            if result is not None:
+                self._last_result = result
+            if applied >= self._mirror_seq:
+                for n, T in targets.items():
+                    att = self._attachments.get(n)
+                    if att is not None:
+                        att.target, att.passive, att.moved_at = T, passive[n], moved_at[n]
+                self._locks = dict(locks)
+                if not np.array_equal(q, self._q):
+                    self._q = q
+                    self._q_serial += 1
+                    fresh, self._fresh = self._fresh and result is not None, False
+                    self._notify(fresh)
+            if result is not None and self.on_step is not None:
+                listener = self.on_step
+                atts = {n: dataclasses.replace(a, target=targets.get(n, a.target), passive=passive.get(n, a.passive))
+                        for n, a in self._attachments.items()}
+        if listener is not None:
+            try:
+                listener(q.copy(), result, atts)
+            except Exception as exc:  # a listener must not stop the engine
+                self._record_error(exc, "step listener")
+
+    def _call(self, what: str, timeout: float) -> Any:
+        with self._calls:
+            self._call_id += 1
+            cid = self._call_id
+        proc = self._proc
+        self._send("call", cid, what)
+        with self._calls:
+            self._calls.wait_for(lambda: cid in self._replies or proc is None or proc.poll() is not None,
+                                 timeout)
+            return self._replies.pop(cid, None)
+
+    # -- sensors ----------------------------------------------------------------------------------
+    def _forward(self) -> None:
+        """Read every attached sensor once and send what changed (readings, drag state)."""
+        with self._fwd_lock:
+            with self._lock:
+                sensors = list({id(a.sensor): a.sensor for a in self._attachments.values()}.items())
+            items = {}
+            for key, sensor in sensors:
+                try:
+                    rd = sensor.read()
+                except Exception as exc:
+                    rd = None
+                    self._record_error(exc, f"sensor {getattr(sensor, 'name', '?')}")
+                dragging = getattr(sensor, "dragging", False) is True
+                if rd is not None or dragging != self._sensors_dragging.get(key, False):
+                    items[key] = (rd, dragging)
+                    self._sensors_dragging[key] = dragging
+            if items:
+                if any(rd is not None for rd, _ in items.values()):
+                    self._fresh = True
+                self._send("readings", items)
+
+    def _poll(self) -> None:
+        while not self._poll_stop.wait(POLL_S):
+            try:
+                self._forward()
+                self._sync_guard()
+            except Exception as exc:  # the poller must never die
+                self._record_error(exc, "sensor poll")
+
+    def _sync_guard(self) -> None:
+        guard = self._guard
+        if guard is None or self._guard_spec is None:
+            return
+        key = (guard.revision, guard.mode)
+        if key != self._guard_sent:
+            self._guard_sent = key
+            self._send("guard_state", guard.mode, guard.snapshot())
+
+    def wake(self) -> None:
+        """A sensor has a new reading: it is sent now (the process then ticks at once)."""
+        try:
+            self._forward()
+        except Exception as exc:
+            self._record_error(exc, "sensor forward")
+
+    # -- lifecycle ----------------------------------------------------------------------------
+    def warmup(self):
+        """The process's warm-up tick (waits for the process to start); its result."""
+        if not self._hello.wait(START_TIMEOUT_S) or self._failed is not None:
+            raise RuntimeError(f"the engine process did not start: {self._failed or 'timed out'}")
+        return self._call("warmup", START_TIMEOUT_S)
+
+    def tick(self):
+        """One synchronous tick in the process (readings and the guard's state sent first); its result."""
+        self._forward()
+        self._sync_guard()
+        out = self._call("tick", CALL_TIMEOUT_S)
+        return None if isinstance(out, BaseException) else out
+
+    def start(self) -> None:
+        with self._send_lock:
+            if self._proc is None or self._proc.poll() is not None:
+                self._restart_after_stop()
+            self._started = True
+            self._send("start")
+        if self._poller is None or not self._poller.is_alive():
+            self._poll_stop.clear()
+            self._poller = threading.Thread(target=self._poll, name="cinegen-engine-poll", daemon=True)
+            self._poller.start()
+
+    def _restart_after_stop(self) -> None:  # caller holds self._send_lock
+        self._spawn()
+        self._replay()
+
+    def stop(self, timeout: float = 2.0) -> None:
+        """Stop the process (the state here is kept: `start()` starts a new one with it)."""
+        self._poll_stop.set()
+        with self._send_lock:
+            self._closing = True
+            self._started = False
+            conn, proc = self._conn, self._proc
+            if conn is not None:
+                try:
+                    conn.send((self._seq + 1, "exit", ()))
+                except (OSError, ValueError):
+                    pass
+        if proc is not None:
+            try:
+                proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        if conn is not None:
+            conn.close()
+        with self._calls:
+            self._calls.notify_all()
+
+    @property
+    def running(self) -> bool:
+        proc = self._proc
+        return self._started and proc is not None and proc.poll() is None
+
+    @property
+    def process_id(self) -> int | None:
+        return None if self._proc is None else self._proc.pid
+
+    @property
+    def stats(self) -> EngineStats:
+        """The process's statistics, with the errors counted here (sensors, listeners, the process).
+        Asked of the running process (so its step counter matches the steps received here), else
+        the latest it sent."""
+        # (not on the receiving thread, a listener's: the answer would wait behind it)
+        if self.running and self._hello.is_set() and threading.current_thread().name != RECEIVER:
+            fresh = self._call("stats", STATS_TIMEOUT_S)
+            if isinstance(fresh, EngineStats):
+                self._child_stats = fresh
+        with self._lock:
+            local = self._record.copy()
+        theirs = self._child_stats
+        if theirs is None:
+            return local.summary(rate=self.rate, rate_now=self.rate_now, result=self.last_result,
+                                 running=self.running)
+        return dataclasses.replace(theirs, errors=theirs.errors + local.errors,
+                                   last_error=local.last_error or theirs.last_error, running=self.running)
+
+    def reset_stats(self) -> None:
+        super().reset_stats()
+        self._send("reset_stats")
+
+    # -- the state: applied here, then sent ---------------------------------------------------
+    def attach(self, node: int, sensor: Sensor, translation: int = 3, rotation: int = 3) -> None:
+        super().attach(node, sensor, translation, rotation)
+        self._send("attach", node, id(sensor), sensor.name, int(translation), int(rotation), mirror=True)
+
+    def detach(self, node: int) -> Sensor | None:
+        out = super().detach(node)
+        self._send("detach", node, mirror=True)
+        return out
+
+    def set_target(self, node: int, base_T_target: np.ndarray) -> None:
+        super().set_target(node, base_T_target)
+        self._send("set_target", node, np.array(base_T_target, dtype=float), mirror=True)
+
+    def rezero(self, node: int | None = None) -> None:
+        super().rezero(node)
+        self._send("rezero", node, mirror=True)
+
+    def set_passive(self, node: int | None, passive: bool) -> None:
+        super().set_passive(node, passive)
+        self._send("set_passive", node, bool(passive), mirror=True)
+
+    def set_lock(self, joint: int, value: float) -> None:
+        super().set_lock(joint, value)
+        self._send("set_lock", joint, float(value), mirror=True)
+
+    def release_lock(self, joint: int | None = None) -> None:
+        super().release_lock(joint)
+        self._send("release_lock", joint, mirror=True)
+
+    def set_joint(self, joint: int, value: float, rezero: bool = True) -> None:
+        super().set_joint(joint, value, rezero)
+        self._send("set_joint", joint, float(value), bool(rezero), mirror=True)
+
+    def set_q(self, q: np.ndarray, rezero: bool = True) -> None:
+        super().set_q(q, rezero)
+        self._send("set_q", np.asarray(q, dtype=float).reshape(-1), bool(rezero), mirror=True)
+
+    def reset(self) -> None:
+        super().reset()
+        self._send("reset", mirror=True)
+
+    def set_step_options(self, **options: Any) -> None:
+        super().set_step_options(**options)
+        self._send("step_options", options)
+
+    def set_step_guard(self, guard: Any) -> None:
+        super().set_step_guard(guard)
+        spec = None
+        if guard is not None:
+            spec = {"lower": guard.lower, "hard": guard.hard, "mode": guard.mode, "warn_time": guard.warn_time,
+                    "period": guard.period}
+        with self._send_lock:
+            self._guard_spec = spec
+            self._guard_sent = None
+            self._send("guard", spec)
+            self._sync_guard()
+
+    def _set_option(self, name: str, value: Any) -> None:
+        with self._send_lock:
+            self._options[name] = value
+            self._send("option", name, value)
+
+    def _set_obstacles(self, obstacles: list) -> None:
+        with self._send_lock:
+            self._obstacles = list(obstacles)
+            self._send("obstacles", self._obstacles)
