@@ -113,13 +113,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--record", action="store_true",
                     help="measure while the server records the session (cinegen serve --record DIR)")
     ap.add_argument("--plots", choices=("all", "off"), default=None, help="every chart on, or every chart off")
+    ap.add_argument("--engine", choices=("process", "thread"), default="process", help="cinegen serve --engine")
     args = ap.parse_args(argv)
     # two cadences: updates back to back (a script), and the browser's (it throttles gizmo updates to 50 ms)
     cadences = [(0.005, args.n), (0.050, max(20, args.n // 2))]
     if args.url:
         results = [measure(args.url, n, gap=gap, plots=args.plots) for gap, n in cadences]
     else:
-        with recording_server(args.robot, args.record) as srv:
+        with recording_server(args.robot, args.record, args.engine) as srv:
             results = [measure(srv.url, n, gap=gap, plots=args.plots) for gap, n in cadences]
     for res in results:
         res["record"] = args.record
@@ -128,10 +129,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 @contextlib.contextmanager
-def recording_server(robot: str, record: bool):
-    """`cinegen serve ROBOT`, with `--record TMPDIR` when `record` (the file is thrown away)."""
+def recording_server(robot: str, record: bool, engine: str = "process"):
+    """`cinegen serve ROBOT --engine ENGINE`, with `--record TMPDIR` when `record` (the file is thrown away)."""
     with tempfile.TemporaryDirectory() as tmp:
-        extra = ["--record", tmp] if record else []
+        extra = (["--record", tmp] if record else []) + ["--engine", engine]
         with ServerProcess([robot], cwd=REPO, extra_args=extra) as srv:
             yield srv
 

@@ -493,6 +493,12 @@ class Engine:
             record, result = self._record.copy(), self._last_result
         return record.summary(rate=self.rate, rate_now=self.rate_now, result=result, running=self.running)
 
+    def timing(self) -> tuple[TickRecord, float, bool]:
+        """(a copy of the timing record, the adaptive rate, running): what `stats` summarises, for
+        an engine process to send (the medians are then computed by the app, not beside the thread)."""
+        with self._lock:
+            return self._record.copy(), self.rate_now, self.running
+
     # -- one tick ---------------------------------------------------------------------------
     def tick(self) -> StepResult | None:
         """One synchronous step: read sensors, update targets, solve, store q.

@@ -9,7 +9,8 @@ order (`(seq, name, args)`, see `COMMANDS`) and sends back, batched by one sende
   (the engine's step listener: it only enqueues), `applied` being the last command seq applied;
 - ("state", applied, q, None, targets, ...) after every command, so the app's copy ends where
   the engine is;
-- ("stats", EngineStats) every STATS_EVERY_S; ("reply", call_id, value) to a call (warm-up, tick).
+- ("stats", record, rate_now, running) every STATS_EVERY_S (the engine's timing record, which the
+  app summarises); ("reply", call_id, value) to a call (warm-up, tick, the timing record).
 
 Sensors stay in the app: a reading it forwards ("readings") is pushed into the `Relay` sensor
 standing for that sensor here, and the engine reads it at its next tick. The host ignores Ctrl-C
@@ -37,8 +38,8 @@ from .sensors.base import Sensor
 
 log = logging.getLogger("cinegen.engine_host")
 
-#: The engine statistics are sent this often, s.
-STATS_EVERY_S = 0.2
+#: The engine's timing record is sent this often, s (the app also asks for it: `stats`).
+STATS_EVERY_S = 1.0
 
 
 class Relay(Sensor):
@@ -132,7 +133,7 @@ class Host:
                 self.handle(*msg)
             if time.monotonic() >= next_stats:
                 next_stats = time.monotonic() + STATS_EVERY_S
-                self.out.put(("stats", self.engine.stats))
+                self.out.put(("stats", *self.engine.timing()))
         self.engine.stop()
         self.out.put(None)
         self._sender.join(1.0)
@@ -202,7 +203,7 @@ class Host:
     def c_call(self, call_id: int, what: str) -> None:
         try:
             if what == "stats":
-                value = self.engine.stats
+                value = self.engine.timing()
             else:
                 value = lite(self.engine.warmup() if what == "warmup" else self.engine.tick())
         except Exception as exc:  # the engine's own methods do not raise; say so if one did

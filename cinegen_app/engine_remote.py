@@ -40,15 +40,20 @@ from typing import Any
 import numpy as np
 
 from .engine import Engine
-from .engine_stats import EngineStats
+from .engine_stats import EngineStats, TickRecord
 from .sensors.base import Sensor
 
 log = logging.getLogger(__name__)
 
 #: Sensors that do not call `wake()` (serial devices) are read this often, s.
 POLL_S = 0.004
+#: With only sensors that do (`Sensor.wakes_engine`: gizmos), the poller runs this often, s (for
+#: the drag state and the guard's state).
+IDLE_POLL_S = 0.05
 #: A process that ended unexpectedly is restarted after this long, s.
 RESTART_DELAY_S = 0.5
+#: A spare engine process taken by a robot is replaced this long after, s.
+SPARE_DELAY_S = 5.0
 #: How long `warmup()` waits for a new process (imports, loading or compiling the kernels), s.
 START_TIMEOUT_S = 300.0
 #: How long `tick()` waits for the process's answer, s.
@@ -90,11 +95,19 @@ def _take_host() -> tuple[subprocess.Popen, Connection]:
         while _spares:
             proc, conn = _spares.pop(0)
             if proc.poll() is None:
-                if _keep_spare:
-                    _spares.append(_start_host())
+                if _keep_spare:  # later: its imports would compete with the first drags
+                    timer = threading.Timer(SPARE_DELAY_S, _replace_spare)
+                    timer.daemon = True
+                    timer.start()
                 return proc, conn
             conn.close()
     return _start_host()
+
+
+def _replace_spare() -> None:
+    with _spares_lock:
+        if _keep_spare and not _spares:
+            _spares.append(_start_host())
 
 
 def close_spares() -> None:
@@ -172,7 +185,7 @@ class ProcessEngine(Engine):
         self._proc: subprocess.Popen | None = None
         self._hello = threading.Event()
         self._failed: str | None = None
-        self._child_stats: EngineStats | None = None
+        self._child_record: TickRecord | None = None  # the process's timing record (`stats`)
         self._calls = threading.Condition()
         self._call_id = 0
         self._replies: dict[int, Any] = {}
@@ -278,8 +291,7 @@ class ProcessEngine(Engine):
         if kind in ("step", "state"):
             self._apply(*msg[1:])
         elif kind == "stats":
-            self._child_stats = msg[1]
-            self.rate_now = msg[1].rate_now_hz or self.rate_now
+            self._timing(msg[1:])
         elif kind == "reply":
             with self._calls:
                 self._replies[msg[1]] = msg[2]
@@ -354,7 +366,11 @@ class ProcessEngine(Engine):
                 self._send("readings", items)
 
     def _poll(self) -> None:
-        while not self._poll_stop.wait(POLL_S):
+        period = POLL_S
+        while not self._poll_stop.wait(period):
+            with self._lock:
+                quiet = all(getattr(a.sensor, "wakes_engine", False) for a in self._attachments.values())
+            period = IDLE_POLL_S if quiet else POLL_S
             try:
                 self._forward()
                 self._sync_guard()
@@ -440,22 +456,27 @@ class ProcessEngine(Engine):
 
     @property
     def stats(self) -> EngineStats:
-        """The process's statistics, with the errors counted here (sensors, listeners, the process).
-        Asked of the running process (so its step counter matches the steps received here), else
-        the latest it sent."""
+        """The process's statistics, with the errors counted here (sensors, listeners, the process):
+        its timing record, asked of the running process (so its step counter matches the steps
+        received here; else the latest it sent), summarised here."""
         # (not on the receiving thread, a listener's: the answer would wait behind it)
         if self.running and self._hello.is_set() and threading.current_thread().name != RECEIVER:
             fresh = self._call("stats", STATS_TIMEOUT_S)
-            if isinstance(fresh, EngineStats):
-                self._child_stats = fresh
+            if isinstance(fresh, tuple):
+                self._timing(fresh)
         with self._lock:
             local = self._record.copy()
-        theirs = self._child_stats
+        theirs = self._child_record
+        running = self.running
         if theirs is None:
-            return local.summary(rate=self.rate, rate_now=self.rate_now, result=self.last_result,
-                                 running=self.running)
-        return dataclasses.replace(theirs, errors=theirs.errors + local.errors,
-                                   last_error=local.last_error or theirs.last_error, running=self.running)
+            return local.summary(rate=self.rate, rate_now=self.rate_now, result=self.last_result, running=running)
+        st = theirs.summary(rate=self.rate, rate_now=self.rate_now, result=self.last_result, running=running)
+        return dataclasses.replace(st, errors=st.errors + local.errors, last_error=local.last_error or st.last_error)
+
+    def _timing(self, timing: tuple) -> None:
+        record, rate_now, _ = timing
+        self._child_record = record
+        self.rate_now = rate_now
 
     def reset_stats(self) -> None:
         super().reset_stats()

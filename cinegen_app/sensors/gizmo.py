@@ -51,6 +51,7 @@ class GizmoSensor(Sensor):
     """A sensor fed by a browser transform control (absolute poses, base frame)."""
 
     device = "gizmo"
+    wakes_engine = True  # the scene wakes the engine after every push (scene/constraints.py)
 
     def __init__(self, sensor_id: int = 0, translation: int = 3, rotation: int = 3, name: str | None = None):
         super().__init__(sensor_id, translation, rotation, name)

@@ -268,3 +268,18 @@ def test_a_step_guard_is_rebuilt_in_the_process_and_follows_its_updates(delta):
         assert remote.stats.errors == 0
     finally:
         remote.stop()
+
+
+def test_a_sensor_that_does_not_wake_the_engine_is_polled(pair):
+    """A serial device pushes from its reader thread and calls nothing: its readings still reach
+    the process (read here every POLL_S), increments added up as the in-process engine does."""
+    remote, _, (sensor, _), node = pair
+    assert sensor.wakes_engine is False
+    remote.start()
+    T0 = remote.target(node).copy()
+    for _ in range(10):
+        sensor.push(Reading(delta=np.array([0.0005, 0.0, 0.0, 0.0, 0.0, 0.0])))  # no wake()
+        time.sleep(0.01)
+    goal = T0[:3, 3] + [0.005, 0.0, 0.0]
+    wait_until(lambda: np.allclose(remote.target(node)[:3, 3], goal, atol=1e-12), 10.0, "the summed increments")
+    wait_until(lambda: np.linalg.norm(remote.poses()[node][:3, 3] - goal) < 1e-6, 10.0, "the platform")

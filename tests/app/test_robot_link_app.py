@@ -112,12 +112,23 @@ def test_deadman_key_enables_while_held(session):
     panel = app.panels.robot
     row = panel.rows[0]
     device = types.SimpleNamespace(mapping=types.SimpleNamespace(_pressed=frozenset({5})))
-    panel._deadman_row(types.SimpleNamespace(robot=types.SimpleNamespace(name=r.name, sensors={1: device}),
-                                             link=link, enable=row.enable), 5)
+
+    def look() -> None:  # what the deadman thread does 50 times a second
+        panel._deadman_row(types.SimpleNamespace(robot=types.SimpleNamespace(name=r.name, sensors={1: device}),
+                                                 link=link, enable=row.enable), 5)
+
+    def press() -> bool:  # a press the link refused (its state late for a moment) is released and pressed again
+        device.mapping._pressed = frozenset({5})
+        look()
+        if not link.enabled:
+            device.mapping._pressed = frozenset()
+            look()
+        return link.enabled
+
+    polling.wait_until(press, 10, "motion enabled while the key is held")
     assert link.enabled and row.enable.value is True
     device.mapping._pressed = frozenset({2})
-    panel._deadman_row(types.SimpleNamespace(robot=types.SimpleNamespace(name=r.name, sensors={1: device}),
-                                             link=link, enable=row.enable), 5)
+    look()
     assert not link.enabled and row.enable.value is False
 
 

@@ -184,12 +184,15 @@ def _engine_hosts(parent: int) -> set[int]:
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux's /proc")
 def test_each_robot_engine_runs_in_a_process_of_its_own_that_ends_with_the_app():
     """`cinegen serve` (default `--engine process`): the four-bar's engine runs in an engine process,
-    plus one spare; Ctrl-C ends them with the app. `--engine thread`: none."""
+    and a spare one is started after it; Ctrl-C ends them with the app. `--engine thread`: none."""
     p, url = start_fourbar()
     try:
         assert url, p.stderr.read() if p.poll() is not None else "no URL printed"
+        deadline = time.monotonic() + 30
+        while len(_engine_hosts(p.pid)) < 2 and time.monotonic() < deadline:
+            time.sleep(0.1)
         hosts = _engine_hosts(p.pid)
-        assert len(hosts) == 2, hosts  # the robot's and the spare
+        assert len(hosts) == 2, hosts  # the robot's, and a new spare for a robot loaded later
         p.send_signal(signal.SIGINT)
         assert p.wait(timeout=20) == 0
     finally:
