@@ -15,6 +15,10 @@ def test_cli_has_documented_commands():
     assert (args.command, args.files, args.host, args.port, args.rate) == (
         "serve", ["robots/minidelta.raff"], "127.0.0.1", 0, 250.0)
     assert p.parse_args(["serve"]).host == "127.0.0.1"
+    assert p.parse_args(["serve"]).engine == "process"  # each robot's engine in a process of its own
+    assert p.parse_args(["serve", "--engine", "thread"]).engine == "thread"
+    with pytest.raises(SystemExit):
+        p.parse_args(["serve", "--engine", "fork"])
     assert p.parse_args(["check", "a.raff"]).files == ["a.raff"]
     assert p.parse_args(["sensor", "/dev/ttyS0", "--device", "magellan"]).device == "magellan"
     assert p.parse_args(["fake-device", "spaceball"]).device == "spaceball"
