@@ -56,7 +56,8 @@ import numpy as np
 from .engine_stats import (  # noqa: F401  (re-exported: the engine's public names)
     ADAPT_DOWN, ADAPT_HIGH, ADAPT_LOW, ADAPT_SLOW_TICK, ADAPT_UP, IDLE_AFTER_S, MIN_RATE_HZ, STATS_WINDOW,
     EngineStats, TickRecord, adapt_rate)
-from .engine_targets import apply_delta, apply_reading, solver_target  # noqa: F401
+from .engine_targets import (  # noqa: F401
+    apply_delta, apply_reading, dragged_targets, solver_target, solver_targets)
 from .engine_types import (  # noqa: F401
     Attachment, KinematicsModel, StepListener, StepResult, StepSolver)
 from .sensors.base import Reading, Sensor
@@ -602,33 +603,13 @@ class Engine:
             return self._dragged_locked(time.monotonic())
 
     def _dragged_locked(self, now: float) -> set[int]:  # caller holds self._lock
-        active = [a for a in self._attachments.values() if not a.passive]
-        dragged = {a.node for a in active
-                   if getattr(a.sensor, "dragging", False) is True or now - a.moved_at <= DRAG_WINDOW_S}
-        if not dragged and active:
-            last = max(active, key=lambda a: a.moved_at)
-            if last.moved_at > float("-inf"):
-                dragged = {last.node}
-        return dragged
+        return dragged_targets(self._attachments.values(), now, DRAG_WINDOW_S)
 
     def _targets_locked(self) -> dict:  # caller holds self._lock
-        """The solver's targets. With two or more, the dragged ones get priority 1 and every other
-        one is a pin (priority 0, held first); a target that stops being dragged becomes a pin
-        where its node is (its unreachable remainder would otherwise pull the others away)."""
-        active = {n: a for n, a in self._attachments.items() if not a.passive}
-        if len(active) < 2:
-            self._dragged = set()
-            return {n: solver_target(a) for n, a in active.items()}
-        dragged = self._dragged_locked(time.monotonic())
-        demoted = (self._dragged - dragged) & active.keys()
-        if demoted:
-            poses = self._poses_locked()
-            for n in demoted:
-                active[n].target = np.array(poses[n], dtype=float)
-        self._dragged = dragged
-        if not dragged or len(dragged) == len(active):
-            return {n: solver_target(a) for n, a in active.items()}
-        return {n: solver_target(a, 1 if n in dragged else 0) for n, a in active.items()}
+        """The solver's targets (`engine_targets.solver_targets`: pins and the dragged level)."""
+        targets, self._dragged = solver_targets(self._attachments, self._dragged,
+                                                lambda: self._dragged_locked(time.monotonic()), self._poses_locked)
+        return targets
 
     def record_error(self, exc: BaseException, where: str) -> None:
         """Count an error of `where` in the statistics and log it (at most one traceback a second)."""

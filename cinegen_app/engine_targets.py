@@ -1,9 +1,9 @@
-"""Sensor readings to solver targets: pose increments (world, link, camera frame), readings, solver target forms."""
+"""Sensor readings to solver targets: pose increments (world, link, camera frame), readings, solver target forms, pins."""
 
 from __future__ import annotations
 
 import time
-from typing import Callable
+from typing import Callable, Iterable, Mapping
 
 import numpy as np
 
@@ -93,3 +93,37 @@ def solver_target(att: Attachment, priority: int | None = None):
     if att.position_only and att.translation == 3:
         return Target(att.target[:3, 3].copy(), 3, 0, priority=priority or 0)
     return Target(att.target.copy(), att.translation, att.rotation, priority=priority or 0)
+
+
+def dragged_targets(attachments: Iterable[Attachment], now: float, window: float) -> set[int]:
+    """The active (not passive) targets being dragged: their sensor says so (`dragging`) or a
+    reading moved them within `window` s; when none is, the most recently moved one (released, it
+    still yields to the pins). Empty when no reading ever moved one."""
+    active = [a for a in attachments if not a.passive]
+    dragged = {a.node for a in active
+               if getattr(a.sensor, "dragging", False) is True or now - a.moved_at <= window}
+    if not dragged and active:
+        last = max(active, key=lambda a: a.moved_at)
+        if last.moved_at > float("-inf"):
+            dragged = {last.node}
+    return dragged
+
+
+def solver_targets(attachments: Mapping[int, Attachment], before: set[int], dragged_now: Callable[[], set[int]],
+                   poses: Callable[[], dict]) -> tuple[dict, set[int]]:
+    """(the solver's targets, the nodes given the dragged level). With two or more active targets,
+    the dragged ones (`dragged_now()`) get priority 1 and every other one is a pin (priority 0,
+    held first); one dragged `before` and not any more becomes a pin where its node is (`poses()`:
+    its unreachable remainder would otherwise pull the others away)."""
+    active = {n: a for n, a in attachments.items() if not a.passive}
+    if len(active) < 2:
+        return {n: solver_target(a) for n, a in active.items()}, set()
+    dragged = dragged_now()
+    demoted = (before - dragged) & active.keys()
+    if demoted:
+        at = poses()
+        for n in demoted:
+            active[n].target = np.array(at[n], dtype=float)
+    if not dragged or len(dragged) == len(active):
+        return {n: solver_target(a) for n, a in active.items()}, dragged
+    return {n: solver_target(a, 1 if n in dragged else 0) for n, a in active.items()}, dragged
