@@ -110,6 +110,15 @@ def _replace_spare() -> None:
             _spares.append(_start_host())
 
 
+def _end(proc: subprocess.Popen, timeout: float) -> int:
+    """Wait `timeout` s for an engine process to end (it ends on end of file), then kill it; its status."""
+    try:
+        return proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait()
+
+
 def close_spares() -> None:
     """End the spare engine processes (the app is closing)."""
     global _keep_spare
@@ -119,11 +128,7 @@ def close_spares() -> None:
         _spares.clear()
     for proc, conn in spares:
         conn.close()  # the host ends on end of file
-        try:
-            proc.wait(2.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        _end(proc, 2.0)
 
 
 class SolverRelay:
@@ -243,11 +248,7 @@ class ProcessEngine(Engine):
                     self._dispatch(msg)
                 except Exception as exc:
                     self._record_error(exc, f"engine process message {msg[0]!r}")
-        try:
-            code = proc.wait(2.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            code = proc.wait()
+        code = _end(proc, 2.0)
         with self._calls:
             self._calls.notify_all()
         if self._closing or conn is not self._conn:
@@ -263,11 +264,15 @@ class ProcessEngine(Engine):
         """A new process with the state kept here (see the module)."""
         with self._send_lock:
             self.restarts += 1
-            self._spawn()
-            self._replay()
+            self._renew()
             if self._started:
                 self._send("call", -1, "warmup")
                 self._send("start")
+
+    def _renew(self) -> None:  # caller holds self._send_lock
+        """A new process given the state kept here."""
+        self._spawn()
+        self._replay()
 
     def _replay(self) -> None:  # caller holds self._send_lock
         q, atts, locks = self.snapshot()
@@ -410,17 +415,13 @@ class ProcessEngine(Engine):
     def start(self) -> None:
         with self._send_lock:
             if self._proc is None or self._proc.poll() is not None:
-                self._restart_after_stop()
+                self._renew()
             self._started = True
             self._send("start")
         if self._poller is None or not self._poller.is_alive():
             self._poll_stop.clear()
             self._poller = threading.Thread(target=self._poll, name="cinegen-engine-poll", daemon=True)
             self._poller.start()
-
-    def _restart_after_stop(self) -> None:  # caller holds self._send_lock
-        self._spawn()
-        self._replay()
 
     def stop(self, timeout: float = 2.0) -> None:
         """Stop the process (the state here is kept: `start()` starts a new one with it)."""
@@ -429,17 +430,9 @@ class ProcessEngine(Engine):
             self._closing = True
             self._started = False
             conn, proc = self._conn, self._proc
-            if conn is not None:
-                try:
-                    conn.send((self._seq + 1, "exit", ()))
-                except (OSError, ValueError):
-                    pass
+            self._send("exit")
         if proc is not None:
-            try:
-                proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            _end(proc, timeout)
         if conn is not None:
             conn.close()
         with self._calls:

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 import urdf_helpers
-from e2e_helpers import joint_values_from_poses, serving
+from e2e_helpers import joint_values_from_poses, load_robot, serving
 
 from cinegen_app.testing import ServerProcess
 
@@ -66,13 +66,6 @@ def artifacts() -> Path:
 @pytest.fixture(scope="session")
 def joints_from_poses():
     return joint_values_from_poses
-
-
-def load_robot(name: str):
-    from cinegen_app import load_raff
-
-    doc = load_raff(ROBOTS / f"{name}.raff")
-    return next(iter(doc.robots.values()))
 
 
 @pytest.fixture(scope="session")

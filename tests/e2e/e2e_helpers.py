@@ -1,4 +1,4 @@
-"""End-to-end test helpers: a served `cinegen serve` stopped with a warning, waiting for a node to settle, joints from poses."""
+"""End-to-end test helpers: a served `cinegen serve` stopped with a warning, waiting for a node to settle, robots and joints from poses."""
 
 from __future__ import annotations
 
@@ -8,6 +8,15 @@ import time
 import numpy as np
 
 import truth
+
+
+def load_robot(name: str):
+    """The model.Robot of `robots/<name>.raff` (its first robot), parsed."""
+    from cinegen_app import load_raff
+    from cinegen_app.library import robots_dir
+
+    doc = load_raff(robots_dir() / f"{name}.raff")
+    return next(iter(doc.robots.values()))
 
 
 def serving(srv, what: str):

@@ -14,11 +14,9 @@ import time
 import numpy as np
 import pytest
 
-from e2e_helpers import joint_values_from_poses, settled
+from e2e_helpers import joint_values_from_poses, load_robot, settled
 
-from cinegen_app import load_raff
 from cinegen_app.client import Client, ClientError
-from cinegen_app.library import robots_dir
 
 pytestmark = pytest.mark.e2e
 
@@ -27,15 +25,11 @@ GIZMO = f"{ROOT}/gizmos/8"
 FLANGE = f"{ROOT}/links/8"
 
 
-def robot_file(name: str):
-    return robots_dir() / f"{name}.raff"
-
-
 def _home(c: Client, timeout: float = 30.0) -> None:
     """Press "Reset to home" (and "free") until every joint recovered from the published poses is
     the file's home value (a server still working through a flooding client's backlog may move
     the robot again after a press)."""
-    robot = next(iter(load_raff(robot_file("panda")).robots.values()))
+    robot = load_robot("panda")
     home = {j: (link.theta if link.joint == "revolute" else link.r) for j, link in robot.links.items()
             if link.joint != "fixed"}
 
