@@ -27,6 +27,7 @@ VMAX, AMAX = math.radians(30.0), math.radians(90.0)  # docs/robot-link.md defaul
 LATENCY = 0.05
 T0 = 1_767_225_600.0
 SECONDS, RATE = 2.0, 50.0
+COMMAND_RATE = 100.0  # the robot link's command rate, Hz
 
 
 def wait_for(cond, timeout=20.0, what="condition"):
@@ -83,7 +84,7 @@ def panda_recording(tmp_path_factory):
 
 
 def _args(**kw):
-    a = argparse.Namespace(driver="sim", latency=LATENCY, command_rate=100.0, zenoh_connect=[], zenoh_listen=[],
+    a = argparse.Namespace(driver="sim", latency=LATENCY, command_rate=COMMAND_RATE, zenoh_connect=[], zenoh_listen=[],
                            zenoh_format="json", zenoh_scouting=False)
     for k, v in kw.items():
         setattr(a, k, v)
@@ -169,14 +170,14 @@ def test_enable_off_holds_then_follows_within_limits(replay, panda_recording):
     # the ghost: /robots/panda/measured/links/<id> at the reference FK of the measured q
     kin = robot.drawing.kin
 
-    def ghost_error():  # the replay's loop redraws the ghost about 30 times a second
+    def ghost_off():  # the replay's loop redraws the ghost about 30 times a second
         ref = kin.forward_reference(measured(robot))
-        return max(np.max(np.abs(np.array(robot.ghost.handles[nid].position) - ref[nid][:3, 3]))
-                   for nid in kin.joints)
+        # viser keeps a node's pose when the new one is np.allclose to it (rtol 1e-5, atol 1e-8):
+        # once the robot creeps to its end by smaller steps the drawing stays within that of it
+        return [nid for nid in kin.joints
+                if not np.allclose(ref[nid][:3, 3], robot.ghost.handles[nid].position, rtol=1e-5, atol=1e-8)]
 
-    # (the ghost is redrawn ~30 times a second from the latest measured q, read apart from it:
-    # while the robot still creeps toward the recorded end the two may differ by a trace)
-    wait_for(lambda: ghost_error() < 1e-6, what="the ghost at the measured pose")
+    wait_for(lambda: not ghost_off(), what="the ghost at the measured pose")
     for nid in kin.joints:
         assert robot.ghost.handles[nid].name == f"/robots/panda/measured/links/{nid}"
     assert robot.ghost.root == "/robots/panda/measured"
@@ -211,15 +212,20 @@ def test_scrub_jump_is_shaped_and_stop_brakes(replay, panda_recording):
     speed = np.abs(np.array([w for _, _, w in sent[k_stop - 1:k_rest]]))
     assert np.all(np.diff(speed, axis=0) <= 1e-15)  # every joint only slows down after Stop
     assert np.all(sent[k_rest - 1][2] == 0.0)
-    ticks = k_rest - k_stop  # braking from v0 at AMAX takes v0 / (AMAX dt) ticks of the shaper
-    assert ticks <= math.ceil(v0 / (AMAX * 0.01)) + 1, (ticks, v0)
+    # time-optimal braking: every tick after Stop takes AMAX dt off each joint's speed (or what is
+    # left), dt being the tick's own (its stamps; the link caps a late tick at 3 command periods)
+    stamps = np.array([t for t, _, _ in sent[k_stop - 1:k_rest]])
+    dts = np.minimum(np.diff(stamps), 3.0 / COMMAND_RATE)[:, None]
+    np.testing.assert_allclose(speed[1:], np.maximum(0.0, speed[:-1] - AMAX * dts), rtol=0, atol=1e-12)
     # the robot settles; the held command is re-synced onto it (docs/robot-link.md), one latency
     # after the measured state arrives
     held = wait_still(lambda: sent[-1][1], what="the held command")
     rp.seek(SECONDS)  # the timeline moves: a stopped robot does not
     time.sleep(0.3)
     np.testing.assert_allclose(sent[-1][1], held, atol=1e-12)
-    assert np.max(np.abs(held - qs[-1])) > 0.05
+    # it stopped short of the recorded end: reaching v0 from rest and braking from it at AMAX at
+    # most covers v0^2 / AMAX at least (less a tick's rounding)
+    assert abs(held[0] - qs[-1][0]) > 0.9 * v0 ** 2 / AMAX, (held[0], v0)
     assert not rp.panel.enable_box.value
 
 
