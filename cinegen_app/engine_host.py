@@ -22,7 +22,6 @@ publisher, the GUI) is the reason for the process.
 from __future__ import annotations
 
 import dataclasses
-import gc
 import logging
 import queue
 import signal
@@ -32,6 +31,7 @@ import time
 from multiprocessing.connection import Connection
 
 from .engine import Engine
+from .engine_stats import settle_gc
 from .kinematics.solver import Solver  # imported before the robot comes: a spare host is ready sooner
 from .kinematics.tree import Kinematics
 from .sensors.base import Sensor
@@ -109,13 +109,13 @@ class Host:
         self.out.put(("step", self.applied, q, lite(result), *self._targets(atts), self.engine.locks))
 
     @staticmethod
-    def _targets(atts) -> tuple[dict, dict, dict]:
-        return ({n: a.target.copy() for n, a in atts.items()}, {n: a.passive for n, a in atts.items()},
-                {n: a.moved_at for n, a in atts.items()})
+    def _targets(atts, copy: bool = True) -> tuple[dict, dict, dict]:
+        return ({n: a.target.copy() if copy else a.target for n, a in atts.items()},
+                {n: a.passive for n, a in atts.items()}, {n: a.moved_at for n, a in atts.items()})
 
     def _state(self) -> None:
-        q, atts, locks = self.engine.snapshot()
-        self.out.put(("state", self.applied, q, None, *self._targets(atts), locks))
+        q, atts, locks = self.engine.snapshot()  # copies already
+        self.out.put(("state", self.applied, q, None, *self._targets(atts, copy=False), locks))
 
     # -- from the app -------------------------------------------------------------------------
     def serve(self) -> None:
@@ -209,8 +209,7 @@ class Host:
         except Exception as exc:  # the engine's own methods do not raise; say so if one did
             value = exc
         if what == "warmup":
-            gc.collect()
-            gc.freeze()  # what start-up built is not scanned by later collections
+            settle_gc()
         self.out.put(("reply", call_id, value))
 
 

@@ -1,4 +1,4 @@
-"""The engine's statistics: tick and solve times, missed deadlines, errors, and the adaptive tick rate."""
+"""The engine's statistics: tick and solve times, missed deadlines, errors, the adaptive tick rate (and settle_gc)."""
 
 from __future__ import annotations
 
@@ -168,3 +168,13 @@ def _float(x: Any) -> float | None:
             return float(np.linalg.norm(np.asarray(x, dtype=float)))
         except Exception:
             return None
+
+
+def settle_gc() -> None:
+    """Collect once and freeze what start-up built (robots, meshes, the viser scene, numba's
+    dispatchers; in an engine process, its kinematics and solver): the garbage collector's full
+    collections then scan only what came later. A full collection over everything took 15-45 ms
+    here, holding the GIL, so every one cost the engine ~10-20 of its 2 ms deadlines."""
+    import gc
+    gc.collect()
+    gc.freeze()

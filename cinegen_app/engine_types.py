@@ -9,6 +9,9 @@ import numpy as np
 
 from .sensors.base import Sensor
 
+#: Where a robot's engine runs: "thread" (in the app's process) or "process" (`engine_remote`).
+ENGINE_KINDS = ("thread", "process")
+
 
 class KinematicsModel(Protocol):
     """What the engine needs of a robot's kinematics (`kinematics.tree.Kinematics` is one).

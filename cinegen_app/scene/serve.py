@@ -31,6 +31,7 @@ import sys
 import time
 from pathlib import Path
 
+from ..engine_stats import settle_gc  # noqa: F401  (the app calls it once it is up)
 from .roles import is_loopback  # one definition: what counts as a local host
 
 log = logging.getLogger("cinegen.serve")
@@ -276,16 +277,6 @@ def main(args) -> int:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
     return 0
-
-
-def settle_gc() -> None:
-    """Collect once and freeze what start-up built (robots, meshes, the viser scene, numba's
-    dispatchers): the garbage collector's full collections then scan only what came later. A full
-    collection over everything took 15-45 ms here, holding the GIL, so every one cost the engine
-    ~10-20 of its 2 ms deadlines."""
-    import gc
-    gc.collect()
-    gc.freeze()
 
 
 def make_links(args, doc) -> dict:

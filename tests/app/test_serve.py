@@ -151,7 +151,7 @@ def test_settle_gc_freezes_what_start_up_built():
     the permanent generation (full collections no longer scan them); a later object does not."""
     import gc
 
-    from cinegen_app.scene.serve import settle_gc
+    from cinegen_app.engine_stats import settle_gc
 
     built = [[i] for i in range(1000)]
     try:
