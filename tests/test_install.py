@@ -4,8 +4,9 @@ virtual environment outside it, run from an unrelated directory.
 Truths: the repository's robots/*.raff (the library the wheel must ship, file for file), the
 installed package's own location (it must be the one inside the new environment, not this
 checkout), `cinegen check` accepting every shipped file, and `cinegen serve` with no file offering
-exactly the shipped files in its "Robot" dropdown (read back through the headless client; the
-installed copy compiles its numba kernels afresh, so the server may still be busy after that).
+exactly the shipped files in its "Robot" dropdown (read back through the headless client). The
+installed copy loads the kernels this checkout compiled (one cache per version of the sources,
+whatever the path: docs/kinematics.md).
 
 Speed: the new environment has no pip and no dependencies of its own; a .pth file appends this
 interpreter's site-packages (numpy, viser, numba ...) after the wheel is installed, so only

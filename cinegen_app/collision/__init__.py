@@ -3,6 +3,7 @@
     from cinegen_app.collision import node_shapes, allowed_collision_matrix, pack, evaluate, project_step
 """
 
+from ..kinematics.kernels import layout as _layout  # noqa: F401  (numba's cache is set before a kernel here is decorated)
 from .acm import CollisionMatrix, allowed_collision_matrix, format_matrix
 from .bundle import CollisionArrays, pack
 from .projection import project_step

@@ -56,6 +56,58 @@ def test_sources_hash_follows_every_kernel_file(clean_env, tmp_path):
     assert _cache.sources_hash() != before
 
 
+def test_sources_hash_follows_the_collision_kernels(clean_env, tmp_path):
+    """Truth: the collision kernel compiles the solver's `fk` into it, so both folders name the version."""
+    import shutil
+    copy = tmp_path / "collision"
+    shutil.copytree(_cache.COLLISION_DIR, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    clean_env.setattr(_cache, "COLLISION_DIR", copy)
+    before = _cache.sources_hash()
+    with open(copy / "rows.py", "a") as f:
+        f.write("\n# changed\n")
+    assert _cache.sources_hash() != before
+
+
+CACHE_PROBE = """
+import json, sys
+import numpy as np
+import cinegen_app.kinematics.kernels.bounds as b
+q = np.array([-2.0, 0.5, 3.0])
+b.clip(q, np.full(3, -1.0), np.full(3, 1.0))
+st = b.clip.stats
+print(json.dumps({"file": b.__file__, "q": q.tolist(), "path": st.cache_path,
+                  "hits": sum(st.cache_hits.values()), "misses": sum(st.cache_misses.values())}))
+"""
+
+
+def test_two_copies_of_the_sources_share_the_compiled_kernels(tmp_path):
+    """Truth: numba's own cache counters, in two interpreters: a kernel compiled by one copy of the
+    package is loaded, not compiled, by an identical copy elsewhere (a clone at another path, an
+    installed wheel); the entries sit under <cache>/<sources hash>/kernels."""
+    import json
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    src = _cache.PACKAGE_DIR.parents[1]
+    runs = []
+    for name in ("a", "b"):
+        shutil.copytree(src, tmp_path / name / "cinegen_app", ignore=shutil.ignore_patterns("__pycache__"))
+        env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}
+        env.update(PYTHONPATH=str(tmp_path / name), CINEGEN_CACHE_DIR=str(tmp_path / "cache"))
+        out = subprocess.run([sys.executable, "-c", CACHE_PROBE], env=env, cwd=tmp_path, capture_output=True,
+                             text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    a, b = runs
+    assert a["file"].startswith(str(tmp_path / "a")) and b["file"].startswith(str(tmp_path / "b"))
+    assert a["q"] == b["q"] == [-1.0, 0.5, 1.0]
+    assert a["path"] == b["path"] == str(tmp_path / "cache" / _cache.sources_hash() / "kernels")
+    assert (a["hits"], a["misses"]) == (0, 1)  # compiled (and saved) by the first copy
+    assert (b["hits"], b["misses"]) == (1, 0)  # loaded by the second
+
+
 def test_unwritable_cache_dirs_fall_back_without_raising(clean_env, tmp_path):
     """Truth: the never-crash rule: an unwritable base falls back to the temp dir; every candidate
     refused gives None (compile without a cache)."""
