@@ -223,7 +223,8 @@ def _point_jacobian(kin, q, node, p, poses):
 
 
 def distances_reference(kin, q, arrays: CollisionArrays):
-    """(dist (P,), witnesses (P, 9)) of every pair at q, numpy (`reference.py`, `kin.forward`)."""
+    """(dist (P,), witnesses (P, 9)) of every pair at q, numpy (`reference.py`, `kin.forward`):
+    the capsule pairs in one vectorised call, the pairs with one obstacle in another."""
     poses = kin.forward(q)
     nodes = kin.nodes
     W = np.array([[poses[nodes[k]][:3, :3] @ e + poses[nodes[k]][:3, 3] for e in arrays.sp[s]]
@@ -231,20 +232,30 @@ def distances_reference(kin, q, arrays: CollisionArrays):
     P = arrays.n_pairs
     dist = np.zeros(P)
     wit = np.zeros((P, 9))
-    for k in range(P):
-        i = arrays.pa[k]
-        o = arrays.pb[k]
-        if arrays.ptype[k] == 0:
-            res = R.segment_segment(W[i, 0], W[i, 1], arrays.srad[i], W[o, 0], W[o, 1], arrays.srad[o])
+    pa, pb, ptype = (np.asarray(x)[:P] for x in (arrays.pa, arrays.pb, arrays.ptype))
+
+    def put(ks, res) -> None:
+        d, wa, wb, n = (np.asarray(x, dtype=float) for x in res)
+        dist[ks] = d
+        wit[ks] = np.concatenate([wa, wb, n], axis=-1)
+
+    groups = [(np.flatnonzero(ptype == 0), None)]
+    groups += [(np.flatnonzero((ptype != 0) & (pb == o)), o) for o in np.unique(pb[ptype != 0])]
+    for ks, o in groups:
+        if not ks.size:
+            continue
+        i = pa[ks]
+        a0, a1, ra = W[i, 0], W[i, 1], arrays.srad[i]
+        if o is None:
+            j = pb[ks]
+            put(ks, R.segment_segment(a0, a1, ra, W[j, 0], W[j, 1], arrays.srad[j]))
         elif arrays.okind[o] == 0:
-            res = R.segment_box(W[i, 0], W[i, 1], arrays.srad[i], arrays.opose[o], arrays.osize[o])
+            put(ks, R.segment_box(a0, a1, ra, arrays.opose[o], arrays.osize[o]))
         else:
             h, r = (0.0, arrays.osize[o, 0]) if arrays.okind[o] == 1 else arrays.osize[o, :2]
             c, z = arrays.opose[o, :, 3], arrays.opose[o, :, 2]
-            res = R.segment_segment(W[i, 0], W[i, 1], arrays.srad[i], c - h * z, c + h * z, r)
-        d, wa, wb, n = (np.asarray(x, dtype=float) for x in res)
-        dist[k] = d
-        wit[k] = np.r_[wa, wb, n]
+            ends = np.broadcast_to(c - h * z, a0.shape), np.broadcast_to(c + h * z, a0.shape)
+            put(ks, R.segment_segment(a0, a1, ra, *ends, np.full(ks.size, r)))
     return dist, wit
 
 
