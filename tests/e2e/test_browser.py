@@ -126,10 +126,11 @@ def test_mouse_drag_on_gizmo_moves_the_robot(page, client, artifacts):
 
         def on_step(i):
             seen.append(client.pose(GIZMO)[:3, 3].copy())
-            if i == 10:
+            if i == 5:
                 B.screenshot_array(page, artifacts / "browser_drag_mid.png")
 
-        B.mouse_drag(page, start, end, steps=20, dt=0.04, on_step=on_step)
+        # 10 moves: each one of a drag costs a software-rendered frame (~1.7 s at this size)
+        B.mouse_drag(page, start, end, steps=10, dt=0.04, on_step=on_step)
         moved_gizmo = max(float(np.linalg.norm(s - g[:3, 3])) for s in seen)
         if client.pose_updates(GIZMO) > k0 and moved_gizmo > 0.005:
             break

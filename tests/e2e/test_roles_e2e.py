@@ -220,7 +220,9 @@ def delta_server():
 
 
 def _open(browser, url: str):
-    pg = browser.new_page(viewport={"width": 1280, "height": 800})
+    # a small page: software WebGL redraws every pixel at each pointer move of a drag (~1.7 s a
+    # move at 1280x800, ~0.9 s at 800x500), and these tests only aim at the gizmo
+    pg = browser.new_page(viewport={"width": 800, "height": 500})
     pg.camera = B.ViewerCamera(pg)
     pg.goto(url)
     pg.get_by_text("Reset to home").first.wait_for(timeout=30_000)
@@ -241,7 +243,7 @@ def _drag_gizmo(pg, c: Client) -> None:
     pg.camera.wait_stable()
     x0, y0 = pg.camera.project(grip, w, h)
     x1, y1 = pg.camera.project(grip + 0.04 * g[:3, 0], w, h)
-    B.mouse_drag(pg, (left + x0, top + y0), (left + x1, top + y1), steps=20, dt=0.04)
+    B.mouse_drag(pg, (left + x0, top + y0), (left + x1, top + y1), steps=10, dt=0.04)
 
 
 @pytest.mark.browser
