@@ -48,6 +48,11 @@ class Shaper:
         if self.lower.shape != (n,) or self.upper.shape != (n,) or np.any(self.lower > self.upper):
             raise ValueError("lower/upper must have one value per joint with lower <= upper")
         self.n = n
+        # per step: the braking curves of the target and both limits in one call (`step`); an
+        # infinite limit gets distance 0 there (no NaN) and no bound
+        self._amax3 = np.tile(self.amax, 3)
+        self._fin_up = np.isfinite(self.upper)
+        self._fin_lo = np.isfinite(self.lower)
         self.position = np.zeros(n) if q0 is None else self._finite(q0, "q0").copy()
         self.velocity = np.zeros(n)
         self.stopping = False
@@ -85,26 +90,31 @@ class Shaper:
         if not (dt > 0 and np.isfinite(dt)):
             raise ValueError(f"dt must be finite and > 0, not {dt}")
         x, v, a = self.position, self.velocity, self.amax
+        n = self.n
         if self.stopping or q_target is None:
-            v_des = np.zeros(self.n)
+            e = None
+            dist = np.zeros(3 * n)
         else:
             g = self._finite(q_target, "q_target")
-            gc = np.clip(g, self.lower, self.upper)
+            gc = np.minimum(np.maximum(g, self.lower), self.upper)  # np.clip, without its overhead
             self.clipped = gc != g
             e = gc - x
-            v_des = np.sign(e) * np.minimum(self.vmax, braking_speed(np.abs(e), a, dt))
-        ub = np.minimum(self.vmax, v + a * dt)
-        lb = np.maximum(-self.vmax, v - a * dt)
-        # position limits: never faster towards a limit than the speed that still stops before it
-        with np.errstate(invalid="ignore"):
-            ub = np.minimum(ub, np.where(np.isfinite(self.upper), braking_speed(self.upper - x, a, dt), np.inf))
-            lb = np.maximum(lb, np.where(np.isfinite(self.lower), -braking_speed(x - self.lower, a, dt), -np.inf))
-        # if the bounds cross (state already outside a braking curve), the acceleration limit wins
+            dist = np.abs(e)
+        dist = np.concatenate([dist[:n], np.where(self._fin_up, self.upper - x, 0.0),
+                               np.where(self._fin_lo, x - self.lower, 0.0)])
+        brake = braking_speed(dist, self._amax3, dt)  # target, upper limit, lower limit
+        v_des = np.zeros(n) if e is None else np.sign(e) * np.minimum(self.vmax, brake[:n])
         accel_lo, accel_hi = v - a * dt, v + a * dt
+        ub = np.minimum(self.vmax, accel_hi)
+        lb = np.maximum(-self.vmax, accel_lo)
+        # position limits: never faster towards a limit than the speed that still stops before it
+        ub = np.minimum(ub, np.where(self._fin_up, brake[n:2 * n], np.inf))
+        lb = np.maximum(lb, np.where(self._fin_lo, -brake[2 * n:], -np.inf))
+        # if the bounds cross (state already outside a braking curve), the acceleration limit wins
         crossed = lb > ub
-        v_new = np.clip(v_des, lb, ub)
-        v_new = np.where(crossed, np.clip(0.0, accel_lo, accel_hi), v_new)
-        v_new = np.clip(v_new, np.maximum(accel_lo, -self.vmax), np.minimum(accel_hi, self.vmax))
+        v_new = np.minimum(np.maximum(v_des, lb), ub)
+        v_new = np.where(crossed, np.minimum(np.maximum(0.0, accel_lo), accel_hi), v_new)
+        v_new = np.minimum(np.maximum(v_new, np.maximum(accel_lo, -self.vmax)), np.minimum(accel_hi, self.vmax))
         # snap: land exactly on the target (or standstill) instead of a rounding error away
         v_new = np.where(np.abs(v_new) < 1e-15, 0.0, v_new)
         self.velocity = v_new
