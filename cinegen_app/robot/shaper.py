@@ -93,14 +93,14 @@ class Shaper:
         n = self.n
         if self.stopping or q_target is None:
             e = None
-            dist = np.zeros(3 * n)
+            dist = np.zeros(n)
         else:
             g = self._finite(q_target, "q_target")
             gc = np.minimum(np.maximum(g, self.lower), self.upper)  # np.clip, without its overhead
             self.clipped = gc != g
             e = gc - x
             dist = np.abs(e)
-        dist = np.concatenate([dist[:n], np.where(self._fin_up, self.upper - x, 0.0),
+        dist = np.concatenate([dist, np.where(self._fin_up, self.upper - x, 0.0),
                                np.where(self._fin_lo, x - self.lower, 0.0)])
         brake = braking_speed(dist, self._amax3, dt)  # target, upper limit, lower limit
         v_des = np.zeros(n) if e is None else np.sign(e) * np.minimum(self.vmax, brake[:n])

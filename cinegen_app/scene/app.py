@@ -32,11 +32,12 @@ from typing import Iterator
 
 import viser
 
+from ..engine_types import ENGINE_KINDS
 from ..record.recorder import RecordError
 from ..record.session import DEFAULT_DIRECTORY, SessionRecorder
 from .camera import Camera
 from .constraints import Constraint
-from .live import ENGINE_KINDS, LiveRobot
+from .live import LiveRobot
 from .panels import GUI_RATE_HZ, Panels
 from .placement import place
 from .plots_panel import PlotsPanel

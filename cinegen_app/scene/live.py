@@ -17,13 +17,11 @@ import viser
 
 from ..engine import Engine
 from . import meshes as M
-from ..engine_types import ENGINE_KINDS  # noqa: F401  (re-exported for the app)
 from .constraints import Constraint, ConstraintSet
 from .robot_view import RobotView, safe_name
 from .status import Singularity, constraint_level, task_singular_values, warning_color, STATUS_COLORS
 
 log = logging.getLogger(__name__)
-
 
 
 class LiveRobot:

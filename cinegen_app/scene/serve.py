@@ -31,7 +31,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..engine_stats import settle_gc  # noqa: F401  (the app calls it once it is up)
+from ..engine_stats import settle_gc
 from .roles import is_loopback  # one definition: what counts as a local host
 
 log = logging.getLogger("cinegen.serve")

@@ -140,5 +140,5 @@ def configure() -> Path | None:
         rest = config.CACHE_LOCATOR_CLASSES or ",".join(
             f"{c.__module__}.{c.__qualname__}" for c in getattr(caching.CacheImpl, "_locator_classes", ()))
         if rest and ours not in rest.split(","):  # (never ours alone: numba's would be lost)
-            config.CACHE_LOCATOR_CLASSES = ",".join(x for x in (ours, rest) if x)
+            config.CACHE_LOCATOR_CLASSES = f"{ours},{rest}"
     return path
