@@ -58,9 +58,11 @@ class RobotStatus:
 class RobotLink:
     """Streams shaped commands at `command_rate` while enabled; holds the measured robot otherwise.
 
-    - disabled (the start): the command decelerates to standstill and holds; whenever it is at
-      rest and the measured robot stands still (|v| < SETTLED * vmax), it is reset to the measured
-      q: the stream commands where the robot is, zero velocity. `set_target` is kept for later.
+    - disabled (the start): the command decelerates to standstill and holds; once it is at rest
+      and the measured robot has stood still (|v| < SETTLED * vmax) for `settle` s, it is reset to
+      the measured q: the stream commands where the robot is, zero velocity. `set_target` is kept
+      for later. (A robot waiting for late commands stands still too, for a moment: the wait
+      keeps such a pause from being taken for a robot that has settled.)
     - enabled: the command follows the latest `set_target(q)` through the shaper.
     - `stop()`: disable + latch; the command decelerates within the acceleration limits.
     - watchdog: no measured state for `timeout` s -> link lost, nothing is sent, motion disabled
@@ -72,7 +74,8 @@ class RobotLink:
                  on_event: Callable[[str, str], None] | None = None,
                  on_connect: Callable[[np.ndarray], None] | None = None,
                  on_measured: Callable[[object], None] | None = None,
-                 clock: Callable[[], float] = time.time, max_events: int = 1000):
+                 clock: Callable[[], float] = time.time, max_events: int = 1000,
+                 settle: float | None = None):
         if not command_rate > 0:
             raise ValueError(f"command_rate must be > 0 Hz, not {command_rate}")
         if not timeout > 0:
@@ -83,6 +86,11 @@ class RobotLink:
         self.command_rate = float(command_rate)
         self.period = 1.0 / self.command_rate
         self.timeout = float(timeout)
+        #: s the measured robot stands still before the held command is reset onto it (default: timeout)
+        self.settle = self.timeout if settle is None else float(settle)
+        if not self.settle >= 0:
+            raise ValueError(f"settle must be >= 0 s, not {settle}")
+        self._still_since: float | None = None
         if tracking_threshold is None:  # 2 deg per revolute joint, 5 mm per prismatic one
             tracking_threshold = np.where(limits.revolute, np.radians(2.0), 0.005)
         self.tracking_threshold = np.broadcast_to(np.asarray(tracking_threshold, dtype=float), (limits.n,)).copy()
@@ -267,10 +275,15 @@ class RobotLink:
         self._last_tick = now
         if self._enabled:
             target = self._target
+            self._still_since = None
         else:
             target = None  # brake to standstill and hold
-            if self.shaper.at_rest and np.all(np.abs(m.velocity) <= SETTLED * self.limits.vmax):
-                self.shaper.resync(m.position)  # the robot stands still: command exactly where it is
+            if not (self.shaper.at_rest and np.all(np.abs(m.velocity) <= SETTLED * self.limits.vmax)):
+                self._still_since = None
+            elif self._still_since is None:
+                self._still_since = now
+            if self._still_since is not None and now - self._still_since >= self.settle:
+                self.shaper.resync(m.position)  # the robot has settled: command exactly where it is
         pos, vel = self.shaper.step(target, dt)
         self.driver.send(now, self.names, pos, vel)
         self._commands_sent += 1

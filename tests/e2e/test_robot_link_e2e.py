@@ -252,9 +252,11 @@ def test_stop_mid_motion_decelerates_within_limits_and_latches(rig):
     assert stamps[peak] - stamps[0] <= 1.0, "Stop took effect more than 1 s after it was pressed"
     pos = np.array([m["position"] for m in after[at_rest[0]:]])
     # latched: the command stays at standstill; the only change allowed is the hold's re-sync onto
-    # the measured robot once both stand still, never more than one tick of braking (amax dt^2)
+    # the measured robot once it has settled on the command, never more than one tick of braking
     dt = 1.0 / 100.0
-    assert (np.abs(pos - pos[0]) <= limits.amax * dt * dt + 1e-12).all(), "latched: the command stays at standstill"
+    off = np.abs(pos - pos[0]).max(axis=1)
+    assert (off <= limits.amax.min() * dt * dt + 1e-12).all(), \
+        f"latched: the command moved {off.max():.3g} rad at message {int(np.argmax(off))} after standstill\n{link_text(c)}"
 
 
 def test_killing_robot_sim_shows_link_lost_and_app_lives(rig):

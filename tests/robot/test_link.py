@@ -121,6 +121,50 @@ def test_disable_mid_motion_brakes_then_holds():
     np.testing.assert_allclose(p, rig.measured(), atol=1e-9)
 
 
+def test_stop_with_late_commands_holds_where_braking_ends():
+    """Stop while commands reach the robot late and in one clump (a scheduler or network hiccup
+    near the end of braking): the robot waits at the last command it has, so it stands still for a
+    moment before the rest arrives. The link must not take that pause for the robot having settled:
+    the command stays where braking ended (no jump back), and the robot ends there too, without
+    ever reversing."""
+    rig = Rig()
+    rig.run(0.3)
+    rig.link.set_target(rig.q0 + 0.6)
+    rig.link.enable()
+    rig.run(1.2)  # moving at full speed
+    held, window = [], [None, None]
+    forward = rig.driver.send  # the rig's recorder, then the simulated robot
+
+    def late(stamp, names, position, velocity):  # commands sent inside the window are held back
+        if window[0] is not None and window[0] <= rig.t < window[1]:
+            held.append((stamp, names, position, velocity))
+            return
+        for h in held:
+            forward(*h)
+        held.clear()
+        forward(stamp, names, position, velocity)
+
+    rig.driver.send = late
+    n = len(rig.sent)
+    rig.link.stop()
+    v0 = np.abs(rig.link.shaper.velocity / rig.limits.amax).max()  # braking time, s
+    t_stop = rig.t
+    window[:] = [t_stop + v0 - 0.1, t_stop + v0 + 0.25]  # the last 0.1 s of braking arrive 0.25 s late
+    measured = []
+    for _ in range(300):
+        rig.run(DT)
+        measured.append(rig.measured())
+    tail = rig.sent[n - 1:]
+    check_stream(tail, rig.limits)
+    rest = next(i for i, (_, _, v) in enumerate(tail) if not v.any())
+    p_rest = tail[rest][1]
+    for _, p, _ in tail[rest:]:  # latched: the command stays where braking ended
+        assert np.all(np.abs(p - p_rest) <= 1e-12), np.abs(p - p_rest).max()
+    np.testing.assert_allclose(rig.measured(), p_rest, atol=1e-12)
+    steps = np.diff(np.array(measured), axis=0)  # the robot never moves back (joint 1 moved up)
+    assert np.all(steps >= -1e-12), steps.min()
+
+
 def test_link_lost_then_back_at_another_pose_resyncs_without_jump():
     rig = Rig()
     rig.run(0.3)
