@@ -1,45 +1,14 @@
 """The engine: a fixed-rate thread that turns sensor readings into joint motion.
 
-Each tick (default 500 Hz):
-
-1. read every attached sensor once (`Sensor.read()` drains its mailbox),
-2. turn the readings into targets: an absolute pose replaces the node's target, a relative
-   increment moves it in the world (robot base), link or camera frame, the event "rezero"
-   snaps the target to where the node actually is, "reset" goes back home,
-3. run one bounded `solver.step(q, targets, locked)`; with several targets, the one being
-   dragged (`dragged_nodes`) gets the lower priority level and every other one is a pin that
-   holds first (`kinematics.constraints.Target.priority`),
-4. store the new q (under a lock; the scene reads it at display rate).
-
-When the machine cannot hold the requested rate (more than ADAPT_HIGH of the deadlines missed
-over ADAPT_EVERY_S by ticks whose work took over ADAPT_SLOW_TICK of the period, e.g. several
-robots on two cores) the engine lowers its own rate step by step to one it can hold, and climbs
-back when the misses stop; `stats.rate_now_hz` is the rate in use and the GUI says so. Misses of
-short ticks that woke late (scheduling delay, the interpreter lock) are shown, as their own share
-`stats.missed_late_rate`, but do not lower the rate: a lower rate would not avoid them.
-
-A tick with nothing to solve during a live drag (a reading changed a target in the last
-REHEARSE_WINDOW_S) calls `solver.rehearse()` when the solver has one: the latest step repeated
-and discarded, outside the lock and outside the statistics, so the next real step finds its code
-and data in the CPU caches (a step after a 16 ms idle gap costs several times a warm one).
-
-The thread sleeps to its next deadline (waiting on an Event; a busy loop would starve viser's
-threads through the GIL); `wake()` (the scene calls it after pushing a gizmo pose) ends the
-wait early, so a new reading is solved at once instead of up to a period later. `start()` lowers
-the interpreter's thread switch interval to SWITCH_INTERVAL_S, so a waking engine gets the GIL
-within half a millisecond instead of Python's default 5 ms. It never dies: an exception inside a tick is logged, counted and kept in `stats.last_error`, and the
-last good q is kept.
-
-Every public method is thread-safe: viser callbacks arrive from a thread pool, out of order.
-The solver runs outside the state lock, so API calls never wait for a step; a `reset()` or
-`set_joint()` called during a step wins (the step's result is discarded).
-
-Kinematics and solver are injected (`Engine(kin, solver)`, typed by the `KinematicsModel`
-and `StepSolver` protocols of `engine_types`); the engine imports neither viser nor a device
-driver. Its statistics are kept by `engine_stats`, readings become targets in `engine_targets`.
-`set_step_options(avoid=...)` adds keywords to every `solver.step` (collision avoidance), and
-`set_step_guard(guard)` filters the targets before a step and may reject its result (the
-singularity guard of `safety.guard`).
+Each tick (default 500 Hz) reads every attached sensor once, turns the readings into targets
+(`engine_targets`), runs one bounded `solver.step(q, targets, locked)` (the dragged target below
+the pins) and stores the new q under a lock. The engine lowers its own rate to one the machine
+can hold (`engine_stats.adapt_rate`), rehearses the latest step on idle ticks of a live drag
+(`solver.rehearse`), sleeps on an Event between deadlines (`wake()` ends the wait) and never
+dies: a tick's exception is counted and the last good q kept. Every public method is
+thread-safe; the solver runs outside the state lock, and a `reset()` / `set_joint()` during a
+step wins. Kinematics and solver are injected (`engine_types` protocols): no viser, no device
+driver here. The whole story, with the reasons: docs/engine.md.
 """
 
 from __future__ import annotations

@@ -227,6 +227,7 @@ def test_stop_mid_motion_decelerates_within_limits_and_latches(rig):
     switches off, and the command stays put afterwards."""
     c, rec = rig["c"], rig["rec"]
     _, limits = panda_limits()
+    dt = 1.0 / 100.0  # the command period (serve's default --command-rate)
     assert c.gui_value("Enable motion") is True
     k = rec.count()
     drag_to(c, c.pose(GIZMO), [0.0, -0.2, 0.0], steps=10)
@@ -244,16 +245,18 @@ def test_stop_mid_motion_decelerates_within_limits_and_latches(rig):
     stamps = np.array([m["stamp"] for m in after])
     at_rest = np.flatnonzero(np.abs(v).max(axis=1) == 0.0)
     assert at_rest.size, "the command never came to a standstill"
-    # from the fastest command after the press, braking at amax takes |v| / amax; the press itself
-    # reaches the server some time after it was sent (1 s allowed on a loaded machine)
+    # from the fastest command after the press, braking at amax takes |v| / amax of the link's own
+    # clock: a tick's dt is the time since the last one, at most 3 periods (a late tick on a loaded
+    # machine brakes by 3 periods' worth, docs/robot-link.md); the press itself reaches the server
+    # some time after it was sent (1 s allowed on a loaded machine)
     peak = int(np.argmax((np.abs(v) / limits.amax).max(axis=1)))
-    t_rest = stamps[at_rest[0]] - stamps[peak]
+    assert at_rest[0] > peak, "the command stood still before its fastest point"
+    t_rest = float(np.minimum(np.diff(stamps[peak:at_rest[0] + 1]), 3 * dt).sum())
     assert 0.0 <= t_rest <= float((np.abs(v[peak]) / limits.amax).max()) * 1.05 + 0.05, (t_rest, v[peak])
     assert stamps[peak] - stamps[0] <= 1.0, "Stop took effect more than 1 s after it was pressed"
     pos = np.array([m["position"] for m in after[at_rest[0]:]])
     # latched: the command stays at standstill; the only change allowed is the hold's re-sync onto
     # the measured robot once it has settled on the command, never more than one tick of braking
-    dt = 1.0 / 100.0
     off = np.abs(pos - pos[0]).max(axis=1)
     assert (off <= limits.amax.min() * dt * dt + 1e-12).all(), \
         f"latched: the command moved {off.max():.3g} rad at message {int(np.argmax(off))} after standstill\n{link_text(c)}"
