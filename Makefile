@@ -48,10 +48,11 @@ demo-robot: $(STAMP)
 # Includes tests/test_install.py: a wheel built from this checkout, installed into a fresh
 # virtual environment, runs `cinegen check` and `cinegen serve` from another directory.
 # Two workers, one test file each at a time (a file's module fixtures and its tests' order stay
-# together): about 9 minutes on two cores instead of 12. TEST_WORKERS=0 runs in one process.
+# together), the browser files one after the other on one worker (tests/conftest.py).
+# TEST_WORKERS=0 runs everything in one process.
 TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
 test-install: $(STAMP)
 	$(PY) -m pytest -q -m install

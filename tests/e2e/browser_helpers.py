@@ -170,10 +170,19 @@ def zoom(page, camera: "ViewerCamera", point, clicks: int = 6, delta: float = -2
 
 
 def screenshot_array(page, path=None) -> np.ndarray:
-    """The page (or a locator, e.g. a canvas) as an RGB integer array; optionally saved to `path`."""
+    """The page (or a locator, e.g. a canvas) as an RGB integer array; optionally saved to `path`.
+
+    A locator is taken as that region of its page: Playwright's own element screenshot first waits
+    for two animation frames with the same box, which software WebGL on a busy machine can delay
+    past its timeout, and a canvas does not move."""
     from PIL import Image
 
-    png = page.screenshot(path=str(path) if path else None)
+    if hasattr(page, "bounding_box"):  # a Locator: its box on the page (frames included)
+        box = page.bounding_box()
+        page = page.page
+        png = page.screenshot(path=str(path) if path else None, clip=box)
+    else:
+        png = page.screenshot(path=str(path) if path else None)
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
 
 
