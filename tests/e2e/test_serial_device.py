@@ -30,6 +30,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from e2e_helpers import settled
+
 from cinegen_app import load_raff
 from cinegen_app.client import Client, ClientError
 from cinegen_app.library import robots_dir
@@ -178,9 +180,11 @@ def test_fake_spaceball_moves_rv_m1_unplug_and_replug(tmp_path, joints_from_pose
                                      "from the goal") from None
             _check_state(c, robot, limits, joints_from_poses)
             assert c.gui_value("constraint 6") == "gizmo"  # grabbing the gizmo took it over
-            # back onto the (still unplugged) device: no readings, so the flange is held
+            # back onto the (still unplugged) device: no readings, so the flange is held where the
+            # drag left it (once the solver has finished converging onto the goal: the last mm takes
+            # longer on a loaded machine)
+            held = settled(c, FLANGE, quiet=0.3, timeout=10.0)
             c.set_value("constraint 6", SERIAL_CHOICE)
-            held = c.pose(FLANGE)
             time.sleep(0.3)
             assert np.linalg.norm(c.pose(FLANGE)[:3, 3] - held[:3, 3]) < 1e-4
 
