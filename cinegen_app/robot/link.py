@@ -280,10 +280,11 @@ class RobotLink:
             target = None  # brake to standstill and hold
             if not (self.shaper.at_rest and np.all(np.abs(m.velocity) <= SETTLED * self.limits.vmax)):
                 self._still_since = None
-            elif self._still_since is None:
-                self._still_since = now
-            if self._still_since is not None and now - self._still_since >= self.settle:
-                self.shaper.resync(m.position)  # the robot has settled: command exactly where it is
+            else:
+                if self._still_since is None:
+                    self._still_since = now
+                if now - self._still_since >= self.settle:
+                    self.shaper.resync(m.position)  # the robot has settled: command exactly where it is
         pos, vel = self.shaper.step(target, dt)
         self.driver.send(now, self.names, pos, vel)
         self._commands_sent += 1

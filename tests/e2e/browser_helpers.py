@@ -177,12 +177,10 @@ def screenshot_array(page, path=None) -> np.ndarray:
     past its timeout, and a canvas does not move."""
     from PIL import Image
 
+    clip = None
     if hasattr(page, "bounding_box"):  # a Locator: its box on the page (frames included)
-        box = page.bounding_box()
-        page = page.page
-        png = page.screenshot(path=str(path) if path else None, clip=box)
-    else:
-        png = page.screenshot(path=str(path) if path else None)
+        clip, page = page.bounding_box(), page.page
+    png = page.screenshot(path=str(path) if path else None, clip=clip)
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
 
 

@@ -132,11 +132,15 @@ def test_stop_with_late_commands_holds_where_braking_ends():
     rig.link.set_target(rig.q0 + 0.6)
     rig.link.enable()
     rig.run(1.2)  # moving at full speed
-    held, window = [], [None, None]
+    n = len(rig.sent)
+    rig.link.stop()
+    t_brake = np.abs(rig.link.shaper.velocity / rig.limits.amax).max()  # s
+    late_from, late_until = rig.t + t_brake - 0.1, rig.t + t_brake + 0.25  # the last 0.1 s of braking, 0.25 s late
+    held = []
     forward = rig.driver.send  # the rig's recorder, then the simulated robot
 
     def late(stamp, names, position, velocity):  # commands sent inside the window are held back
-        if window[0] is not None and window[0] <= rig.t < window[1]:
+        if late_from <= rig.t < late_until:
             held.append((stamp, names, position, velocity))
             return
         for h in held:
@@ -145,11 +149,6 @@ def test_stop_with_late_commands_holds_where_braking_ends():
         forward(stamp, names, position, velocity)
 
     rig.driver.send = late
-    n = len(rig.sent)
-    rig.link.stop()
-    v0 = np.abs(rig.link.shaper.velocity / rig.limits.amax).max()  # braking time, s
-    t_stop = rig.t
-    window[:] = [t_stop + v0 - 0.1, t_stop + v0 + 0.25]  # the last 0.1 s of braking arrive 0.25 s late
     measured = []
     for _ in range(300):
         rig.run(DT)
@@ -161,7 +160,7 @@ def test_stop_with_late_commands_holds_where_braking_ends():
     for _, p, _ in tail[rest:]:  # latched: the command stays where braking ended
         assert np.all(np.abs(p - p_rest) <= 1e-12), np.abs(p - p_rest).max()
     np.testing.assert_allclose(rig.measured(), p_rest, atol=1e-12)
-    steps = np.diff(np.array(measured), axis=0)  # the robot never moves back (joint 1 moved up)
+    steps = np.diff(np.array(measured), axis=0)  # the robot never moves back (every joint moved up)
     assert np.all(steps >= -1e-12), steps.min()
 
 
