@@ -11,7 +11,7 @@ EXTRAS := test$(if $(filter true,$(CI)),$(comma)robots$(comma)reference)
 HOST ?= 127.0.0.1
 PORT ?= 8080
 
-.PHONY: run robots test test-install bench check clean demo-spaceball demo-robot
+.PHONY: run robots kernels test test-install bench check clean demo-spaceball demo-robot
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -45,13 +45,18 @@ demo-robot: $(STAMP)
 	$(VENV)/bin/cinegen serve robots/panda.raff --host $(HOST) --port $(PORT) \
 	  --driver zenoh --zenoh-connect tcp/127.0.0.1:7447
 
+# The compiled kernels (numba), once, before the tests: 1-2 minutes on a new machine, with a
+# progress line; a second or two when ~/.cache/cinegen/numba (CINEGEN_CACHE_DIR) has them.
+kernels: $(STAMP)
+	$(PY) -m cinegen_app.kinematics.prepare
+
 # Includes tests/test_install.py: a wheel built from this checkout, installed into a fresh
 # virtual environment, runs `cinegen check` and `cinegen serve` from another directory.
 # Two workers, one test file each at a time (a file's module fixtures and its tests' order stay
 # together), the browser files one after the other on one worker (tests/conftest.py).
 # TEST_WORKERS=0 runs everything in one process.
 TEST_WORKERS ?= 2
-test: $(STAMP)
+test: $(STAMP) kernels
 	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder
 
 test-install: $(STAMP)

@@ -77,10 +77,8 @@ def _missed_rate(c: Client) -> str:
 def one_start(cache: str, drag_s: float) -> dict:
     env = dict(os.environ, CINEGEN_CACHE_DIR=cache, PYTHONPATH=str(REPO), NUMBA_NUM_THREADS="1")
     t0 = time.monotonic()
-    with ServerProcess([REPO / "robots" / "minidelta.raff"], startup=600.0, env=env) as srv:
+    with ServerProcess([REPO / "robots" / "minidelta.raff"], startup=600.0, env=env, compiled=False) as srv:
         page = time.monotonic() - t0
-        ready = next((float(m.group(1)) for line in srv.lines
-                      if (m := re.search(r"solver ready \(([0-9.]+) s\)", line))), float("nan"))
         with Client.connect(srv.url) as c:
             c.wait_for_scene()
             c.set_camera()
@@ -94,6 +92,9 @@ def one_start(cache: str, drag_s: float) -> dict:
                 n0 = c.pose_updates(PLATFORM)
                 c.drag_update(GIZMO, T)
                 first = _wait_update(c, n0, 120.0, moved_from=start)
+                first_compiling = not srv.compiled  # answered by the plain-Python solver
+                srv.wait_compiled(900.0)
+                compiled = time.monotonic() - t0
                 later = []
                 t_end = time.monotonic() + drag_s
                 i = 0
@@ -113,8 +114,8 @@ def one_start(cache: str, drag_s: float) -> dict:
                 missed = _missed_rate(c)
             finally:
                 c.drag_end(GIZMO)
-    return {"page": page, "ready": ready, "first": first, "later": float(np.median(later)) if later else float("nan"),
-            "n": len(later), "missed": missed}
+    return {"page": page, "compiled": compiled, "first": first, "first_compiling": first_compiling,
+            "later": float(np.median(later)) if later else float("nan"), "n": len(later), "missed": missed}
 
 
 def make_run(clone: Path, cache: str, port: int, timeout: float = 900.0) -> tuple[float, float]:
@@ -158,16 +159,18 @@ def fresh_clone() -> list[str]:
 
 def run(quick: bool = False) -> str:
     drag_s = 2.5 if quick else DRAG_S
-    out = ["start-up: `cinegen serve robots/minidelta.raff` (subprocess) to an interactive page; first gizmo "
-           "update -> first published platform pose; later updates every 16 ms; missed = the GUI's engine line "
-           "at the end of the drag (last 1000 ticks at 500 Hz; in brackets the part missed by short ticks that woke late)"]
-    out.append(f"{'kernel cache':<14} | {'page s':>7} {'solver ready s':>14} | {'first drag ms':>13} "
+    out = ["start-up: `cinegen serve robots/minidelta.raff` (subprocess) to a page with the robot drawn and "
+           "draggable; first gizmo update -> first published platform pose (while the kernels compile: the "
+           "plain-Python solver); 'compiled' = the server's \"solver compiled\" line, s after start; later updates "
+           "every 16 ms, compiled; missed = the GUI's engine line at the end of the drag (last 1000 ticks at 500 Hz; "
+           "in brackets the part missed by short ticks that woke late)"]
+    out.append(f"{'kernel cache':<14} | {'page s':>7} | {'first drag ms':>13} {'(compiling)':>11} | {'compiled s':>10} | "
                f"{'later drags med ms':>18} {'updates':>7} | {'missed':>7}")
     with tempfile.TemporaryDirectory(prefix="cinegen-cache-") as cache:
         for label in ("cold (fresh)", "warm"):
             r = one_start(cache, drag_s)
-            out.append(f"{label:<14} | {r['page']:>7.1f} {r['ready']:>14.1f} | {r['first'] * 1e3:>13.1f} "
-                       f"{r['later'] * 1e3:>18.1f} {r['n']:>7} | {r['missed']:>7}")
+            out.append(f"{label:<14} | {r['page']:>7.1f} | {r['first'] * 1e3:>13.1f} {str(r['first_compiling']):>11} | "
+                       f"{r['compiled']:>10.1f} | {r['later'] * 1e3:>18.1f} {r['n']:>7} | {r['missed']:>7}")
     if os.environ.get("CINEGEN_BENCH_FRESH_CLONE") == "1":
         out += fresh_clone()
     else:

@@ -460,6 +460,7 @@ class Engine:
     @property
     def stats(self) -> EngineStats:
         with self._lock:
+            self._record.compiled = bool(getattr(self.solver, "compiled", True))
             record, result = self._record.copy(), self._last_result
         return record.summary(rate=self.rate, rate_now=self.rate_now, result=result, running=self.running)
 
@@ -467,6 +468,7 @@ class Engine:
         """(a copy of the timing record, the adaptive rate, running): what `stats` summarises, for
         an engine process to send (the medians are then computed by the app, not beside the thread)."""
         with self._lock:
+            self._record.compiled = bool(getattr(self.solver, "compiled", True))
             return self._record.copy(), self.rate_now, self.running
 
     # -- one tick ---------------------------------------------------------------------------

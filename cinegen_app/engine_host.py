@@ -233,6 +233,10 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(sig, signal.SIG_IGN)
     logging.basicConfig(level=logging.WARNING, format="engine process: %(levelname)s %(name)s: %(message)s")
     conn = Connection(int(argv[0]))
+    # the kernels load (or compile, side by side with the app: kinematics.prepare) while this
+    # process waits for its robot; the engine runs them as plain Python until then
+    from .kinematics.prepare import prepare_in_background
+    prepare_in_background()
     try:
         robot, rate = conn.recv()
         host = Host(conn, robot, rate)

@@ -56,6 +56,7 @@ class EngineStats:
     missed_late_rate: float = 0.0
     rate_now_hz: float = 0.0  # the adaptive tick rate in use (target_rate_hz when it holds)
     rehearsals: int = 0  # rehearsed steps (not in the solve_* figures)
+    compiled: bool = True  # the solver runs compiled (False: plain Python while the kernels compile)
 
 
 def adapt_rate(rate_now: float, rate: float, counted: int, missed: int) -> float:
@@ -89,6 +90,7 @@ class TickRecord:
         self.errors = 0
         self.last_error: str | None = None
         self.last_step_at: float | None = None  # monotonic time of the latest solver step
+        self.compiled = True  # the solver runs compiled (False: plain Python while it compiles)
 
     def tick(self, dt: float) -> None:
         """A tick took `dt` s (whole tick, solved or not)."""
@@ -155,7 +157,8 @@ class TickRecord:
             loop_error=_float(getattr(result, "loop_error", None)),
             target_error=_float(getattr(result, "target_error", None)), running=running,
             missed_rate=sum(flags) / len(flags) if flags else 0.0,
-            missed_late_rate=sum(late) / len(late) if late else 0.0, rehearsals=self.rehearsals)
+            missed_late_rate=sum(late) / len(late) if late else 0.0, rehearsals=self.rehearsals,
+            compiled=getattr(self, "compiled", True))
 
 
 def _float(x: Any) -> float | None:

@@ -25,7 +25,11 @@ def free_port(host: str = "127.0.0.1") -> int:
 class ServerProcess:
     """``cinegen serve FILE... --host 127.0.0.1 --port P`` in the background, for scripts, tests, benchmarks.
 
-    Ready when the server printed its URL and a client gets a scene with at least one robot.
+    Ready when the server printed its URL and a client gets a scene with at least one robot, and
+    (``compiled``, the default) once it reported every engine compiled ("CINEGEN solver compiled":
+    until then its solver runs as plain Python). ``startup`` bounds the wait for the URL and the
+    scene; the compilation, which takes minutes on a new machine, is waited for as long as the
+    server runs, up to ``compile_timeout``.
     ``stop()`` sends SIGINT (Ctrl-C) and kills after ``grace`` seconds. ``lines`` holds its output.
     Usable as a context manager. ``program`` replaces ``python -m cinegen_app.cli`` (e.g. an
     installed ``cinegen`` script); ``env`` replaces the environment.
@@ -41,6 +45,8 @@ class ServerProcess:
         cwd: Any = None,
         program: Sequence[str] | None = None,
         env: dict[str, str] | None = None,
+        compiled: bool = True,
+        compile_timeout: float = 900.0,
     ) -> None:
         self.port = port or free_port()
         self.url = f"http://127.0.0.1:{self.port}"
@@ -55,10 +61,13 @@ class ServerProcess:
         )
         self.lines: list[str] = []
         self._url_seen = threading.Event()
+        self._compiled_seen = threading.Event()
         self._drain = threading.Thread(target=self._read, name="cinegen-serve-output", daemon=True)
         self._drain.start()
         try:
             self._wait_ready(startup)
+            if compiled:
+                self.wait_compiled(compile_timeout)
         except BaseException:
             self.stop()
             raise
@@ -70,6 +79,8 @@ class ServerProcess:
             self.lines.append(line.rstrip("\n"))
             if pat.search(line):
                 self._url_seen.set()
+            elif line.startswith("CINEGEN solver compiled"):
+                self._compiled_seen.set()
 
     @property
     def output(self) -> str:
@@ -98,6 +109,20 @@ class ServerProcess:
             if time.monotonic() > deadline:
                 raise ClientError(f"{self.url} never served a scene with robots:\n{self.output}")
             time.sleep(0.2)
+
+    @property
+    def compiled(self) -> bool:
+        """The server said every engine runs compiled."""
+        return self._compiled_seen.is_set()
+
+    def wait_compiled(self, timeout: float = 900.0) -> None:
+        """Wait (while the server runs) for its "CINEGEN solver compiled" line."""
+        deadline = time.monotonic() + timeout
+        while not self._compiled_seen.wait(0.2):
+            if not self.alive():
+                raise ClientError(f"`{' '.join(self.cmd)}` exited with {self.proc.returncode}:\n{self.output}")
+            if time.monotonic() > deadline:
+                raise ClientError(f"`{' '.join(self.cmd)}` did not compile its solver within {timeout} s:\n{self.output}")
 
     def stop(self, grace: float = 10.0) -> int | None:
         """Ctrl-C, wait up to ``grace`` s, then SIGKILL. Returns the exit status."""

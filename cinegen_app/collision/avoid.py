@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..kinematics import kernels as K
+from ..kinematics.kernels import plain
 from .acm import CollisionMatrix, allowed_collision_matrix
 from .bundle import CollisionArrays, pack
 from .kernel import avoid_kernel
@@ -164,7 +165,10 @@ class CollisionModel:
 
     # -- compiled pieces ----------------------------------------------------------------------
     def _call(self, kernel, *args):
-        """kernel(*args) through its entry point bound on the first call (`kernels.bind`)."""
+        """kernel(*args) through its entry point bound on the first call (`kernels.bind`); its
+        plain-Python twin while the kernel's group compiles in the background (`kernels.plain`)."""
+        if plain.use_plain(kernel):
+            return plain.plain(kernel)(*args)
         entry = self._entries.get(kernel)
         if entry is None:
             entry = self._entries[kernel] = K.bind(kernel, *args)

@@ -1,12 +1,32 @@
-"""Compile or load every kernel the app uses before the first drag, reporting progress."""
+"""Compile or load the kernels the app uses, phase by phase, reporting progress.
+
+Each phase runs its kernels once on a tiny robot (a loop, a mimic joint, pose and position
+targets), which compiles them or loads them from numba's disk cache. Phases are guarded by one
+lock file each in the cache directory: two processes preparing at once (the app and its engine
+process) compile different phases side by side, and a process that finds a phase taken waits
+for it and then loads what the other compiled, instead of compiling the same kernels twice.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import os
 import time
-from collections.abc import Callable
-
+from collections.abc import Callable, Sequence
 
 Progress = Callable[[int, int, str], None]
+
+#: phase name -> (label shown in the progress, kernel group it completes)
+PHASES = {
+    "forward": ("forward kinematics", "core"),
+    "analysis": ("Jacobians and task analysis", "core"),
+    "solver": ("solver step and solve", "core"),
+    "collision": ("collision avoidance", "collision"),
+}
+#: the app's order (it draws first, then analyses); an engine process starts with the solver
+APP_ORDER = ("forward", "analysis", "collision", "solver")
+ENGINE_ORDER = ("forward", "solver", "analysis", "collision")
 
 
 def _tiny_robot():
@@ -18,46 +38,129 @@ def _tiny_robot():
     return Robot(name="prepare", links=links, loops=[LoopConstraint(2, 3, "spherical")])
 
 
-def prepare(progress: Progress | None = None) -> float:
-    """Compile (or load from the disk cache) every kernel the app uses, by running each on a tiny
-    robot with a loop, a mimic joint and pose / position targets. `progress(done, total, label)` is
-    called before each phase and once at the end (done == total). Returns the seconds spent."""
+def _run_phase(name: str) -> None:
     from .solver import Solver
     from .tree import Kinematics
-    t0 = time.perf_counter()
-    state: dict = {}
-
-    def build():
-        state["kin"] = kin = Kinematics(_tiny_robot())
-        state["q"] = kin.clip(kin.q_file)
-
-    def forward():
-        state["kin"].forward(state["q"])
-
-    def jacobian():
+    kin = Kinematics(_tiny_robot())
+    q = kin.clip(kin.q_file)
+    if name == "forward":
+        kin.forward(q)
+    elif name == "analysis":
         from .analysis import task_state
-        state["kin"].jacobian(state["q"], 5)
-        task_state(state["kin"], state["q"], 5, 3)  # the singularity guard's and look-ahead's
-
-    def step():
-        kin, q = state["kin"], state["q"]
-        solver = state["solver"] = Solver(kin)
+        kin.jacobian(q, 5)
+        task_state(kin, q, 5, 3)  # the singularity guard's and look-ahead's
+    elif name == "solver":
+        solver = Solver(kin)
         pose = kin.forward(q)[4]
         solver.step(q, {4: pose[:3, 3].copy()})
         solver.step(q, {4: pose})
+        solver.solve(q, {4: pose[:3, 3] + 0.01}, max_iterations=2)
+    elif name == "collision":
+        from ..collision import warmup
+        warmup()
+    else:
+        raise ValueError(f"unknown preparation phase {name!r}; phases: {', '.join(PHASES)}")
 
-    def solve():
-        kin, q = state["kin"], state["q"]
-        solver = state["solver"]
-        solver.solve(q, {4: kin.forward(q)[4][:3, 3] + 0.01}, max_iterations=2)
 
-    phases = [("building a test robot", build), ("forward kinematics", forward),
-              ("Jacobians", jacobian), ("solver step", step), ("solver solve", solve)]
-    total = len(phases)
-    for done, (label, fn) in enumerate(phases):
-        if progress is not None:
-            progress(done, total, label)
-        fn()
+@contextlib.contextmanager
+def _phase_lock(name: str, blocking: bool):
+    """An exclusive lock file per phase in the kernels' cache directory (yields False when taken
+    and not blocking). No cache directory: nothing is shared, nothing to lock."""
+    from .kernels import CACHE_DIR
+    if CACHE_DIR is None:
+        yield True
+        return
+    try:
+        fd = os.open(os.path.join(str(CACHE_DIR), f".prepare-{name}.lock"), os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError:  # a read-only cache: compile without the lock
+        yield True
+        return
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
+        except BlockingIOError:
+            yield False
+            return
+        yield True
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def prepare(progress: Progress | None = None, *, phases: Sequence[str] = APP_ORDER) -> float:
+    """Compile (or load from the disk cache) the kernels of `phases`, in that order (a phase that
+    another process is compiling comes after the others, then loads its result).
+    `progress(done, total, label)` is called before each phase and once at the end (done ==
+    total). Each kernel group (`kernels.plain.GROUPS`) is marked ready in this process once all of
+    its phases here are done. Returns the seconds spent."""
+    from .kernels import plain
+    t0 = time.perf_counter()
+    pending = list(phases)
+    unknown = [p for p in pending if p not in PHASES]
+    if unknown:
+        raise ValueError(f"unknown preparation phase {unknown[0]!r}; phases: {', '.join(PHASES)}")
+    total, done = len(pending), 0
+
+    def finish(name: str) -> None:
+        nonlocal done
+        pending.remove(name)
+        done += 1
+        group = PHASES[name][1]
+        if not any(PHASES[p][1] == group for p in pending):
+            plain.mark_ready(group)
+
+    for blocking in (False, True):  # first what nobody else compiles, then wait for the rest
+        for name in list(pending):
+            if progress is not None:
+                progress(done, total, PHASES[name][0])
+            with _phase_lock(name, blocking) as got:
+                if got:
+                    with plain.compiling():
+                        _run_phase(name)
+                    finish(name)
     if progress is not None:
         progress(total, total, "ready")
     return time.perf_counter() - t0
+
+
+def prepare_in_background(phases: Sequence[str] = ENGINE_ORDER[:3]) -> "threading.Thread":
+    """`defer` the kernel groups and `prepare(phases=phases)` in a daemon thread (an engine
+    process); the collision group is prepared when first needed. A failure is logged and the
+    kernels then compile on first use."""
+    import logging
+    import threading
+
+    from .kernels import plain
+
+    def run(which: Sequence[str]) -> None:
+        try:
+            prepare(phases=which)
+        except Exception as exc:
+            logging.getLogger(__name__).warning("preparing the kernels failed: %s: %s", type(exc).__name__, exc)
+            for group in {PHASES[p][1] for p in which}:
+                plain.mark_ready(group)
+
+    def start(which: Sequence[str]) -> threading.Thread:
+        thread = threading.Thread(target=run, args=(tuple(which),), name="cinegen-prepare", daemon=True)
+        thread.start()
+        return thread
+
+    plain.defer(on_demand={"collision": lambda: start(("collision",))})
+    return start(phases)
+
+
+def main() -> int:
+    """`python -m cinegen_app.kinematics.prepare`: compile (or load) every kernel, with progress."""
+    import sys
+
+    from .kernels import CACHE_DIR
+
+    def show(done: int, total: int, label: str) -> None:
+        print(f"compiling the kernels… {done}/{total} {label}" if done < total else
+              f"kernels ready in {CACHE_DIR}", file=sys.stderr, flush=True)
+    seconds = prepare(show, phases=tuple(PHASES))
+    print(f"({seconds:.1f} s)", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

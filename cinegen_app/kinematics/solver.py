@@ -383,13 +383,19 @@ class Solver:
         finally:
             self._pack_lock.release()
 
+    @property
+    def compiled(self) -> bool:
+        """Whether the steps run compiled here (False: as plain Python while the kernels compile
+        in the background, `kernels.plain`; the same results, slower)."""
+        return K.plain.is_ready("core")
+
     def rehearse(self) -> bool:
         """Repeat the latest `step` and discard its result: keeps the step's code and data in the
         CPU caches between sparse steps (a drag sends a new target every ~16 ms; a step after such
         an idle gap costs several times a back-to-back one). Returns False when there was no step
         yet or another thread is stepping (nothing done); never raises."""
         last = self._last_step
-        if last is None or self._pack_lock.locked():
+        if last is None or self._pack_lock.locked() or not self.compiled:
             return False
         try:
             self._plain_step(*last)

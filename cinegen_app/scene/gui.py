@@ -74,6 +74,8 @@ def stats_markdown(stats) -> str:
     head = (f"**Engine** {stats.rate_hz:.0f} / {stats.target_rate_hz:.0f} Hz"
             f" · tick median {stats.step_median_us:.0f} µs · p99 {stats.step_p99_us:.0f} µs"
             f" over the last {n_ticks} ticks")
+    if not getattr(stats, "compiled", True):
+        head += " · **solver not compiled yet: plain Python meanwhile**"
     rate_now = float(getattr(stats, "rate_now_hz", 0.0) or 0.0)
     if 0.0 < rate_now < stats.target_rate_hz - 0.5:
         head += (f"\n\n**cannot hold {stats.target_rate_hz:.0f} Hz on this machine: running at "

@@ -125,7 +125,31 @@ def library_sources() -> list:
     return sources
 
 
+def _wants_collision(doc) -> bool:
+    from ..collision.avoid import declares_shapes
+    return any(declares_shapes(r) or r.obstacles for r in doc.robots.values())
+
+
+def _first_rate(app) -> float | None:
+    """The first robot's engine rate (Hz), for the preparation line; None before the app."""
+    robots = getattr(app, "robots", None)
+    if not robots:
+        return None
+    try:
+        return float(robots[0].engine.stats.rate_hz) or None
+    except Exception:
+        return None
+
+
+def _engines_compiled(app) -> bool:
+    try:
+        return all(r.engine.stats.compiled for r in list(app.robots))
+    except Exception:
+        return False
+
+
 def main(args) -> int:
+    started = time.perf_counter()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("websockets").setLevel(logging.WARNING)
     from .. import RaffError
@@ -149,12 +173,17 @@ def main(args) -> int:
         print(f"cinegen serve: {exc}", file=sys.stderr)
         return EXIT_BAD_FILE
 
+    # The kernels compile (or load) in the background while the robots are already drawn and
+    # dragged; until then they run as plain Python (kinematics.kernels.plain, docs/engine.md).
+    from ..kinematics.kernels import plain
     from .preparing import Preparation
-    preparation = Preparation().start()  # in parallel with parsing and viser's start
+    app = None
+    preparation = Preparation(rate=lambda: _first_rate(app))
+    plain.defer(on_demand={"collision": lambda: preparation.add("collision")})
     engine_kind = getattr(args, "engine", "process")
     if engine_kind == "process":
         from ..engine_remote import prestart
-        prestart()  # the first robot's engine process imports meanwhile (it ends when we exit)
+        prestart()  # the first robot's engine process imports and prepares meanwhile
 
     # 1. robots: explicit files must all load; the library skips bad files with a warning
     sources: list[Source] = []
@@ -181,6 +210,10 @@ def main(args) -> int:
         if not args.files and s.label == "minidelta.raff":
             sources.insert(0, sources.pop(i))
             break
+    # the collision kernels only for robots with collision shapes or obstacles (else on demand)
+    from ..kinematics.prepare import APP_ORDER
+    wanted = _wants_collision(sources[0].doc)
+    preparation.start([p for p in APP_ORDER if p != "collision" or wanted])
 
     # roles (docs/sharing.md): a token makes every client without it a viewer
     from .roles import print_urls, resolve_token
@@ -233,14 +266,9 @@ def main(args) -> int:
     # the shutdown below must not kill it half-way (threads unjoined, ports open, status -15).
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
-    app = None
     record_dir = getattr(args, "record", None)
     try:
         preparation.show_in(server)
-        while preparation.wait(0.1) is None and not stop:
-            pass
-        if stop:
-            return 0
         app = App(server, sources, rate=rate, record_dir=record_dir,
                   record_format=getattr(args, "record_format", "json"), record_on_start=bool(record_dir),
                   links=links, deadman_button=deadman_key(getattr(args, "deadman_button", None)),
@@ -256,8 +284,13 @@ def main(args) -> int:
         settle_gc()
         print(f"CINEGEN serving {', '.join(s.label for s in sources)} at {url_of(host, port)}", flush=True)
         print_urls(url_of(host, port), token)
+        compiled_said = False
         while not stop:
             time.sleep(0.1)
+            if not compiled_said and preparation.ready and _engines_compiled(app):
+                compiled_said = True  # the tests' harness waits for this line (testing.py)
+                print(f"CINEGEN solver compiled: every engine at full speed "
+                      f"({time.perf_counter() - started:.1f} s after start)", flush=True)
         print("cinegen serve: stopping", file=sys.stderr, flush=True)
     finally:
         for link in links.values():  # Stop: decelerate within the limits before anything closes

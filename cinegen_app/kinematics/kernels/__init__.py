@@ -5,6 +5,7 @@ Plain loops over flat arrays bundled in `RobotArrays` / `LoopArrays` / `TargetAr
 """
 
 from .bind import bind, call_bound
+from .plain import run
 from .fk import fk, node_jacobian, sync_mimic
 from .layout import (CACHE_DIR, HAVE_NUMBA, LoopArrays, RobotArrays, TargetArrays, Workspace,
                      make_workspace)
@@ -14,7 +15,7 @@ from .rows import evaluate, loop_rows, sanitize_targets, target_rows
 from .step import solve_kernel, step_kernel
 from .task import projected_task_jacobian
 
-__all__ = ["bind", "call_bound", "RobotArrays", "LoopArrays", "TargetArrays", "Workspace", "make_workspace", "fk",
+__all__ = ["bind", "call_bound", "run", "RobotArrays", "LoopArrays", "TargetArrays", "Workspace", "make_workspace", "fk",
            "node_jacobian", "sync_mimic", "loop_rows", "target_rows", "evaluate", "sanitize_targets",
            "small_svd", "singular_values", "damped_normal_solve", "lean_solve", "loop_block", "priority_solve",
            "priority_solve_levels", "step_kernel", "solve_kernel", "projected_task_jacobian", "CACHE_DIR", "HAVE_NUMBA"]

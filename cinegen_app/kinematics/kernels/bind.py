@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from . import plain
+
 
 def bind(kernel, *args):
     """Run `kernel(*args)` once through numba's dispatcher (compiling or loading it) and return the
@@ -27,7 +29,11 @@ _BOUND: dict = {}
 
 def call_bound(kernel, *args):
     """`kernel(*args)` through the entry point bound on the first call (see `bind`): for callers
-    that build every argument with the same types (the `Solver`)."""
+    that build every argument with the same types (the `Solver`). The plain-Python twin while the
+    kernel's group compiles in the background (`plain.defer`)."""
+    if plain.use_plain(kernel):
+        plain.plain(kernel)(*args)
+        return
     entry = _BOUND.get(kernel)
     if entry is None:
         _BOUND[kernel] = bind(kernel, *args)
