@@ -53,7 +53,7 @@ def node_names(robot: Robot) -> dict[str, int]:
 
 
 def _limits(j: UrdfJoint, warnings: list[str], source: str) -> tuple[float, float] | None:
-    if j.type == "continuous":
+    if j.type == "continuous" or j.unlimited:  # unlimited: its <limit> said so (reading warned)
         return None
     if j.lower is None and j.upper is None:
         warnings.append(f"{source}:{j.line}: warning: {j.type} joint {j.name!r} has no lower/upper limit: "

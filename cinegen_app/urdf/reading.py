@@ -5,6 +5,12 @@ CINEGEN uses: links with their visuals and collision shapes, joints with origin,
 and mimic, robot-level materials and the joints named by transmissions. The tree is checked
 here (unknown links, two roots, cycles, mimic references and loops), so the converter only
 meets well-formed trees. xacro files are expanded by the `xacro` package first.
+
+Files are read as ROS reads them (urdfdom): a fixed joint's `<axis>` and `<limit>` are not read;
+what ROS tools load but CINEGEN cannot take as written (a moving joint with a zero axis, a limit
+of +-1e16 meaning "none", a mimic of an unknown or fixed joint, a mimic loop) is a warning
+`file:line: warning: <element>: ...` in `UrdfModel.warnings`, saying what it became; an error is
+kept for what gives no meaningful robot.
 """
 
 from __future__ import annotations
@@ -77,6 +83,7 @@ class UrdfJoint:
     velocity: float | None = None
     mimic: Mimic | None = None
     line: int = 0
+    unlimited: bool = False  # its <limit> said "no limit" (a bound beyond MAX_NUMBER, already warned)
 
 
 @dataclass
@@ -233,7 +240,11 @@ class _Reader:
                     out.collisions.append(g)
         return out
 
-    def joint(self, el) -> UrdfJoint:
+    def warning(self, el, message: str) -> str:
+        """A warning line `file:line: warning: <element>: message` (the loader's warnings list)."""
+        return f"{self.loc(el)}: warning: {_label(el)}: {message}"
+
+    def joint(self, el, warnings: list[str]) -> UrdfJoint:
         name = self.attr(el, "name")
         jtype = self.attr(el, "type")
         if jtype not in JOINT_TYPES:
@@ -245,23 +256,58 @@ class _Reader:
         xyz, rpy = self.origin(el)
         out = UrdfJoint(name=name, type=jtype, parent=self.attr(parent, "link"), child=self.attr(child, "link"),
                         xyz=xyz, rpy=rpy, line=int(el.sourceline or 0))
+        if jtype in ("fixed", "floating"):  # the URDF spec (and urdfdom) read no axis nor limits here
+            return self.mimic(el, out)
         ax = _child(el, "axis")
         if ax is not None:
             axis = self.numbers(ax, "xyz", 3, (1.0, 0.0, 0.0))
             if math.sqrt(sum(v * v for v in axis)) < 1e-9:
-                raise self.error(ax, f"joint {name!r}: axis {axis} has no direction")
+                # urdfdom reads it; no direction means no motion: the joint is kept, as fixed
+                warnings.append(self.warning(ax, f"joint {name!r}: {jtype} joint with axis {axis}, which has no "
+                                                 "direction: taken as a fixed joint"))
+                out.type = "fixed"
+                return self.mimic(el, out)
             out.axis = axis  # type: ignore[assignment]
         lim = _child(el, "limit")
         if lim is not None:
             bound = MAX_LENGTH if jtype == "prismatic" else MAX_NUMBER
-            out.lower = self.number(lim, "lower", None, bound)
-            out.upper = self.number(lim, "upper", None, bound)
-            out.velocity = self.number(lim, "velocity", None, MAX_NUMBER, positive=True)
-            if jtype in ("revolute", "prismatic"):
+            out.lower = self.limit(lim, "lower", bound, name, out, warnings)
+            out.upper = self.limit(lim, "upper", bound, name, out, warnings)
+            if out.unlimited:
+                out.lower = out.upper = None
+            out.velocity = self.number(lim, "velocity", None, math.inf, positive=True)
+            if out.velocity is not None and out.velocity > MAX_NUMBER:
+                warnings.append(self.warning(lim, f"joint {name!r}: velocity {out.velocity:g} is beyond "
+                                                  f"{MAX_NUMBER:g}: taken as no velocity limit"))
+                out.velocity = None
+            if jtype in ("revolute", "prismatic") and not out.unlimited:
                 lo = 0.0 if out.lower is None else out.lower
                 hi = 0.0 if out.upper is None else out.upper
                 if lo > hi:
                     raise self.error(lim, f"joint {name!r}: lower limit {lo} > upper limit {hi}")
+        return self.mimic(el, out)
+
+    def limit(self, lim, attr: str, bound: float, name: str, joint: "UrdfJoint", warnings: list[str]):
+        """One bound of a `<limit>`; one beyond `bound` (or infinite, e.g. `-1e+16`, which files
+        write for "no limit") makes the joint unlimited, with a warning."""
+        raw = lim.get(attr)
+        if raw is None:
+            return None
+        try:
+            x = float(raw.strip())
+        except ValueError:
+            raise self.error(lim, f"attribute {attr}={raw!r}: {raw!r} is not a number") from None
+        if math.isnan(x):
+            raise self.error(lim, f"attribute {attr}={raw!r}: {raw!r} is not a finite number")
+        if abs(x) > bound:
+            if not joint.unlimited:
+                warnings.append(self.warning(lim, f"joint {name!r}: {attr}={raw!r} is beyond {bound:g}: "
+                                                  "taken as no limit (the joint is unlimited)"))
+            joint.unlimited = True
+            return None
+        return x
+
+    def mimic(self, el, out: "UrdfJoint") -> "UrdfJoint":
         mim = _child(el, "mimic")
         if mim is not None:
             out.mimic = Mimic(joint=self.attr(mim, "joint"), multiplier=self.number(mim, "multiplier", 1.0),
@@ -316,7 +362,7 @@ def parse_urdf(text: str | bytes, source: str = "<string>", folder: str | os.Pat
             model.links[link.name] = link
             link_els[link.name] = el
         elif tag == "joint":
-            j = rd.joint(el)
+            j = rd.joint(el, model.warnings)
             if j.name in joint_els:
                 raise rd.error(el, f"joint {j.name!r} is defined twice")
             joint_els[j.name] = el
@@ -383,25 +429,34 @@ def _check_tree(model: UrdfModel, rd: _Reader, joint_els: dict, link_els: dict) 
     for j in model.joints:
         if j.mimic is None:
             continue
-        el = joint_els[j.name]
         if j.type == "fixed" or j.type == "floating":
             model.warnings.append(f"{model.source}:{j.mimic.line}: warning: joint {j.name!r} is {j.type}: "
                                   "its <mimic> is ignored")
             j.mimic = None
             continue
-        if j.mimic.joint not in by_name:
-            raise rd.error(el, f"<mimic joint=\"{j.mimic.joint}\">: no joint of that name")
+        where = f"{model.source}:{j.mimic.line}: warning: <mimic joint=\"{j.mimic.joint}\">: joint {j.name!r}"
+        if j.mimic.joint not in by_name:  # urdfdom loads it; the joint is left free
+            model.warnings.append(f"{where}: no joint of that name: the mimic is ignored (the joint is free)")
+            j.mimic = None
+            continue
         m = by_name[j.mimic.joint]
         if m.type in ("fixed", "floating"):
-            raise rd.error(el, f"<mimic joint=\"{m.name}\">: the master joint is {m.type}")
-    for j in model.joints:  # mimic chains must end at a free joint
+            model.warnings.append(f"{where}: the master joint is {m.type}: the mimic is ignored "
+                                  "(the joint is free)")
+            j.mimic = None
+    for j in model.joints:  # mimic chains end at a free joint: a loop is cut at the mimic that closes it
         chain = [j.name]
         cur = j
         while cur.mimic is not None:
-            cur = by_name[cur.mimic.joint]
-            if cur.name in chain:
-                raise rd.error(joint_els[j.name], "mimic loop: " + " -> ".join(chain + [cur.name]))
-            chain.append(cur.name)
+            nxt = by_name[cur.mimic.joint]
+            if nxt.name in chain:
+                model.warnings.append(f"{model.source}:{cur.mimic.line}: warning: <mimic joint=\"{nxt.name}\">: "
+                                      f"mimic loop {' -> '.join(chain + [nxt.name])}: the mimic of joint "
+                                      f"{cur.name!r} is ignored (the joint is free)")
+                cur.mimic = None
+                break
+            chain.append(nxt.name)
+            cur = nxt
 
 
 def expand_xacro(path: str | os.PathLike, args: dict[str, str] | None = None) -> str:

@@ -40,15 +40,8 @@ CASES = {  # name: (URDF text, expected line, words the message must contain)
                ["<origin>", "absurd"]),
     "not a number": ('<robot name="r">\n' + OK_LINKS + joint('<axis xyz="0 one 0"/>\n') + "</robot>", 7,
                      ["<axis>", "'one' is not a number"]),
-    "zero axis": ('<robot name="r">\n' + OK_LINKS + joint('<axis xyz="0 0 0"/>\n') + "</robot>", 7,
-                  ["<axis>", "no direction"]),
     "limits reversed": ('<robot name="r">\n' + OK_LINKS + joint('<limit lower="1" upper="-1"/>\n') + "</robot>",
                         7, ["<limit>", "lower limit 1.0 > upper limit -1.0"]),
-    "mimic unknown": ('<robot name="r">\n' + OK_LINKS + joint('<mimic joint="ghost"/>\n') + "</robot>", 4,
-                      ['<joint name="j">', "ghost", "no joint of that name"]),
-    "mimic loop": ('<robot name="r">\n' + OK_LINKS + '<link name="c"/>\n'
-                   + joint('<mimic joint="k"/>\n', "j") + joint('<mimic joint="j"/>\n', "k", parent="b", child="c")
-                   + "</robot>", 5, ["mimic loop: j -> k -> j"]),
     "planar": ('<robot name="r">\n' + OK_LINKS + joint("", kind="planar") + "</robot>", 4,
                ['<joint name="j">', "planar joints are not supported"]),
     "floating inside": ('<robot name="r">\n' + OK_LINKS + '<link name="c"/>\n' + joint("", "j0")
@@ -74,6 +67,67 @@ def test_each_problem_names_file_line_and_element(tmp_path, case):
     for w in words:
         assert w in err.message, err.message
     assert str(err).startswith(f"{path}:{line}:")
+
+
+WARNED = {  # name: (URDF text, expected line, words the warning must contain); each loads, as urdfdom does
+    "zero axis on a moving joint": ('<robot name="r">\n' + OK_LINKS + joint('<axis xyz="0 0 0"/>\n') + "</robot>",
+                                    7, ["<axis>", "joint 'j'", "no direction", "taken as a fixed joint"]),
+    "limit -1e+16": ('<robot name="r">\n' + OK_LINKS + joint('<limit lower="-1e+16" upper="1e+16" velocity="0"/>\n')
+                     + "</robot>", 7, ["<limit>", "lower='-1e+16'", "the joint is unlimited"]),
+    "infinite limit": ('<robot name="r">\n' + OK_LINKS + joint('<limit lower="-1" upper="inf"/>\n', kind="prismatic")
+                       + "</robot>", 7, ["<limit>", "upper='inf'", "the joint is unlimited"]),
+    "absurd velocity": ('<robot name="r">\n' + OK_LINKS + joint('<limit lower="-1" upper="1" velocity="1e9"/>\n')
+                        + "</robot>", 7, ["<limit>", "velocity 1e+09", "no velocity limit"]),
+    "mimic unknown": ('<robot name="r">\n' + OK_LINKS + joint('<mimic joint="ghost"/>\n') + "</robot>", 7,
+                      ['<mimic joint="ghost">', "joint 'j'", "no joint of that name", "the joint is free"]),
+    "mimic of a fixed joint": ('<robot name="r">\n' + OK_LINKS + '<link name="c"/>\n' + joint("", "f", kind="fixed")
+                               + joint('<mimic joint="f"/>\n', "k", parent="b", child="c") + "</robot>", 12,
+                               ['<mimic joint="f">', "master joint is fixed", "the joint is free"]),
+    "mimic loop": ('<robot name="r">\n' + OK_LINKS + '<link name="c"/>\n'
+                   + joint('<mimic joint="k"/>\n', "j") + joint('<mimic joint="j"/>\n', "k", parent="b", child="c")
+                   + "</robot>", 13, ["mimic loop j -> k -> j", "the mimic of joint 'k' is ignored"]),
+}
+
+
+@pytest.mark.parametrize("case", WARNED)
+def test_what_ros_tools_load_is_a_warning_naming_file_line_and_element(tmp_path, case):
+    text, line, words = WARNED[case]
+    path = write(tmp_path, text, "odd.urdf")
+    doc = load_robot(path)
+    robot = doc.robots["r"]
+    Kinematics(robot).home()  # a robot that compiles
+    hits = [w for w in doc.warnings if w.startswith(f"{path}:{line}: warning: ")]
+    assert len(hits) == 1, doc.warnings
+    for w in words:
+        assert w in hits[0], hits[0]
+    # what each became: the joint's record, as read
+    by_name = {lk.joint_name: lk for lk in robot.links.values()}
+    if case.startswith("zero axis"):
+        assert by_name["j"].joint == "fixed"
+    elif "limit" in case:
+        assert by_name["j"].movable and by_name["j"].limits is None
+    elif case == "absurd velocity":
+        assert by_name["j"].limits == (-1.0, 1.0) and by_name["j"].velocity is None
+    elif case == "mimic loop":
+        assert by_name["k"].mimic is None and by_name["k"].actuated
+        assert by_name["j"].mimic is not None and by_name["j"].mimic.master == next(
+            nid for nid, lk in robot.links.items() if lk.joint_name == "k")
+    else:
+        name = "j" if case == "mimic unknown" else "k"
+        assert by_name[name].movable and by_name[name].mimic is None and by_name[name].actuated
+
+
+def test_a_fixed_joint_reads_no_axis_nor_limits(tmp_path):
+    """The URDF spec (and urdfdom) ignore `<axis>` and `<limit>` on fixed joints: a zero axis there
+    (Talos, Tiago, iCub... write one) loads without a warning, and the child sits at the origin."""
+    body = '<origin xyz="0.1 0.2 0.3"/>\n<axis xyz="0 0 0"/>\n<limit lower="-1e+16" upper="1e+16"/>\n'
+    doc = load_robot(write(tmp_path, '<robot name="r">\n' + OK_LINKS + joint(body, kind="fixed") + "</robot>"))
+    assert doc.warnings == []
+    robot = doc.robots["r"]
+    kin = Kinematics(robot)
+    from cinegen_app.urdf import node_names
+    pose = kin.forward(kin.home())[node_names(robot)["b"]]
+    assert pose[:3, 3].tolist() == pytest.approx([0.1, 0.2, 0.3], abs=1e-15)
 
 
 def test_missing_axis_is_the_default_x_not_an_error(tmp_path):
