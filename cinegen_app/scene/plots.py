@@ -346,6 +346,8 @@ class Plots:
                       axes=({}, {"scale": "us", "label": "µs"}, {"scale": "hz", "side": 1, "label": "Hz"}))
 
     def _add(self, name: str, series: list, channels: list[int], constants: list[float], axes=None) -> None:
+        if len(series) < 2:  # nothing to draw (a robot without joints has no joint chart)
+            return
         data = tuple(np.zeros(1) for _ in series)
         h = self.server.gui.add_uplot(data=data, series=tuple(series), title=CHART_TITLES[name], aspect=1.6,
                                       axes=axes, visible=self.enabled[name], legend={"live": False},

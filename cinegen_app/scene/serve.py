@@ -6,10 +6,11 @@
 - A busy port is an error ("port N is busy"); viser would silently take the next one.
   --port 0 picks a free port. The URL is printed on stdout.
 - FILE is a `.raff`, `.urdf` or `.xacro` file (`--xacro-arg name:=value` for xacro), or a URDF
-  library robot name (`panda-urdf`, `ur5-urdf`: example-robot-data's robot with a tool gizmo).
+  library robot name (`panda-urdf`, `talos_full-urdf`: example-robot-data's robot with a gizmo
+  on each end; `python -m cinegen_app.urdf.library --list` names them).
 - A file with errors: the error (file:line:column) on stderr, exit status 2.
-- No file: the library in robots/ (and the installed URDF robots, "panda (URDF)" ...) is offered
-  in the "Robot" dropdown.
+- No file: the library in robots/ (and the installed URDF robots by group, "panda (URDF)" ...,
+  each read when chosen) is offered in the "Robot" dropdown.
 - Ctrl-C (SIGINT) or SIGTERM: threads joined, sensors closed, exit status 0.
 - `--record DIR [--record-format json|ros2]`: records the session from start to exit (the
   recording is finished cleanly on Ctrl-C / SIGTERM); a directory that cannot be written is
@@ -100,19 +101,18 @@ def file_source(arg: str, xacro_args: dict[str, str]):
 
 
 def library_sources() -> list:
-    """The library: every robot file of robots/, then the installed URDF robots ("panda (URDF)"...);
-    a file that cannot be shown is skipped with a warning on stderr."""
+    """The library: every robot file of robots/ (loaded and assembled now: a file that cannot be
+    shown is skipped with a warning on stderr), then the installed URDF robots by group ("panda
+    (URDF)"...), listed without loading them: each is read when chosen in the dropdown (the 68
+    of example-robot-data take seconds to read; every one is tested to load)."""
     from .. import RaffError
     from ..kinematics.tree import KinematicsError
     from ..library import library_files
     from ..urdf import library as urdf_library
     from .reload import Source
 
-    out = [Source(label=p.name, path=p) for p in library_files()]
-    out += [Source(label=urdf_library.label(n), path=urdf_library.urdf_path(n), library=n)
-            for n in urdf_library.installed()]
     sources = []
-    for src in out:
+    for src in [Source(label=p.name, path=p) for p in library_files()]:
         try:
             _assemble(src.parse())
         except KinematicsError as exc:
@@ -122,6 +122,8 @@ def library_sources() -> list:
             print(f"warning: skipping {exc}", file=sys.stderr)
             continue
         sources.append(src)
+    sources += [Source(label=urdf_library.label(n), path=urdf_library.urdf_path(n), library=n)
+                for n in urdf_library.installed_by_group()]
     return sources
 
 

@@ -125,3 +125,38 @@ def test_serve_names_library_robots_and_reports_bad_names(tmp_path):
     assert src.label == "panda (URDF)" and src.path == urdf_path("panda") and src.library == "panda"
     robot = next(iter(src.doc.robots.values()))
     assert [c.node for c in robot.sensor_constraints] == [node_ids(robot)["panda_hand_tcp"]]
+
+
+def test_library_urdf_robots_are_listed_by_group_and_read_when_chosen(server):
+    """Without a file, `cinegen serve` lists robots/ (read now) then every installed URDF robot in
+    group order, unread; choosing one reads it and shows it with a gizmo on each end (the A1's four
+    feet); a robot without a chain to drag (the iris: four rotors) shows with none, and one without
+    any joint (the quadrotor) shows too."""
+    from cinegen_app.scene.serve import library_sources
+    from cinegen_app.urdf import library
+
+    if not library.installed():
+        missing_robot_data("the URDF library in the Robot dropdown NOT tested")
+    sources = library_sources()
+    urdf = [s for s in sources if s.library is not None]
+    assert [s.label for s in urdf] == [library.label(n) for n in library.installed_by_group()]
+    assert all(s.doc is None for s in urdf) and all(s.doc is not None for s in sources if s.library is None)
+    assert sources.index(urdf[0]) == len(sources) - len(urdf), "robots/ first, then the URDF library"
+    by_name = {s.library: s for s in urdf}
+    app = App(server, [by_name["double_pendulum"], by_name["a1"], by_name["iris"], by_name["quadrotor"]],
+              rate=200, watch=False)
+    try:
+        a1 = by_name["a1"]
+        app.select(a1)
+        assert app.current is a1 and a1.doc is not None and app.reload_error is None
+        r = app.robots[0]
+        ids = node_ids(r.robot)
+        assert sorted(r.constraints) == sorted(ids[f] for f in ("FR_foot", "FL_foot", "RR_foot", "RL_foot"))
+        app.select(by_name["iris"])
+        assert app.current is by_name["iris"] and app.reload_error is None
+        assert len(app.robots[0].constraints) == 0
+        app.select(by_name["quadrotor"])
+        assert app.current is by_name["quadrotor"] and app.reload_error is None
+        assert not app.robots[0].robot.links
+    finally:
+        app.close()
