@@ -19,14 +19,15 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e '.[$(EXTRAS)]'
 	touch $(STAMP)
 
-# ROBOT is a robot file or a URDF library robot (panda-urdf, ur5-urdf, ur3-urdf, ur10-urdf): the
-# first use of one installs the robots extra (example-robot-data), then serves it with its tool gizmo.
+# ROBOT is a robot file or a URDF library robot (panda-urdf, ur5-urdf, talos_full-urdf, a1-urdf...: the 68
+# names of `python -m cinegen_app.urdf.library --list`): the first use of one installs the robots extra
+# (example-robot-data), then serves it with a gizmo on each end.
 run: $(STAMP)
 	@case '$(ROBOT)' in *-urdf) \
 	  $(PY) -m cinegen_app.urdf.library '$(ROBOT)' >/dev/null 2>&1 || $(MAKE) --no-print-directory robots;; esac
 	$(VENV)/bin/cinegen serve '$(ROBOT)' --host $(HOST) --port $(PORT)
 
-# The optional robot library (example-robot-data: Panda, UR3/5/10 with their meshes, ~130 MB).
+# The optional robot library (example-robot-data: 68 arms, hands, legged robots, humanoids... with their meshes, ~130 MB).
 robots: $(STAMP)
 	$(PY) -m pip install -q -e '.[robots]'
 
