@@ -33,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--deadman-button", default=None, metavar="KEY",
                    help="with --driver: motion is enabled only while this key of the 6-dof device is held")
     _xacro_option(s)
+    _package_option(s)
     # roles (docs/sharing.md): operator token; --share shows viser's share button
     s.add_argument("--token", default=None, help="operator token (a non-loopback --host generates one)")
     s.add_argument("--share", action="store_true", help="show viser's share button (needs a token)")
@@ -40,11 +41,13 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="validate RAFF, URDF or xacro files and print their structure")
     c.add_argument("files", nargs="+")
     _xacro_option(c)
+    _package_option(c)
 
     i = sub.add_parser("import", help="write a URDF or xacro robot as RAFF (meshes referenced)")
     i.add_argument("file", help="ROBOT.urdf or ROBOT.xacro")
     i.add_argument("-o", "--output", default=None, help="RAFF file to write (default: standard output)")
     _xacro_option(i)
+    _package_option(i)
 
     x = sub.add_parser("export", help="write a robot's tree as URDF (loops and sensors are dropped), "
                                       "or a recording (.mcap) as CSV")
@@ -53,6 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("--csv", default=None, help="FILE.mcap: write the commanded joints to this CSV file")
     x.add_argument("--robot", default=None, help="which robot of the file (default: its only one)")
     _xacro_option(x)
+    _package_option(x)
 
     m = sub.add_parser("sensor", help="live monitor of a serial 6-dof device")
     m.add_argument("port")
@@ -83,6 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 = any free port)")
     from .robot.factory import add_driver_arguments
     add_driver_arguments(r)  # replay onto a robot: --driver sim|zenoh, --latency, --zenoh-*, --command-rate
+    _package_option(r)  # the recorded URDF's package:// meshes
 
     pub = sub.add_parser("publish", help="write a recorded session as a static web page")
     pub.add_argument("file")
@@ -95,8 +100,29 @@ def _xacro_option(p: argparse.ArgumentParser) -> None:
                    help="argument for xacro files (repeatable)")
 
 
+def _package_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--package-path", action="append", default=[], metavar="DIR",
+                   help="folder of ROS packages, or a package, for $(find PKG) and package://PKG "
+                        "(repeatable; searched before ROS_PACKAGE_PATH and AMENT_PREFIX_PATH)")
+
+
+def _set_package_path(dirs: list[str]) -> None:
+    """The `--package-path` folders for every robot file this command loads (a folder that does
+    not exist is a warning, as ROS ignores it)."""
+    from pathlib import Path
+
+    from .urdf.packages import set_package_path
+
+    for d in dirs:
+        if not Path(d).expanduser().is_dir():
+            print(f"warning: --package-path {d}: no such folder", file=sys.stderr)
+    set_package_path(dirs)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if hasattr(args, "package_path"):  # the commands that load robot files
+        _set_package_path(args.package_path)
     if args.command == "check":
         from .urdf.commands import check_main as run
     elif args.command == "import":

@@ -14,6 +14,7 @@ gives no shape (with a warning).
 
 from __future__ import annotations
 
+import re
 from functools import lru_cache
 from pathlib import Path
 
@@ -21,6 +22,7 @@ import numpy as np
 
 from ..model import CollisionShape, Visual
 from ..rotations import rpy_to_matrix
+from .expand import locate_text
 from .packages import resolve_uri
 from .reading import UrdfGeometry, UrdfModel
 
@@ -33,14 +35,24 @@ def _rgb(rgba) -> tuple[tuple[int, int, int] | None, float]:
     return tuple(int(round(255 * float(c))) for c in rgba[:3]), float(rgba[3])  # type: ignore[return-value]
 
 
+def _where(model: UrdfModel, g: UrdfGeometry) -> str:
+    """file:line of a geometry's URI: in the xacro source that spells it out when there is one
+    (else the line of the expanded text), in the URDF file otherwise."""
+    if model.xacro_files and g.filename:
+        found = locate_text(model.xacro_files, re.escape(g.filename))
+        if found is not None:
+            return f"{found[0]}:{found[1]}:{found[2]}"
+    return f"{model.source}:{g.line}"
+
+
 def _mesh_path(model: UrdfModel, g: UrdfGeometry, link: str, what: str, warnings: list[str]) -> Path | None:
     path, why = resolve_uri(g.filename or "", model.folder)
     if path is None:
-        warnings.append(f"{model.source}:{g.line}: warning: link {link!r}: {what} mesh {g.filename!r} "
+        warnings.append(f"{_where(model, g)}: warning: link {link!r}: {what} mesh {g.filename!r} "
                         f"cannot be resolved: {why}")
         return None
     if not path.is_file():
-        warnings.append(f"{model.source}:{g.line}: warning: link {link!r}: {what} mesh file not found: {path}"
+        warnings.append(f"{_where(model, g)}: warning: link {link!r}: {what} mesh file not found: {path}"
                         + (" (generated geometry instead)" if what == "visual" else ""))
         return None
     return path

@@ -4,20 +4,20 @@ The XML is parsed by lxml (which keeps each element's line); the records below k
 CINEGEN uses: links with their visuals and collision shapes, joints with origin, axis, limits
 and mimic, robot-level materials and the joints named by transmissions. The tree is checked
 here (unknown links, two roots, cycles, mimic references and loops), so the converter only
-meets well-formed trees. xacro files are expanded by the `xacro` package first.
+meets well-formed trees. xacro files are expanded first (`expand.py`).
 """
 
 from __future__ import annotations
 
 import math
 import os
-import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from lxml import etree
 
 from ..raff.errors import RaffError
+from .expand import expand_xacro, expand_xacro_files  # expand_xacro re-exported: it is public here
 
 __all__ = ["UrdfModel", "UrdfLink", "UrdfJoint", "UrdfGeometry", "Mimic", "parse_urdf", "read_urdf",
            "expand_xacro", "MAX_LENGTH", "MAX_NUMBER"]
@@ -26,8 +26,6 @@ __all__ = ["UrdfModel", "UrdfLink", "UrdfJoint", "UrdfGeometry", "Mimic", "parse
 MAX_LENGTH = 1e4
 #: Any other number beyond this is refused as absurd.
 MAX_NUMBER = 1e6
-
-_XACRO_LOCK = threading.Lock()  # xacro expands with module-level state: one file at a time
 
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
 
@@ -91,6 +89,7 @@ class UrdfModel:
     transmitted: set[str] = field(default_factory=set)  # joints named by <transmission>
     root: str = ""
     warnings: list[str] = field(default_factory=list)
+    xacro_files: list[str] = field(default_factory=list)  # the files a xacro text was expanded from
 
     def joint_of_child(self) -> dict[str, UrdfJoint]:
         return {j.child: j for j in self.joints}
@@ -404,36 +403,15 @@ def _check_tree(model: UrdfModel, rd: _Reader, joint_els: dict, link_els: dict) 
             chain.append(cur.name)
 
 
-def expand_xacro(path: str | os.PathLike, args: dict[str, str] | None = None) -> str:
-    """The URDF text a xacro file expands to with `name:=value` arguments (RaffError on failure)."""
-    import xacro
-
-    path = Path(path)
-    with _XACRO_LOCK:
-        return _expand_xacro_locked(xacro, path, args)
-
-
-def _expand_xacro_locked(xacro, path: Path, args) -> str:
-    try:
-        doc = xacro.process_file(str(path), mappings=dict(args or {}))
-        return doc.toprettyxml(indent="  ")
-    except Exception as e:  # xacro raises XacroException, XML errors, NameError...: all bad input
-        msg = str(e) or type(e).__name__
-        raise RaffError(f"xacro: {msg}", str(path), 0, 0) from None
-    finally:
-        try:  # xacro keeps a global file stack for its error messages
-            xacro.init_stacks(None)
-        except Exception:
-            pass
-
-
 def read_urdf(path: str | os.PathLike, xacro_args: dict[str, str] | None = None) -> UrdfModel:
     """Read a .urdf (or .xacro, expanded with `xacro_args`) file."""
     path = Path(path)
     source = str(path)
     if path.suffix.lower() == ".xacro":
-        text = expand_xacro(path, xacro_args)
-        return parse_urdf(text, source + " (xacro-expanded)", folder=path.resolve().parent)
+        text, files = expand_xacro_files(path, xacro_args)
+        model = parse_urdf(text, source + " (xacro-expanded)", folder=path.resolve().parent)
+        model.xacro_files = files
+        return model
     try:
         data = path.read_bytes()
     except OSError as e:
