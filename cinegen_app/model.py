@@ -220,6 +220,12 @@ class Robot:
             return self.links[node_id]
         return self.frames[node_id]
 
+    def name_of(self, node_id: int) -> str | None:
+        """The name a node is shown by: its body's (`Base.name`, `Link.node_name`, `Frame.name`:
+        the URDF link's), else a link's joint name; None when it has neither (show its id)."""
+        node = self.node(node_id)
+        return getattr(node, "node_name", None) or node.name or None
+
     def pred_of(self, node_id: int) -> int | None:
         """The antecedent of a node, None for the base."""
         if node_id == 0:

@@ -182,14 +182,13 @@ def format_matrix(matrix: CollisionMatrix, robot=None) -> list[str]:
     def name(nid):
         if robot is None or nid == 0:
             return "base" if nid == 0 else str(nid)
-        node = robot.node(nid)
-        label = getattr(node, "node_name", None) or getattr(node, "name", None)
+        label = robot.name_of(nid)
         return f"{nid} ({label})" if label else str(nid)
 
     lines = [f"self-collision: {len(matrix.checked)} pair(s) checked, {len(matrix.excluded)} excluded"
              + (f" ({matrix.samples} random samples)" if matrix.samples else "")]
     if matrix.checked:
-        lines.append("  checked: " + ", ".join(f"{a}-{b}" for a, b in matrix.checked))
+        lines.append("  checked: " + ", ".join(f"{name(a)}-{name(b)}" for a, b in matrix.checked))
     for a, b, why in matrix.excluded:
         lines.append(f"  excluded {name(a)} - {name(b)}: {why}")
     return lines

@@ -61,8 +61,8 @@ def summary(doc: Document) -> list[str]:
         out.append(f"  loops:    {len(robot.loops)} ("
                    + ", ".join(f"{k} {v}" for k, v in kinds.items()) + ")")
         out.append(f"  sensors:  {len(robot.sensor_constraints)} sensor constraint(s)"
-                   + "".join(f"; node {sc.node} follows {' or '.join(map(str, sc.sensors))}"
-                             for sc in robot.sensor_constraints))
+                   + "".join(f"; node {robot.name_of(sc.node) or sc.node} follows "
+                             f"{' or '.join(map(str, sc.sensors))}" for sc in robot.sensor_constraints))
         ranked = rank_mobility(robot)
         if isinstance(ranked, str):
             out.append(f"  mobility: ? ({ranked}); Grübler count {m} (= {n} - {eq})")
@@ -87,11 +87,16 @@ def _self_collision(robot: Robot) -> list[str]:
 def _extensions(robot: Robot) -> list[str]:
     """Lines for the optional parts of a robot (only those it has)."""
     out = []
+    named = [x.joint_name for _, x in sorted(robot.links.items()) if x.movable and x.name]
+    if named:  # the joints by name, in q order (a RAFF robot without names has none)
+        out.append(f"  joint names: {', '.join(named)}")
     if robot.urdf is not None:
         out.append(f"  urdf:     {robot.urdf}")
     mimics = [x for x in robot.links.values() if x.mimic is not None]
     if mimics:
-        out.append("  mimic:    " + "; ".join(f"link {x.id} = {x.mimic.multiplier:g} * link {x.mimic.master}"
+        def joint(j: int) -> str:
+            return robot.links[j].joint_name if robot.links[j].name else f"link {j}"
+        out.append("  mimic:    " + "; ".join(f"{joint(x.id)} = {x.mimic.multiplier:g} * {joint(x.mimic.master)}"
                                                + (" + offset" if x.mimic.offset else "") for x in mimics))
     nodes = [robot.base, *robot.links.values(), *robot.frames.values()]
     shapes = sum(len(n.collision) for n in nodes)

@@ -53,8 +53,26 @@ def singularity_level(sigma_min: float | None, sigma_ref: float | None) -> tuple
     return 100.0 * frac, color
 
 
-def joint_table(rows: list[tuple[int, str, float, bool, bool]]) -> str:
-    """Markdown table of (id, kind, SI value, actuated, locked)."""
+def joint_label(link) -> str:
+    """How the Joints table names a joint: its name (`Link.joint_name`, the URDF joint's or a
+    RAFF link's `name`) when it has one, else its node id."""
+    return link.joint_name if link.name else str(link.id)
+
+
+def slider_label(link, prefix: str = "") -> str:
+    """The label of a joint's slider: `prefix` and the joint's name, or "joint <id>" without one."""
+    return f"{prefix}{link.joint_name}" if link.name else f"{prefix}joint {link.id}"
+
+
+def joint_rows(robot, joints, q, locks=()) -> list[tuple[str, str, float, bool, bool]]:
+    """The Joints table rows of `robot`: (label, kind, SI value, actuated, locked) for each joint
+    id of `joints` (the q order), its value `q[i]`."""
+    return [(joint_label(robot.links[jid]), robot.links[jid].joint, float(q[i]), bool(robot.links[jid].actuated),
+             jid in locks) for i, jid in enumerate(joints)]
+
+
+def joint_table(rows: list[tuple[int | str, str, float, bool, bool]]) -> str:
+    """Markdown table of (label, kind, SI value, actuated, locked) rows (`joint_rows`)."""
     out = ["| joint | type | value | |", "|---:|:---|---:|:---|"]
     for jid, kind, value, actuated, locked in rows:
         flags = []

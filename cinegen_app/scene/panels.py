@@ -10,7 +10,7 @@ roles goes).
     Display       Show frames / Show meshes / Show generated geometry
     Singularity   bar + sigma_min and manipulability of the dragged task
     Diagnostics   (collapsed) solver and engine lines, rejected client poses
-    Joints        per robot its joint table and one slider per joint
+    Joints        per robot its joint table and one slider per joint (by joint name, else id)
     Constraints   per constraint its sensor dropdown and a remove button (a clicked gizmo:
                   also its "full pose <id>" checkbox, goals.py)
     Devices       per serial sensor its status, motion frame and gains (shown when there is one)
@@ -234,7 +234,7 @@ class JointsPanel(Panel):
                     step = 0.1 if kind == "prismatic" else 0.5
                     hint = ("motor: locks the joint while the loops solve the rest"
                             if link.actuated else "sets the joint")
-                    s = g.add_slider(f"{r.prefix}joint {jid}", min=lo, max=hi, step=step, initial_value=val,
+                    s = g.add_slider(G.slider_label(link, r.prefix), min=lo, max=hi, step=step, initial_value=val,
                                      hint=hint)
                     r.sliders[jid] = s
                     self.handles.append(s)
@@ -269,10 +269,9 @@ class JointsPanel(Panel):
         for r in list(self.app.robots):
             q = r.engine.q
             locks = r.engine.locks
-            rows = [(jid, r.robot.links[jid].joint, q[i], bool(r.robot.links[jid].actuated), jid in locks)
-                    for i, jid in enumerate(r.joints)]
             if r.table_md is not None:
-                r.table_md.content = (f"**{r.robot.name}**\n\n" if r.prefix else "") + G.joint_table(rows)
+                r.table_md.content = ((f"**{r.robot.name}**\n\n" if r.prefix else "")
+                                      + G.joint_table(G.joint_rows(r.robot, r.joints, q, locks)))
             for i, jid in enumerate(r.joints):
                 s = r.sliders.get(jid)
                 if s is None or now - r.slider_touched.get(jid, -1e9) < 1.0:

@@ -60,7 +60,9 @@ def status_markdown(st, limits, ghost=None) -> str:
                      f"({st.worst_joint}) · worst {_joint_value(limits, st.worst_joint, st.worst_tracking_error)}")
     if ghost is not None and ghost.gap_node is not None:
         warn = " ⚠" if ghost.lagging else ""
-        lines.append(f"gap commanded–measured {ghost.gap * 1000:.1f} mm (link {ghost.gap_node}){warn}")
+        model = getattr(getattr(ghost, "robot", None), "robot", None)  # the LiveRobot's Robot
+        node = (model.name_of(ghost.gap_node) if model is not None else None) or ghost.gap_node
+        lines.append(f"gap commanded–measured {ghost.gap * 1000:.1f} mm (link {node}){warn}")
     if st.limit_joints:
         lines.append(f"target clipped at the limits of {', '.join(st.limit_joints)}")
     bad = f"bad messages {st.bad_messages}"

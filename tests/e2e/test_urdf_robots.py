@@ -121,7 +121,7 @@ def test_panda_urdf_fingers_move_together(panda_urdf):
     with Client.connect(srv.url) as c:
         c.wait_for_scene()
         c.press("Reset to home")
-        c.set_value(f"joint {ids['panda_leftfinger'] - 1}", 20.0)  # the joint node precedes the link frame
+        c.set_value("panda_finger_joint1", 20.0)  # a URDF joint's slider carries its name
         hand = node_path("panda", ids["panda_hand"])
 
         def errors() -> dict[str, float]:
