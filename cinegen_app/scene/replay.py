@@ -1,7 +1,7 @@
 """`cinegen replay FILE.mcap [--port 8080]`: a recorded session in the browser with a timeline.
 
 The robots are rebuilt from the texts and graphics files attached to the recording (not from
-what is on disk now). The commanded robot is drawn solid, the measured one (when recorded)
+what is on disk now; `package://` meshes of other packages through `--package-path`). The commanded robot is drawn solid, the measured one (when recorded)
 as a translucent ghost, the targets as small spheres; the GUI has Play / Pause, a speed
 slider (0.1x to 10x), a time slider to scrub and the events up to the current time.
 With `--driver sim|zenoh` the replayed commanded joints also go to a robot through the robot

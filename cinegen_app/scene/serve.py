@@ -1,11 +1,13 @@
-"""`cinegen serve [FILE ...] [--host H] [--port P] [--rate HZ] [--token T] [--share] [--xacro-arg N:=V]`: the teleoperation app.
+"""`cinegen serve [FILE ...] [--host H] [--port P] [--rate HZ] [--token T] [--share] [--xacro-arg N:=V] [--package-path DIR]`: the teleoperation app.
 
 - Binds 127.0.0.1 unless --host says otherwise; a non-loopback address needs an operator
   token (--token, or one generated): the operator and viewer URLs are printed
   (docs/sharing.md). viser's share button only with --share (which needs a token).
 - A busy port is an error ("port N is busy"); viser would silently take the next one.
   --port 0 picks a free port. The URL is printed on stdout.
-- FILE is a `.raff`, `.urdf` or `.xacro` file (`--xacro-arg name:=value` for xacro), or a URDF
+- FILE is a `.raff`, `.urdf` or `.xacro` file (`--xacro-arg name:=value` for xacro; the ROS
+  packages of `$(find)` and `package://` through `--package-path DIR`, set by cli.py for every
+  command that loads robots, then ROS_PACKAGE_PATH, AMENT_PREFIX_PATH: docs/urdf.md), or a URDF
   library robot name (`panda-urdf`, `ur5-urdf`: example-robot-data's robot with a tool gizmo).
 - A file with errors: the error (file:line:column) on stderr, exit status 2.
 - No file: the library in robots/ (and the installed URDF robots, "panda (URDF)" ...) is offered

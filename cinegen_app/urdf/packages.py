@@ -4,7 +4,8 @@ A package NAME (xacro's `$(find NAME)`, a mesh's `package://NAME/...`) is search
 
 1. the `--package-path` folders (`set_package_path`), each one a package or a folder of packages,
    searched recursively as ROS does (a folder holding a `package.xml` is a package and is not
-   entered; CATKIN_IGNORE and `rospack_nosubdirs` stop the search; hidden folders are skipped);
+   entered; CATKIN_IGNORE and `rospack_nosubdirs` stop the search; hidden folders are skipped),
+   then, without a package.xml, the folder itself when named NAME or its sub-folder NAME;
 2. the `ROS_PACKAGE_PATH` entries (colon-separated), the same way;
 3. each `AMENT_PREFIX_PATH` entry's `share/NAME` (ROS 2 installs);
 4. up from the robot file's folder: an ancestor whose `package.xml` names NAME, an ancestor
@@ -98,7 +99,11 @@ def _in_tree(name: str, folder: Path) -> Path | None:
         found = _crawl(folder, refresh).get(name)
         if found is not None and Path(found).is_dir():
             return Path(found)
-    return None
+    # as before rospkg's crawl: an entry named NAME, or its sub-folder NAME, without package.xml
+    # (ROS would not take them; bare copies of description folders rely on it)
+    if folder.name == name and folder.is_dir():
+        return folder
+    return folder / name if (folder / name).is_dir() else None
 
 
 def _walk_up(name: str, start: Path) -> Path | None:

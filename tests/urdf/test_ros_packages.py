@@ -246,3 +246,14 @@ def test_a_recording_replays_its_meshes_through_package_path(ws, tmp_path):
     args = build_parser().parse_args(["replay", str(path), "--package-path", str(ws["src"])])
     _set_package_path(args.package_path)  # what `cinegen replay FILE --package-path SRC` does first
     assert_two_pkg_robot(rec.load_document(robot.name), ws["mesh"])
+
+
+def test_serve_loads_the_workspace_robot_with_no_flag_and_the_wrapper_with_one(ws):
+    from cinegen_app.scene.serve import file_source
+
+    assert_two_pkg_robot(file_source(str(ws["robot"]), {"reach": "0.3"}).load(), ws["mesh"], reach=0.3)
+    with pytest.raises(RaffError, match="package 'pkg_a' not found"):
+        file_source(str(ws["elsewhere"]), {})
+    args = build_parser().parse_args(["serve", str(ws["elsewhere"]), "--package-path", str(ws["src"])])
+    _set_package_path(args.package_path)  # what `cinegen serve` does before it loads the file
+    assert_two_pkg_robot(file_source(str(ws["elsewhere"]), {}).load(), ws["mesh"])
