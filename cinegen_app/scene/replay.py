@@ -80,9 +80,12 @@ class RobotDrawing:
             for i, part in enumerate(node_parts(node, budget)):  # URDF <visual> meshes and primitives
                 pc = part.color if part.color is not None else color
                 op = part.opacity * (1.0 if opacity is None else float(opacity))
-                self.drawn.setdefault(nid, []).append(sc.add_mesh_simple(
-                    f"{name}/visual/{i}", part.mesh.vertices, part.mesh.faces, color=pc,
-                    **({} if op >= 1.0 else {"opacity": op})))
+                if part.textured and op >= 1.0:  # its own texture or colours, as in the live scene
+                    h = sc.add_mesh_trimesh(f"{name}/visual/{i}", part.mesh)
+                else:
+                    h = sc.add_mesh_simple(f"{name}/visual/{i}", part.mesh.vertices, part.mesh.faces, color=pc,
+                                           **({} if op >= 1.0 else {"opacity": op}))
+                self.drawn.setdefault(nid, []).append(h)
                 pts.append(M.transform_points(T, part.mesh.vertices))
                 drawn = True
             if not drawn and getattr(node, "draw_generated", True):  # not for a URDF link without <visual>

@@ -221,7 +221,8 @@ class RobotView:
     def _build_visuals(self, nid: int, node, name: str, color, pose: np.ndarray) -> list[Any]:
         """The node's model Visuals (URDF meshes, primitives) as meshes under its handle, in their
         own colour (else the node's); an unreadable mesh file is a note, the node keeps its
-        generated geometry. Mesh files are reported in the log as they are read (n of m)."""
+        generated geometry. A part with its own texture image or vertex colours (and no URDF colour)
+        is drawn as GLB with them. Mesh files are reported in the log as they are read (n of m)."""
         out = []
         for v in getattr(node, "visuals", ()) or ():
             if v.kind == "mesh":
@@ -238,8 +239,12 @@ class RobotView:
                 opacity = part.opacity * self.opacity
                 kw = {} if opacity >= 1.0 else {"opacity": opacity}
                 vname = f"{name}/visual/{len(out)}"
-                vh = self.server.scene.add_mesh_simple(vname, part.mesh.vertices, part.mesh.faces,
-                                                       color=pcolor, **kw)
+                if part.textured and opacity >= 1.0:  # its texture or colours: GLB, tinted by a halo
+                    vh = self.server.scene.add_mesh_trimesh(vname, part.mesh)
+                    pcolor = None
+                else:
+                    vh = self.server.scene.add_mesh_simple(vname, part.mesh.vertices, part.mesh.faces,
+                                                           color=pcolor, **kw)
                 self._clickable(vh, nid)
                 out.append(vh)
                 self.file_meshes.setdefault(nid, []).append((vname, vh, pcolor, part.mesh))

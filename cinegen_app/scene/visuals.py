@@ -6,12 +6,14 @@
     part.original  # the full-resolution mesh, same placement (for anything that needs it)
     part.color     # RGB 0-255 (the URDF material, else the file's own, else None: caller's palette)
     part.opacity
+    part.textured  # the display mesh carries its file's texture image or colours (draw it as GLB)
 
 Mesh files (STL, OBJ, PLY, GLB/glTF, COLLADA .dae through pycollada, OFF...) are read by
 trimesh, each part of a multi-part file (DAE scene nodes) kept with its own colour. Parts
-above the budget are simplified for display by quadric decimation (trimesh's
-`simplify_quadric_decimation`, backed by the `fast_simplification` package); without that
-package the full mesh is shown (logged once). Files are read once per (path, mtime).
+above the budget are simplified for display (decimate.py: welded, then quadric decimation by the
+`fast_simplification` package, kept only when it keeps the surface area, UVs and vertex colours
+carried); without that package the full mesh is shown (logged once). Files are read once per
+(path, mtime).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import trimesh
 
 from ..model import Visual
 from ..rotations import rpy_to_matrix
+from .decimate import display_copies, display_copy, textured
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +44,7 @@ class VisualPart:
     original: trimesh.Trimesh
     color: tuple[int, int, int] | None
     opacity: float = 1.0
+    textured: bool = False  # mesh has a texture image with UVs or its own vertex colours, no URDF colour
 
 
 def visual_transform(v: Visual) -> np.ndarray:
@@ -90,30 +94,17 @@ def _read_parts(path: str, mtime: float) -> tuple[tuple[trimesh.Trimesh, tuple |
     return tuple(out)
 
 
-_warned_simplify = False
-
-
 def _simplify(mesh: trimesh.Trimesh, faces: int) -> trimesh.Trimesh:
-    global _warned_simplify
-    if len(mesh.faces) <= faces:
-        return mesh
-    try:
-        out = mesh.simplify_quadric_decimation(face_count=max(faces, 4))
-        if len(out.faces) > 0:
-            return out
-    except Exception as e:  # no fast_simplification, or a degenerate mesh: show it whole
-        if not _warned_simplify:
-            log.warning("mesh simplification unavailable (%s): showing full meshes", e)
-            _warned_simplify = True
-    return mesh
+    """The display copy of one part (decimate.py: welded, decimated, area-checked, texture kept)."""
+    return display_copy(mesh, faces)
 
 
 @lru_cache(maxsize=256)
 def _display_parts(path: str, mtime: float, budget: int):
     """(original, display, own colour) per part of a file, in file units; display within the budget."""
     parts = _read_parts(path, mtime)
-    total = sum(len(m.faces) for m, _ in parts) or 1
-    return tuple((m, _simplify(m, max(int(budget * len(m.faces) / total), 64)), own) for m, own in parts)
+    copies = display_copies([m for m, _ in parts], budget)
+    return tuple((m, d, own) for (m, own), d in zip(parts, copies))
 
 
 def _primitive(v: Visual) -> trimesh.Trimesh:
@@ -148,7 +139,8 @@ def visual_parts(v: Visual, budget: int = DISPLAY_TRIANGLES) -> list[VisualPart]
             if np.linalg.det(S[:3, :3]) < 0:  # a mirroring scale flips the winding
                 m.invert()
             placed.append(m)
-        out.append(VisualPart(placed[1], placed[0], color if color is not None else own, float(v.opacity)))
+        out.append(VisualPart(placed[1], placed[0], color if color is not None else own, float(v.opacity),
+                              textured=color is None and textured(placed[1])))
     return out
 
 
