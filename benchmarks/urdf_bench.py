@@ -1,9 +1,11 @@
 """URDF load time: example-robot-data's Panda and UR5 with their meshes — parsing, display meshes
 cold (files read, decimated) and warm (cached), drawing them on a viser server, and `cinegen serve
 NAME-urdf` from start to a client's first complete scene; and a generated 50-link chain with one
-20,480-triangle STL per link. Prints a table, asserts nothing.
+20,480-triangle STL per link. Then every example-robot-data URDF that loads: parse and display meshes
+cold (read, welded, decimated to the budget and checked whole) with the triangles drawn against the
+robot's budget. Prints tables, asserts nothing.
 
-    .venv/bin/python benchmarks/urdf_bench.py [--quick]
+    .venv/bin/python benchmarks/urdf_bench.py [--quick] [--library-only]
 """
 
 from __future__ import annotations
@@ -123,6 +125,41 @@ def _chain_row() -> str:
             f"{warm * 1e3:>7.1f}ms {draw:>7.2f}s {'-':>8}")
 
 
+def library_rows() -> list[str]:
+    """One row per example-robot-data URDF: load time, mesh files, display triangles and budget, cold
+    display meshes (every file read and decimated in this process: the caches cleared before each
+    robot), or why it does not load."""
+    from cinegen_app import load_robot
+    from cinegen_app.scene.robot_view import display_budget
+    from cinegen_app.urdf.library import robots_dir
+
+    root = robots_dir()
+    rows = [f"{'URDF':<52} {'parse':>8} {'files':>5} {'triangles':>9} {'budget':>8} {'meshes cold':>11}"]
+    total = 0.0
+    for path in sorted(root.rglob("*.urdf")):
+        rel = str(path.relative_to(root))
+        t0 = time.perf_counter()
+        try:
+            doc = load_robot(path)
+        except Exception as exc:
+            rows.append(f"{rel:<52} refused: {str(exc).splitlines()[0].split(': ', 1)[-1][:70]}")
+            continue
+        parse = time.perf_counter() - t0
+        _cold()
+        t0 = time.perf_counter()
+        files = tris = 0
+        for robot in doc.robots.values():
+            f, _, t = _meshes(robot)
+            files, tris = files + f, tris + t
+        cold = time.perf_counter() - t0
+        total += parse + cold
+        budget = display_budget(files) * files if files else 0
+        rows.append(f"{rel:<52} {parse * 1e3:>6.0f}ms {files:>5} {tris:>9} {budget:>8} {cold:>10.2f}s")
+    rows.append(f"total load (parse + meshes cold) of the robots that load: {total:.1f} s; budget: the per-file "
+                "budget times the mesh files (the robot's share of 300,000, at most 20,000 per file)")
+    return rows
+
+
 def run(quick: bool = False) -> str:
     from cinegen_app.urdf.library import INSTALL_HINT, installed, load_library_robot
 
@@ -148,6 +185,7 @@ def run(quick: bool = False) -> str:
         rows.append(f"{name:<7} {files:>5} {parts:>5} {tris:>9} {parse * 1e3:>7.1f}ms {t_cold:>10.2f}s "
                     f"{t_warm * 1e3:>7.1f}ms {t_draw:>7.2f}s {t_serve:>7.1f}s")
     rows.append(_chain_row())
+    rows += [""] + library_rows()
     rows.append("parse: URDF to Document; meshes: display parts of every Visual (cold: files read and "
                 "decimated to the triangle budget: 20,000 per file, 300,000 per robot); draw: RobotView.build on a viser server; serve: "
                 "`cinegen serve NAME-urdf` started until a client has the scene (includes Python start-up "
@@ -158,4 +196,6 @@ def run(quick: bool = False) -> str:
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    print(run(quick=ap.parse_args().quick))
+    ap.add_argument("--library-only", action="store_true", help="only the example-robot-data table")
+    a = ap.parse_args()
+    print("\n".join(library_rows()) if a.library_only else run(quick=a.quick))
