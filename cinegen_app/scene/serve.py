@@ -187,7 +187,9 @@ def main(args) -> int:
     engine_kind = getattr(args, "engine", "process")
     if engine_kind == "process":
         from ..engine_remote import prestart
-        prestart()  # the first robot's engine process imports and prepares meanwhile
+        # the first robot's engine process imports and prepares meanwhile; a spare for the next
+        # robot is kept only where the Robot dropdown offers several (else 120 MB idle)
+        prestart(keep=not args.files or len(args.files) > 1)
 
     # 1. robots: explicit files must all load; the library skips bad files with a warning
     sources: list[Source] = []

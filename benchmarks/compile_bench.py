@@ -1,0 +1,97 @@
+"""Cold compilation of the kernels: per preparation phase, per kernel, in all, and side by side.
+
+Every figure is a new interpreter with a fresh, empty kernel cache (CINEGEN_CACHE_DIR in a new
+temporary directory), as on a machine that never ran CINEGEN:
+
+- each phase of `kinematics.prepare` alone (forward kinematics, task analysis, solver,
+  collision): what a process compiles for it (a phase compiles the kernels it calls, the forward
+  kinematics included);
+- every phase in one process, with the ten kernels that took longest (numba's compile events:
+  the time inside a kernel's own compilation, its callees' compilations left out) and their
+  count;
+- the app and its engine process side by side, as `cinegen serve` prepares (the phase locks of
+  `kinematics.prepare`: the engine process takes the solver first, the app the rest): until
+  both are done;
+- every phase again from the warm cache (loading, not compiling).
+
+    .venv/bin/python benchmarks/compile_bench.py [--quick]   (--quick: leaves out the per-phase runs)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+_CHILD = r"""
+import json, sys, time
+from numba.core import event as ev
+excl, stack = {}, []
+class Listener(ev.Listener):
+    def on_start(self, event):
+        stack.append([event.data["dispatcher"].py_func.__qualname__, time.perf_counter(), 0.0])
+    def on_end(self, event):
+        name, t, child = stack.pop()
+        d = time.perf_counter() - t
+        excl[name] = excl.get(name, 0.0) + d - child
+        if stack:
+            stack[-1][2] += d
+ev.register("numba:compile", Listener())
+t0 = time.perf_counter()
+from cinegen_app.kinematics.prepare import prepare
+prepare(phases=tuple(sys.argv[1].split(",")))
+print(json.dumps({"seconds": time.perf_counter() - t0, "kernels": excl}))
+"""
+
+
+def _child(phases, cache: str) -> subprocess.Popen:
+    env = dict(os.environ, CINEGEN_CACHE_DIR=cache, PYTHONPATH=str(REPO))
+    return subprocess.Popen([sys.executable, "-c", _CHILD, ",".join(phases)], cwd=str(REPO), env=env,
+                            stdout=subprocess.PIPE, text=True)
+
+
+def _result(proc: subprocess.Popen) -> dict:
+    out, _ = proc.communicate()
+    if proc.returncode != 0:
+        raise RuntimeError(f"the preparation exited with {proc.returncode}")
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def run(quick: bool = False) -> str:
+    from cinegen_app.kinematics.prepare import APP_ORDER, ENGINE_ORDER, PHASES
+    out = ["cold compilation of the kernels (a new interpreter and an empty kernel cache each), s"]
+    if not quick:
+        for name, (label, _) in PHASES.items():
+            with tempfile.TemporaryDirectory(prefix="cinegen-cold-") as cache:
+                r = _result(_child((name,), cache))
+            out.append(f"  phase {name:<10} alone ({label}): {r['seconds']:6.1f}")
+    with tempfile.TemporaryDirectory(prefix="cinegen-cold-") as cache:
+        everything = _result(_child(tuple(PHASES), cache))
+        out.append(f"  every phase in one process: {everything['seconds']:6.1f}")
+        t0 = time.perf_counter()
+        warm = _result(_child(tuple(PHASES), cache))
+        out.append(f"  every phase again, warm cache (loading): {warm['seconds']:6.1f} "
+                   f"(wall {time.perf_counter() - t0:.1f} with the interpreter's start)")
+    kernels = sorted(everything["kernels"].items(), key=lambda kv: -kv[1])
+    out.append(f"  the kernels that took longest (own compilation, callees left out; {len(kernels)} "
+               f"compilations in all, numba's own helpers included):")
+    out += [f"    {name:<36} {s:6.1f}" for name, s in kernels[:10]]
+    with tempfile.TemporaryDirectory(prefix="cinegen-cold-") as cache:
+        t0 = time.perf_counter()
+        app = _child(APP_ORDER, cache)
+        engine = _child(tuple(p for p in ENGINE_ORDER if p != "collision"), cache)
+        a, e = _result(app), _result(engine)
+        wall = time.perf_counter() - t0
+    out.append(f"  the app ({', '.join(APP_ORDER)}) and an engine process (solver first) side by side: "
+               f"{wall:6.1f} wall (app {a['seconds']:.1f}, engine {e['seconds']:.1f})")
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    print(run(quick="--quick" in sys.argv))
