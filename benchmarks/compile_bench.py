@@ -3,15 +3,15 @@
 Every figure is a new interpreter with a fresh, empty kernel cache (CINEGEN_CACHE_DIR in a new
 temporary directory), as on a machine that never ran CINEGEN:
 
-- each phase of `kinematics.prepare` alone (forward kinematics, task analysis, solver,
-  collision): what a process compiles for it (a phase compiles the kernels it calls, the forward
+- each phase of `kinematics.prepare` alone (forward kinematics, task analysis, solver step,
+  solver solve, collision): what a process compiles for it (a phase compiles the kernels it calls, the forward
   kinematics included);
 - every phase in one process, with the ten kernels that took longest (numba's compile events:
   the time inside a kernel's own compilation, its callees' compilations left out) and their
   count;
 - the app and its engine process side by side, as `cinegen serve` prepares (the phase locks of
-  `kinematics.prepare`: the engine process takes the solver first, the app the rest): until
-  both are done;
+  `kinematics.prepare`: the engine process takes the step first, the app the rest): when the
+  engine's step is compiled (a drag then runs compiled) and when both are done;
 - every phase again from the warm cache (loading, not compiling).
 
     .venv/bin/python benchmarks/compile_bench.py [--quick]   (--quick: leaves out the per-phase runs)
@@ -45,8 +45,9 @@ class Listener(ev.Listener):
 ev.register("numba:compile", Listener())
 t0 = time.perf_counter()
 from cinegen_app.kinematics.prepare import prepare
-prepare(phases=tuple(sys.argv[1].split(",")))
-print(json.dumps({"seconds": time.perf_counter() - t0, "kernels": excl}))
+ends = {}
+prepare(phases=tuple(sys.argv[1].split(",")), finished=lambda name: ends.setdefault(name, time.perf_counter() - t0))
+print(json.dumps({"seconds": time.perf_counter() - t0, "kernels": excl, "ends": ends}))
 """
 
 
@@ -85,11 +86,12 @@ def run(quick: bool = False) -> str:
     with tempfile.TemporaryDirectory(prefix="cinegen-cold-") as cache:
         t0 = time.perf_counter()
         app = _child(APP_ORDER, cache)
-        engine = _child(tuple(p for p in ENGINE_ORDER if p != "collision"), cache)
+        engine = _child(ENGINE_ORDER[:4], cache)
         a, e = _result(app), _result(engine)
         wall = time.perf_counter() - t0
-    out.append(f"  the app ({', '.join(APP_ORDER)}) and an engine process (solver first) side by side: "
-               f"{wall:6.1f} wall (app {a['seconds']:.1f}, engine {e['seconds']:.1f})")
+    out.append(f"  the app ({', '.join(APP_ORDER)}) and an engine process ({', '.join(ENGINE_ORDER[:4])}) side by "
+               f"side: the engine's step compiled at {e['ends'].get('step', float('nan')):.1f}, both done at {wall:.1f} "
+               f"wall (app {a['seconds']:.1f}, engine {e['seconds']:.1f})")
     return "\n".join(out)
 
 

@@ -167,7 +167,7 @@ class CollisionModel:
     def _call(self, kernel, *args):
         """kernel(*args) through its entry point bound on the first call (`kernels.bind`); its
         plain-Python twin while the kernel's group compiles in the background (`kernels.plain`)."""
-        if plain.use_plain(kernel):
+        if plain.use_plain(kernel, args):
             return plain.plain(kernel)(*args)
         entry = self._entries.get(kernel)
         if entry is None:

@@ -21,12 +21,15 @@ Progress = Callable[[int, int, str], None]
 PHASES = {
     "forward": ("forward kinematics", "core"),
     "analysis": ("Jacobians and task analysis", "core"),
-    "solver": ("solver step and solve", "core"),
+    "step": ("solver step", "core"),
+    "solve": ("solver solve", "core"),
     "collision": ("collision avoidance", "collision"),
 }
-#: the app's order (it draws first, then analyses); an engine process starts with the solver
-APP_ORDER = ("forward", "analysis", "collision", "solver")
-ENGINE_ORDER = ("forward", "solver", "analysis", "collision")
+#: the app's order (it draws first, then analyses; in an engine process's app the step comes
+#: last, from that process's cache); an engine process starts with the step: a drag runs compiled
+#: once it is there, while the other side compiles the solve
+APP_ORDER = ("forward", "analysis", "collision", "solve", "step")
+ENGINE_ORDER = ("forward", "step", "analysis", "solve", "collision")
 
 
 def _tiny_robot():
@@ -49,12 +52,13 @@ def _run_phase(name: str) -> None:
         from .analysis import task_state
         kin.jacobian(q, 5)
         task_state(kin, q, 5, 3)  # the singularity guard's and look-ahead's
-    elif name == "solver":
+    elif name == "step":
         solver = Solver(kin)
         pose = kin.forward(q)[4]
         solver.step(q, {4: pose[:3, 3].copy()})
         solver.step(q, {4: pose})
-        solver.solve(q, {4: pose[:3, 3] + 0.01}, max_iterations=2)
+    elif name == "solve":
+        Solver(kin).solve(q, {4: kin.forward(q)[4][:3, 3] + 0.01}, max_iterations=2)
     elif name == "collision":
         from ..collision import warmup
         warmup()
@@ -86,11 +90,12 @@ def _phase_lock(name: str, blocking: bool):
         os.close(fd)  # releases the lock
 
 
-def prepare(progress: Progress | None = None, *, phases: Sequence[str] = APP_ORDER) -> float:
+def prepare(progress: Progress | None = None, *, phases: Sequence[str] = APP_ORDER,
+            finished: Callable[[str], None] | None = None) -> float:
     """Compile (or load from the disk cache) the kernels of `phases`, in that order (a phase that
     another process is compiling comes after the others, then loads its result).
     `progress(done, total, label)` is called before each phase and once at the end (done ==
-    total). Each kernel group (`kernels.plain.GROUPS`) is marked ready in this process once all of
+    total), `finished(name)` after each phase ran here. Each kernel group (`kernels.plain.GROUPS`) is marked ready in this process once all of
     its phases here are done. Returns the seconds spent."""
     from .kernels import plain
     t0 = time.perf_counter()
@@ -107,6 +112,8 @@ def prepare(progress: Progress | None = None, *, phases: Sequence[str] = APP_ORD
         group = PHASES[name][1]
         if not any(PHASES[p][1] == group for p in pending):
             plain.mark_ready(group)
+        if finished is not None:
+            finished(name)
 
     for blocking in (False, True):  # first what nobody else compiles, then wait for the rest
         for name in list(pending):
@@ -122,7 +129,7 @@ def prepare(progress: Progress | None = None, *, phases: Sequence[str] = APP_ORD
     return time.perf_counter() - t0
 
 
-def prepare_in_background(phases: Sequence[str] = ENGINE_ORDER[:3]) -> "threading.Thread":
+def prepare_in_background(phases: Sequence[str] = ENGINE_ORDER[:4]) -> "threading.Thread":
     """`defer` the kernel groups and `prepare(phases=phases)` in a daemon thread (an engine
     process); the collision group is prepared when first needed. A failure is logged and the
     kernels then compile on first use."""

@@ -386,8 +386,9 @@ class Solver:
     @property
     def compiled(self) -> bool:
         """Whether the steps run compiled here (False: as plain Python while the kernels compile
-        in the background, `kernels.plain`; the same results, slower)."""
-        return K.plain.is_ready("core")
+        in the background, `kernels.plain`; the same results, slower). The step kernel is taken
+        as soon as it is compiled, before the rest of its group."""
+        return K.plain.is_ready("core") or (K.plain.switches_early() and bool(getattr(K.step_kernel, "overloads", None)))
 
     def rehearse(self) -> bool:
         """Repeat the latest `step` and discard its result: keeps the step's code and data in the

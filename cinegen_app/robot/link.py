@@ -15,6 +15,10 @@ from .drivers.base import Driver
 from .limits import JointLimits
 from .shaper import Shaper
 
+#: A new target is commanded at once when this share of a command period has passed since the
+#: last command (else at that moment): the stream's rate never exceeds its rate / EARLY_FRACTION.
+EARLY_FRACTION = 0.5
+
 __all__ = ["RobotLink", "RobotStatus", "RobotEvent", "LINK_WAITING", "LINK_OK", "LINK_LOST"]
 
 log = logging.getLogger("cinegen.robot")
@@ -125,6 +129,7 @@ class RobotLink:
         self._bad_reported_at = -1e9
         self._thread: threading.Thread | None = None
         self._stop_thread = threading.Event()
+        self._wake = threading.Event()  # a new target arrived (set_target)
         driver.set_event_sink(self._emit)
 
     # ------------------------------------------------------------------ events
@@ -161,6 +166,7 @@ class RobotLink:
             raise ValueError(f"target must be {self.limits.n} finite joint values, not {q!r}")
         with self._lock:
             self._target = q
+        self._wake.set()  # answered at once (`_run`), not on the next fixed tick
 
     def enable(self, on: bool = True) -> bool:
         """`Enable motion` on/off. Enabling clears a Stop latch; refused (False) unless the link is ok."""
@@ -333,15 +339,33 @@ class RobotLink:
     def _run(self) -> None:
         next_t = time.monotonic()
         while not self._stop_thread.is_set():
+            self._wake.clear()  # a target from here on wakes the wait below
             try:
                 self.tick()
             except Exception as exc:  # the link never dies: log, report, keep ticking
                 log.exception("robot link tick failed")
                 self._emit("error", str(exc))
             # fixed rate; a late tick is followed by at least half a period (no burst of catch-ups)
+            last = time.monotonic()
+            next_t = max(next_t + self.period, last + 0.5 * self.period)
+            next_t = self._wait_next(last, next_t)
+
+    def _wait_next(self, last: float, next_t: float) -> float:
+        """Sleep until the next fixed tick, or until a new target once EARLY_FRACTION of a period
+        has passed since the last command (the operator's input answered at once, the stream never
+        faster than 1 / EARLY_FRACTION times its rate); returns the time the schedule goes on from."""
+        early = last + EARLY_FRACTION * self.period
+        while not self._stop_thread.is_set():
             now = time.monotonic()
-            next_t = max(next_t + self.period, now + 0.5 * self.period)
-            self._stop_thread.wait(next_t - now)
+            if now >= next_t:
+                return next_t
+            if self._wake.is_set():
+                if now >= early:
+                    return now  # this tick restarts the schedule
+                self._stop_thread.wait(early - now)
+            else:
+                self._wake.wait(next_t - now)
+        return next_t
 
     def stop_and_close(self, timeout: float = 5.0) -> None:
         """Ctrl-C of the server: Stop, keep streaming until standstill (or `timeout` s, or the link

@@ -2,7 +2,7 @@
 
 The robots are drawn and dragged from the first second: until the kernels are ready the solver
 runs them as plain Python (`kinematics.kernels.plain`), at the rate that allows. The progress
-shows on stderr and in the page ("preparing solver… 2/3 · solver step and solve · running at
+shows on stderr and in the page ("preparing solver… 3/5 · solver solve · running at
 60 Hz")."""
 
 from __future__ import annotations

@@ -55,9 +55,9 @@ def test_busy_port_is_an_error_that_names_it():
     assert f"port {port} is busy" in r.stderr
 
 
-def start_fourbar():
-    """`cinegen serve robots/fourbar.raff --port 0` as a subprocess; (process, URL it printed)."""
-    p = subprocess.Popen([sys.executable, "-m", "cinegen_app.cli", "serve", "robots/fourbar.raff",
+def start_fourbar(*more: str):
+    """`cinegen serve robots/fourbar.raff [MORE...] --port 0` as a subprocess; (process, URL it printed)."""
+    p = subprocess.Popen([sys.executable, "-m", "cinegen_app.cli", "serve", "robots/fourbar.raff", *more,
                           "--port", "0"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     url = None
     t_end = time.monotonic() + 60
@@ -184,8 +184,17 @@ def _engine_hosts(parent: int) -> set[int]:
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux's /proc")
 def test_each_robot_engine_runs_in_a_process_of_its_own_that_ends_with_the_app():
     """`cinegen serve` (default `--engine process`): the four-bar's engine runs in an engine process,
-    and a spare one is started after it; Ctrl-C ends them with the app. `--engine thread`: none."""
+    and, with a second robot file in the Robot dropdown, a spare one is started after it (with
+    one file, none is kept: it would idle); Ctrl-C ends them with the app. `--engine thread`: none."""
     p, url = start_fourbar()
+    try:
+        assert url, p.stderr.read() if p.poll() is not None else "no URL printed"
+        assert len(_engine_hosts(p.pid)) == 1  # the robot's
+    finally:
+        p.send_signal(signal.SIGINT)
+        p.wait(timeout=20)
+        stop(p)
+    p, url = start_fourbar("robots/minidelta.raff")
     try:
         assert url, p.stderr.read() if p.poll() is not None else "no URL printed"
         deadline = time.monotonic() + 30

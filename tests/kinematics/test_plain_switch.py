@@ -21,8 +21,9 @@ prepare_module = importlib.import_module("cinegen_app.kinematics.prepare")  # th
 
 @pytest.fixture
 def deferred():
-    """The kernel groups deferred (plain Python) for the test; compiled again afterwards."""
-    plain.defer()
+    """The kernel groups deferred (plain Python, even where compiled) for the test; compiled
+    again afterwards."""
+    plain.defer(early=False)
     try:
         yield
     finally:
@@ -114,3 +115,24 @@ def test_a_taken_phase_is_prepared_after_the_others():
     assert ready.is_set()
     labels = [s for s in seen if s != "ready"]
     assert labels == ["forward kinematics", "Jacobians and task analysis", "forward kinematics"]
+
+
+def test_a_compiled_step_is_taken_before_its_group_is_ready(monkeypatch):
+    """`defer(early=True)` (as `cinegen serve` does): the step kernel, compiled in this process,
+    runs compiled although the group is still deferred; the results are the compiled ones."""
+    robot, _ = fx.delta()
+    kin = Kinematics(robot)
+    node = kin.nodes[-1]
+    targets = drag_targets(kin, kin.home(), node, 6)
+    reference, _ = run_drag(kin, targets, node)  # everything ready: compiled
+    plain.defer(early=True)
+    monkeypatch.setattr(plain, "plain", lambda kernel: pytest.fail(f"{kernel} ran as plain Python"))
+    try:
+        assert not plain.is_ready("core")
+        early, flags = run_drag(kin, targets, node)
+    finally:
+        for group in plain.GROUPS:
+            plain.mark_ready(group)
+    assert all(flags)
+    for a, b in zip(early, reference):
+        np.testing.assert_allclose(a, b, atol=0)

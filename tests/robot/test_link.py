@@ -200,3 +200,25 @@ def test_tracking_and_limit_events():
     st = rig.link.status()
     assert st.worst_tracking_error > np.radians(2) and st.driver == "sim" and st.enabled
     assert st.command_rate == pytest.approx(100.0, rel=0.01)
+
+
+def test_a_new_target_is_commanded_at_once_but_never_faster_than_the_rate_cap():
+    """The command thread's wait (`_wait_next`): with a new target and half a period gone since
+    the last command, it returns at once, restarting the schedule; with the target arriving
+    sooner, not before half a period (the stream's rate cap: twice its rate)."""
+    import time
+
+    from cinegen_app.robot.link import EARLY_FRACTION
+
+    rig = Rig()
+    link = rig.link
+    link.period = 0.4  # a slow stream: the bounds below are far apart
+    far = time.monotonic() + 3600.0  # the next fixed tick: never reached in this test
+    last = time.monotonic() - EARLY_FRACTION * link.period
+    link.set_target(rig.q0)
+    assert link._wait_next(last, far) < far  # at once, not at the fixed tick
+    last = time.monotonic()
+    link.set_target(rig.q0)
+    resumed = link._wait_next(last, far)
+    assert resumed >= last + EARLY_FRACTION * link.period  # the cap holds
+    assert resumed < far

@@ -31,7 +31,7 @@ def call_bound(kernel, *args):
     """`kernel(*args)` through the entry point bound on the first call (see `bind`): for callers
     that build every argument with the same types (the `Solver`). The plain-Python twin while the
     kernel's group compiles in the background (`plain.defer`)."""
-    if plain.use_plain(kernel):
+    if plain.use_plain(kernel, args):
         plain.plain(kernel)(*args)
         return
     entry = _BOUND.get(kernel)

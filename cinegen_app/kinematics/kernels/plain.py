@@ -25,6 +25,7 @@ for _event in _ready.values():  # compiled on first use, as numba does, unless `
     _event.set()
 _on_demand: dict = {}  # group -> callable starting its compilation in the background (once)
 _event_of: dict = {}  # kernel -> its group's readiness
+_early = True  # see `defer`
 _local = threading.local()  # .compiling: this thread compiles (`compiling()`), never plain
 _twins: dict = {}  # py_func -> its plain twin
 _globals: dict[int, dict] = {}  # id(a module's globals) -> the twins' globals for that module
@@ -41,13 +42,21 @@ def is_ready(group: str = "core") -> bool:
     return _ready[group].is_set()
 
 
-def defer(groups=GROUPS, on_demand: dict | None = None) -> None:
+def defer(groups=GROUPS, on_demand: dict | None = None, early: bool = True) -> None:
     """Run these groups' kernels as plain Python until `mark_ready` (a process whose kernels
     compile in the background: `cinegen serve`, an engine process). `on_demand[group]()` is
-    called (once) when a kernel of a group that is still deferred is first run."""
+    called (once) when a kernel of a group that is still deferred is first run. early: a kernel
+    already compiled for a call's argument types runs compiled before its group is ready."""
+    global _early
+    _early = early
     for g in groups:
         _ready[g].clear()
     _on_demand.update(on_demand or {})
+
+
+def switches_early() -> bool:
+    """Whether a compiled kernel is taken before its group is ready (`defer(early=...)`)."""
+    return _early
 
 
 def mark_ready(group: str = "core") -> None:
@@ -101,14 +110,26 @@ def compiling():
         _local.compiling = before
 
 
-def use_plain(kernel) -> bool:
+def compiled_for(kernel, args) -> bool:
+    """Whether the kernel is compiled (or loaded) in this process for exactly these argument types."""
+    try:
+        return tuple(kernel.typeof_pyval(a) for a in args) in kernel.overloads
+    except Exception:  # not a numba dispatcher, or a value numba cannot type
+        return False
+
+
+def use_plain(kernel, args=None) -> bool:
     """Whether a caller in this thread runs the kernel's plain twin now: its group is deferred
-    and not ready, and this thread does not compile (`compiling`). Cheap once ready (a dict
-    look-up and a flag): the solver asks before every compiled call."""
+    and not ready, this thread does not compile (`compiling`), and (with the call's `args`) the
+    kernel is not compiled for them yet: the engine takes the step kernel as soon as it is
+    there, before the rest of its group. Cheap once ready (a dict look-up and a flag): the
+    solver asks before every compiled call."""
     event = _event_of.get(kernel)
     if event is None:
         event = _event_of[kernel] = _ready[group_of(kernel)]
     if event.is_set() or getattr(_local, "compiling", False):
+        return False
+    if _early and args is not None and compiled_for(kernel, args):
         return False
     start = _on_demand.pop(group_of(kernel), None)
     if start is not None:
@@ -116,12 +137,6 @@ def use_plain(kernel) -> bool:
     return True
 
 
-def choose(kernel):
-    """The kernel itself once its group is ready in this process (or in a `compiling()` thread),
-    else its plain twin."""
-    return plain(kernel) if use_plain(kernel) else kernel
-
-
 def run(kernel, *args):
     """`kernel(*args)`, compiled when ready here, else as plain Python."""
-    return choose(kernel)(*args)
+    return (plain(kernel) if use_plain(kernel, args) else kernel)(*args)

@@ -225,14 +225,10 @@ def validate(tg, ws, q_in, opts):
 def step_kernel(rb, lp, tg, ws, q_in, free, home, opts, use_null):
     """One bounded, never-worse step from q_in (see `Solver.step`) into ws.q_out, ws.info, ws.sv,
     ws.hit. q_in and the targets are validated first (info[I_BAD_Q] / info[I_BAD_TARGET] != 0:
-    nothing else is done)."""
-    if validate(tg, ws, q_in, opts):
-        step_checked(rb, lp, tg, ws, q_in, free, home, opts, use_null)
-
-
-@kernel
-def step_checked(rb, lp, tg, ws, q_in, free, home, opts, use_null):
-    """`step_kernel` on validated input."""
+    nothing else is done). One compiled function, not a check around a second one: numba
+    compiles every kernel's callees into it again, so each level of calls costs compilation time."""
+    if not validate(tg, ws, q_in, opts):
+        return
     info = ws.info
     n = q_in.shape[0]
     q = ws.q
@@ -305,7 +301,7 @@ def solve_kernel(rb, lp, tg, ws, q0, free, home, opts, use_null):
     status = S_MAX_ITER
     it = 0
     while it < max_it:
-        step_checked(rb, lp, tg, ws, q, free, home, opts, use_null)
+        step_kernel(rb, lp, tg, ws, q, free, home, opts, use_null)  # validates again: a no-op here
         it += 1
         for j in range(n):
             q[j] = ws.q_out[j]
