@@ -37,6 +37,8 @@ from ..record.recorder import RecordError
 from ..record.session import DEFAULT_DIRECTORY, SessionRecorder
 from .camera import Camera
 from .constraints import Constraint
+from .history import History
+from .jog import Jogger
 from .live import LiveRobot
 from .panels import GUI_RATE_HZ, Panels
 from .placement import place
@@ -85,6 +87,10 @@ class App:
         self.links = dict(links or {})  # RAFF robot name -> RobotLink (started by the caller)
         for src in sources:
             src.stamp()
+        # undo / redo of the poses and jogging (history.py, jog.py; their GUI in drive_panel.py)
+        self.history = History(lambda: list(self.robots), self.changed)
+        self.jogger = Jogger(lambda: list(self.robots), self.changed)
+        self.jogger.on_start = lambda r: self.history.checkpoint("jog", [r])
         self.camera = Camera(server, self._all_sensors)
         self.camera.setup()
         self.panels = Panels(self)
@@ -143,6 +149,7 @@ class App:
         cs.allow = lambda client_id, action, node: self.allow(client_id, action, node)
         cs.on_change = lambda: self.panels.constraints.rebuild_robot(r)
         cs.on_choice = self.panels.constraints.show_choice
+        cs.on_drag_start = lambda c: self.history.checkpoint("drag", [r])
 
         def rejected() -> None:
             self.rejected += 1
@@ -224,6 +231,8 @@ class App:
                 if r.teleop is not None:
                     r.teleop.bind()  # the commanded robot starts at the measured joints
                 r.start()
+        self.history.clear()  # the steps were of the robots taken down
+        self.jogger.end()
         self.server.flush()
         if self.notes:
             self.show_error("\n".join(f"- {n}" for n in self.notes[:10]), title="Warnings")
@@ -303,6 +312,8 @@ class App:
     # -- threads ----------------------------------------------------------------------------
     def _start_threads(self) -> None:
         self._threads.append(threading.Thread(target=self.publisher.run, name="cinegen-publisher", daemon=True))
+        self._threads.append(threading.Thread(target=self.jogger.run, args=(self.stop_event,),
+                                              name="cinegen-jog", daemon=True))
         self._threads.append(threading.Thread(target=self.panels.run, args=(self.stop_event,),
                                               name="cinegen-gui", daemon=True))
         if self.watch:

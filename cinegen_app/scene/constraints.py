@@ -75,6 +75,8 @@ class ConstraintSet(Mapping):
         self.on_change: Callable[[], None] = lambda: None
         #: called after a constraint's choice changed on the server side
         self.on_choice: Callable[[Constraint], None] = lambda c: None
+        #: called when a client starts dragging a gizmo (before it moves: the undo history)
+        self.on_drag_start: Callable[[Constraint], None] = lambda c: None
         #: called for every client pose rejected (non-finite, too far, zero quaternion)
         self.on_reject: Callable[[], None] = lambda: None
 
@@ -230,6 +232,10 @@ class ConstraintSet(Mapping):
         cid = event.client_id
         engine = self.robot.engine
         if phase == "start":
+            try:
+                self.on_drag_start(c)
+            except Exception:
+                log.exception("drag start %s", c.node)
             c.dragging.add(cid)
             c.gizmo_sensor.dragging = True  # the engine gives a dragged target the level below the pins
             self.dragged = c.node

@@ -107,6 +107,7 @@ class ControlsPanel(Panel):
         async def _(event) -> None:
             if not app.allow(event.client_id, "reset"):
                 return
+            app.history.checkpoint("reset")
             for r in list(app.robots):
                 r.engine.reset()
             app.changed.set()
@@ -255,6 +256,7 @@ class JointsPanel(Panel):
                 # locked at 1e298 rad could never move again: q + dq == q)
                 value = G.from_display(kind, min(max(shown, float(s.min)), float(s.max)))
                 r.slider_touched[jid] = time.monotonic()
+                self.app.history.checkpoint("slider", [r], key=(r.name, jid))
                 if actuated or r.has_loops:
                     # drive the mechanism by this joint: the other constraints follow
                     r.engine.set_passive(None, True)
