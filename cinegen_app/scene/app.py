@@ -95,6 +95,8 @@ class App:
         self.camera.setup()
         self.panels = Panels(self)
         self.panels.build()
+        from .drive_panel import DrivePanel
+        self.panels.drive = self.panels.add(DrivePanel(self))  # jog, gizmo options, undo (Drive tab)
         self.plots_panel = self.panels.add(PlotsPanel(self))  # "Plots", after "Devices"
         self.plots = self.plots_panel.plots
         # the session recorder (recording_panel.py): the "Recording" panel, hooks per robot

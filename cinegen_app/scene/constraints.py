@@ -77,6 +77,10 @@ class ConstraintSet(Mapping):
         self.on_choice: Callable[[Constraint], None] = lambda c: None
         #: called when a client starts dragging a gizmo (before it moves: the undo history)
         self.on_drag_start: Callable[[Constraint], None] = lambda c: None
+        #: (constraint, client pose 4x4, drag phase) -> the pose pushed to its gizmo sensor (snapping)
+        self.pose_filter: Callable[[Constraint, np.ndarray, str], np.ndarray] | None = None
+        #: (constraint, node pose 4x4) -> the pose its gizmo is shown at (a world-frame gizmo)
+        self.display_pose: Callable[[Constraint, np.ndarray], np.ndarray] | None = None
         #: called for every client pose rejected (non-finite, too far, zero quaternion)
         self.on_reject: Callable[[], None] = lambda: None
 
@@ -243,16 +247,22 @@ class ConstraintSet(Mapping):
                 c.choice = GIZMO
                 self._apply_choice(c)
                 self.on_choice(c)
-        ok = c.gizmo_sensor.push_pose(h.position, h.wxyz)
+        pos, wxyz = h.position, h.wxyz
+        if self.pose_filter is not None:
+            T = validate_pose(pos, wxyz)
+            if T is not None:
+                T = self.pose_filter(c, T, phase)
+                pos, wxyz = tuple(T[:3, 3]), tuple(matrix_to_quat_wxyz(T[:3, :3]))
+        ok = c.gizmo_sensor.push_pose(pos, wxyz)
         if ok:
-            c.last_pose = pose_of(h.position, h.wxyz)
+            c.last_pose = pose_of(pos, wxyz)
             rec = self.robot.recorder
             if rec is not None and rec.recording:
                 rec.on_reading(self.robot.robot.name, f"gizmo{c.node}", {"node": c.node, "pose": c.last_pose})
             if c.node not in engine.attachments():
                 c.choice = GIZMO
                 self._apply_choice(c)
-                c.gizmo_sensor.push_pose(h.position, h.wxyz)
+                c.gizmo_sensor.push_pose(pos, wxyz)
             engine.wake()  # solve the new pose now, not at the engine's next deadline
         else:
             self.on_reject()
@@ -291,5 +301,9 @@ class ConstraintSet(Mapping):
             T = poses.get(c.node)
             if T is not None:
                 q = None if quat is None else quat(poses, c.node)
+                if self.display_pose is not None:
+                    T2 = self.display_pose(c, T)
+                    if T2 is not T:
+                        T, q = T2, None
                 n += self.gizmo_poses.set_pose(self.gizmo_name(c.node), c.handle, T, q)
         return n

@@ -369,12 +369,17 @@ class Panels:
                                     self.joints, self.constraints, self.devices]
 
     def build(self) -> None:
+        from .tabs import Tabs, tab_of
+        self.tabs = Tabs(self.app.server.gui)  # each panel in its tab (tabs.py)
         for p in self.panels:
-            p.build()
+            with self.tabs.tab(tab_of(p)):
+                p.build()
 
     def add(self, panel: Panel) -> Panel:
-        """Append a panel (built now, rebuilt and refreshed with the others)."""
-        panel.build()
+        """Append a panel (built now in its tab, rebuilt and refreshed with the others)."""
+        from .tabs import tab_of
+        with self.tabs.tab(tab_of(panel)):
+            panel.build()
         self.panels.append(panel)
         if self.app.robots:
             panel.rebuild()

@@ -93,7 +93,9 @@ class RobotRow:
         self.md = g.add_markdown("")
         self.enable = g.add_checkbox(f"{p}Enable motion", False,
                                      hint="stream the commanded robot to the robot (within its limits)")
-        self.stop = g.add_button(f"{p}Stop", color="red", hint="decelerate to standstill and stay stopped")
+        with panel.app.panels.tabs.above() as order:  # visible from every tab (tabs.py)
+            self.stop = g.add_button(f"{p}Stop", color="red", hint="decelerate to standstill and stay stopped",
+                                     order=order)
         self.events_md = g.add_markdown("")
         self.handles = [self.bar, self.md, self.enable, self.stop, self.events_md]
         self._callbacks(panel)

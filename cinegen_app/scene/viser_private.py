@@ -32,6 +32,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -374,3 +375,35 @@ def gizmo_pose_messages(name: str, position, wxyz) -> list:
 def input_uuids(server) -> dict[str, Any]:
     """uuid -> handle of every server GUI input (buttons, sliders, dropdowns ...)."""
     return dict(server.gui._gui_input_handle_from_uuid)
+
+# -- GUI containers (scene/tabs.py) ---------------------------------------------------------
+# viser 1.1.1 keeps the container new GUI elements go into per thread (`GuiApi._set_container_uuid`,
+# snapshot / restore around a `with` block); a `GuiTabHandle` used as a context refuses to be
+# entered twice at once (two threads building panels), and there is no public way back to the
+# root from inside a folder. A tab group's tab order is the order of `_tab_handles`.
+
+@contextmanager
+def gui_container(gui, container_id: str):
+    """New elements of this thread go into `container_id` ("root": the top level) inside the block."""
+    snapshot = gui._snapshot_container_context()
+    gui._set_container_uuid(container_id)
+    try:
+        yield
+    finally:
+        gui._restore_container_context(snapshot)
+
+
+def tab_container_id(tab) -> str:
+    """The container id of a tab (a `GuiTabHandle`)."""
+    return tab._id
+
+
+def order_tabs(group, key: Callable[[str], float]) -> None:
+    """Sort the tabs of a tab group by `key(label)` (sent to the clients)."""
+    group._tab_handles.sort(key=lambda t: key(t._label))
+    group._rebuild_tab_props()
+
+
+def tab_labels(group) -> list[str]:
+    """The labels of a tab group's tabs, in their order."""
+    return list(group._tab_labels)
