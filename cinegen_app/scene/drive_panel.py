@@ -7,7 +7,7 @@
       Jog step                 continuous | 1 mm / 1° | 10 mm / 10°
       +X −X +Y −Y +Z −Z        the dragged link (or the first gizmo): hold to move, or one step a click
       +Rx −Rx +Ry −Ry +Rz −Rz
-      J1 + J1 − ...            per joint (with several robots, "<robot> J1 +")
+      Jog joints (folder)      J1 + J1 − ... per joint (with several robots, "<robot> J1 +"; the motors of a closed loop)
     Gizmo options (folder)     gizmo_options.py
 
 A held button sends hold messages (viser's `on_hold`, HOLD_HZ): jog.py moves the target while
@@ -167,6 +167,9 @@ class DrivePanel(Panel):
         g = self.gui
         _remove_all(self.joint_handles)
         with self.folder:
+            joints = g.add_folder("Jog joints", expand_by_default=False)
+            self.joint_handles.append(joints)
+        with joints:
             for r in self.app.robots:
                 motors = [i for i, jid in enumerate(r.joints) if r.robot.links[jid].actuated]
                 for i in (motors if r.has_loops and motors else range(len(r.joints))):
