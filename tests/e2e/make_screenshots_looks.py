@@ -114,7 +114,7 @@ def shot_plots(p, out: Path, size) -> None:
             page = browser.new_page(viewport={"width": size[0], "height": size[1]})
             B.open_app(page, srv.url)
             c.set_value("Plot velocities", True)
-            page.get_by_text("Joints", exact=True).first.click()  # fold the sliders away
+            page.get_by_role("tab", name="Plots").click()  # the charts have a tab of their own
             time.sleep(6.0)  # let the charts fill a good part of their window
             _close_notification(page)
             page.get_by_text(CHART_TITLES["velocities"], exact=True).first.scroll_into_view_if_needed()

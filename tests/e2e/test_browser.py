@@ -61,14 +61,17 @@ def _px(page, p) -> tuple[float, float]:
 
 def test_gui_panel_shows_joint_table_and_singularity_bar(page, client):
     """The panel renders the joint table (one row per joint of the file: 15, motors marked), the
-    singularity bar (a progressbar with a value in 0..100) and its sigma_min / manipulability text."""
+    singularity bar (a progressbar with a value in 0..100) and its sigma_min / manipulability text
+    (the table on the Info tab, the bar on the Safety tab)."""
+    page.get_by_role("tab", name="Info").click()
     table = page.locator("table").filter(has_text="revolute").first
     table.wait_for(timeout=10_000)
     text = table.inner_text()
     rows = [r for r in text.splitlines() if "revolute" in r]
     assert len(rows) == 15, text
     assert sum("motor" in r for r in rows) == 3
-    bar = page.locator("[role=progressbar]").first
+    page.get_by_role("tab", name="Safety").click()
+    bar = page.locator("[role=progressbar]:visible").first
     bar.wait_for(timeout=10_000)
     value = float(bar.get_attribute("aria-valuenow"))
     assert 0.0 <= value <= 100.0
@@ -76,6 +79,7 @@ def test_gui_panel_shows_joint_table_and_singularity_bar(page, client):
     assert page.get_by_text("manipulability").first.is_visible()
     assert page.get_by_text("Singularity").first.is_visible()
     assert page.get_by_text("Connected").first.is_visible()
+    page.get_by_role("tab", name="Drive").click()
 
 
 def test_canvas_shows_the_robot(page, client, artifacts):
