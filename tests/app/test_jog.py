@@ -147,22 +147,32 @@ def test_held_plus_z_in_tool_frame_moves_along_the_tool_axis_and_stops(robot_app
 
 
 def test_joint_steps_move_one_joint_exactly(robot_app):
-    """`J1 +` in `10 mm / 10°`: joint 1 moves 10° (a serial joint set, a loop's motor locked)."""
+    """`J1 +` in `10 mm / 10°`: joint 1 is set 10° further (a serial joint set, every other joint
+    kept), or its lock moved 10° (a loop's motor; the loops then follow with the joint held)."""
     name, app = robot_app
     r, node = _fresh(app)
     jg = app.jogger
     jg.step_label = "10 mm / 10°"
     _settled(r, node)
     q0 = r.engine.q
-    jg.joint_step(r, 0, +1)
-    wait_until(lambda: abs(r.engine.q[0] - q0[0] - math.radians(10)) < 1e-6, what="joint 1 moved")
-    _settled(r, node)
-    q1 = r.engine.q
-    np.testing.assert_allclose(r.engine.q[0] - q0[0], math.radians(10.0), atol=1e-6)
-    if name == "panda":
-        np.testing.assert_allclose(q1[1:], q0[1:], atol=1e-9)
-    r.engine.release_lock(None)
-    r.engine.set_passive(None, False)
+    seen = []
+    r.engine.add_q_sink(seen.append)  # every q the engine stores, in order
+    try:
+        jg.joint_step(r, 0, +1)
+        if name == "panda":
+            hit = [q for q in seen if abs(q[0] - q0[0] - math.radians(10.0)) < 1e-12]
+            assert hit, "joint 1 was never set 10 degrees further"
+            np.testing.assert_allclose(hit[0][1:], q0[1:], atol=1e-9)
+        else:
+            jid = r.joints[0]
+            np.testing.assert_allclose(r.engine.locks[jid] - q0[0], math.radians(10.0), atol=1e-12)
+            wait_until(lambda: abs(r.engine.q[0] - q0[0] - math.radians(10)) < 1e-9, what="joint 1 moved")
+            _settled(r, node)
+            np.testing.assert_allclose(r.engine.q[0] - q0[0], math.radians(10.0), atol=1e-9)
+    finally:
+        r.engine.remove_q_sink(seen.append)
+        r.engine.release_lock(None)
+        r.engine.set_passive(None, False)
 
 
 def test_nothing_to_jog_and_bad_frame():
@@ -172,3 +182,35 @@ def test_nothing_to_jog_and_bad_frame():
     assert jg.hold("X", +1, now=0.0) is False
     with pytest.raises(ValueError, match="jog frame"):
         J.moved(np.eye(4), "X", 0.01, "camera")
+
+
+def test_world_frame_gizmo_is_drawn_unrotated_and_turns_the_link_about_world_z(robot_app):
+    """Gizmo frame `world` (a real client): the Panda's gizmo is shown with the world's axes; a drag
+    turning it 10° about world z turns the hand 10° about world z from its start orientation."""
+    name, app = robot_app
+    if name != "panda":
+        pytest.skip("the MiniDelta's platform only translates")
+    from cinegen_app.client import Client
+    from cinegen_app.rotations import rotvec_to_matrix
+    r, node = _fresh(app)
+    gizmo = f"/robots/panda/gizmos/{node}"
+    with Client.connect(f"http://127.0.0.1:{app.server.get_port()}") as cl:
+        cl.wait_for_scene()
+        cl.wait_for(lambda: "Gizmo frame" in cl.gui_labels() and cl.has_node(gizmo), what="Gizmo frame")
+        T0 = _settled(r, node)
+        assert np.linalg.norm(T0[:3, :3] - np.eye(3)) > 0.1  # the hand is not aligned with the world
+        cl.set_value("Gizmo frame", "world")
+        cl.wait_for(lambda: np.allclose(cl.local_pose(gizmo)[:3, :3], np.eye(3), atol=1e-9), what="unrotated gizmo")
+        start = cl.pose(gizmo)
+        path = []
+        for k in range(1, 4):
+            T = start.copy()
+            T[:3, :3] = rotvec_to_matrix([0.0, 0.0, np.radians(10.0) * k / 3]) @ start[:3, :3]
+            path.append(T)
+        cl.drag(gizmo, path)
+        want = rotvec_to_matrix([0.0, 0.0, np.radians(10.0)]) @ T0[:3, :3]
+        wait_until(lambda: np.linalg.norm(matrix_to_rotvec(want.T @ _node_pose(r, node)[:3, :3])) < 1e-4,
+                   what="hand turned about world z")
+        assert np.linalg.norm(_settled(r, node)[:3, 3] - T0[:3, 3]) < 5e-5
+        cl.set_value("Gizmo frame", "link")
+        wait_until(lambda: app.panels.drive.options.frame == "link", what="link frame again")
