@@ -59,6 +59,9 @@ HOLD_TIMEOUT_S = 2.0 / HOLD_HZ + 1.0 / 60.0
 #: The most a Cartesian jog target leads its link, m / rad.
 MAX_LEAD_M = 0.005
 MAX_LEAD_RAD = math.radians(3.0)
+#: A held button whose hold messages resume this soon after its burst ended (a late message, a
+#: busy browser) continues that burst: the same undo step, s.
+RESUME_S = 0.3
 #: The jog thread's rate (the display rate), Hz.
 UPDATE_HZ = 60.0
 #: Axis names in button order: translation then rotation.
@@ -124,6 +127,8 @@ class Jogger:
         self.step_label = "continuous"
         self.burst: Burst | None = None
         self.lock = threading.RLock()
+        self._limits: dict[int, object] = {}  # id(robot) -> its JointLimits
+        self._ended: tuple[object, float] = (None, -1e9)  # (what the last burst moved, when it ended)
         #: called with the robot before a jog burst or step moves it (the undo history)
         self.on_start: Callable[["LiveRobot"], None] = lambda r: None
         #: called after a burst ended (the robot stopped)
@@ -155,15 +160,20 @@ class Jogger:
         from .constraints import GIZMO
         cs = r.constraints
         with cs.lock:
-            c = cs.by_node.get(node)
+            c = cs.get(node)
             if c is None:
                 return None
             if c.choice != GIZMO or node not in r.engine.attachments():
-                c.choice = GIZMO
-                cs._apply_choice(c)
+                cs.set_choice(node, GIZMO)
                 cs.on_choice(c)
             cs.dragged = node
         return c
+
+    def _begin(self, r: "LiveRobot", what: tuple, now: float) -> None:
+        """A burst begins: one undo step, unless it resumes the burst that just ended."""
+        last, at = self._ended
+        if last != (id(r),) + what or now - at > RESUME_S:
+            self.on_start(r)
 
     def _push(self, r: "LiveRobot", c, T: np.ndarray) -> None:
         if c.gizmo_sensor.push_matrix(T):
@@ -207,7 +217,7 @@ class Jogger:
             c = self._grab(r, node)
             if c is None:
                 return False
-            self.on_start(r)
+            self._begin(r, (node, axis, sign), now)
             c.gizmo_sensor.dragging = True  # the dragged level while held, like a gizmo drag
             T = np.array(r.engine.poses()[node], dtype=float)
             self.burst = Burst(r, axis, sign, self.frame, node, None, now, now, target=T)
@@ -216,11 +226,11 @@ class Jogger:
 
     # -- joints -----------------------------------------------------------------------------
     def _joint_limits(self, r: "LiveRobot"):
-        lim = getattr(r, "_jog_limits", None)
-        if lim is None:
+        known = self._limits.get(id(r))
+        if known is None or known[0] is not r:
             from ..robot.limits import joint_limits
-            lim = r._jog_limits = joint_limits(r.robot, r.kin)
-        return lim
+            known = self._limits[id(r)] = (r, joint_limits(r.robot, r.kin))
+        return known[1]
 
     def _set_joint(self, r: "LiveRobot", i: int, value: float) -> None:
         """Like the joint's slider: a motor or a joint of a closed loop is locked (the rest
@@ -262,7 +272,7 @@ class Jogger:
                 b.last_hold = now
                 return
             self.end(now)
-            self.on_start(r)
+            self._begin(r, ("joint", i, sign), now)
             self.burst = Burst(r, f"J{i + 1}", sign, self.frame, None, i, now, now)
             self.burst.extra["value"] = self._joint_now(r, i)
 
@@ -301,8 +311,12 @@ class Jogger:
 
     def end(self, now: float | None = None) -> None:
         """End the held burst (if any): the target is put where the link is, the robot stops."""
+        now = time.monotonic() if now is None else now
         with self.lock:
             b, self.burst = self.burst, None
+            if b is not None:
+                what = (b.node, b.axis, b.sign) if b.joint is None else ("joint", b.joint, b.sign)
+                self._ended = ((id(b.robot),) + what, now)
         if b is None:
             return
         if b.joint is None:

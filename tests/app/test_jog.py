@@ -214,3 +214,26 @@ def test_world_frame_gizmo_is_drawn_unrotated_and_turns_the_link_about_world_z(r
         assert np.linalg.norm(_settled(r, node)[:3, 3] - T0[:3, 3]) < 5e-5
         cl.set_value("Gizmo frame", "link")
         wait_until(lambda: app.panels.drive.options.frame == "link", what="link frame again")
+
+
+def test_a_burst_resumed_at_once_is_one_undo_step(robot_app):
+    """Hold messages that stop for longer than HOLD_TIMEOUT_S end the burst; if they come back
+    within RESUME_S it is the same step for Undo, later a new one (a driven clock)."""
+    name, app = robot_app
+    r, node = _fresh(app)
+    jg = J.Jogger(lambda: app.robots)
+    starts = []
+    jg.on_start = starts.append
+    jg.frame, jg.step_label = "world", "continuous"
+    jg.hold("Z", +1, now=0.0)
+    jg.update(now=J.HOLD_TIMEOUT_S + 0.01)
+    assert jg.burst is None
+    jg.hold("Z", +1, now=J.HOLD_TIMEOUT_S + 0.01 + 0.5 * J.RESUME_S)
+    assert jg.burst is not None and len(starts) == 1
+    jg.end(now=1.0)
+    jg.hold("Z", +1, now=1.0 + 2 * J.RESUME_S)
+    assert len(starts) == 2
+    jg.end(now=2.0)
+    jg.hold("X", +1, now=2.0 + 0.1)  # another button: another step
+    assert len(starts) == 3
+    jg.end()
