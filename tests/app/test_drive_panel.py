@@ -118,3 +118,24 @@ def test_tabs_in_their_order_and_a_task_tab_in_its_place(delta):
     names = app.panels.tabs.names()
     assert names.index("Task") == names.index("Drive") + 1 and names.index("Task") < names.index("Safety")
     md.remove()
+
+
+def test_undo_and_redo_hotkeys(delta):
+    """The Undo / Redo commands (Ctrl+Z, Ctrl+Shift+Z in the browser) act like the buttons."""
+    app, v = delta
+    app.history.clear()
+    drive = app.panels.drive
+    with _client(app) as cl:
+        cl.set_value("Jog step", "1 mm / 1°")
+        cl.set_value("Jog frame", "world")
+        wait_until(lambda: app.jogger.step_label == "1 mm / 1°" and app.jogger.frame == "world", what="settings")
+        T0 = _converged(v)
+        cl.press("−Y")
+        want = T0[:3, 3] + [0.0, -0.001, 0.0]
+        wait_until(lambda: np.linalg.norm(_platform(v)[:3, 3] - want) < 5e-5, what="1 mm along -y")
+        cl.send({"type": "CommandTriggerMessage", "uuid": drive.undo_command._impl.uuid})
+        wait_until(lambda: np.linalg.norm(_platform(v)[:3, 3] - T0[:3, 3]) < 5e-5, what="undone by the hotkey")
+        cl.send({"type": "CommandTriggerMessage", "uuid": drive.redo_command._impl.uuid})
+        wait_until(lambda: np.linalg.norm(_platform(v)[:3, 3] - want) < 5e-5, what="redone by the hotkey")
+        cl.set_value("Jog step", "continuous")
+        wait_until(lambda: app.jogger.step_label == "continuous", what="continuous")
