@@ -107,6 +107,7 @@ class ControlsPanel(Panel):
         async def _(event) -> None:
             if not app.allow(event.client_id, "reset"):
                 return
+            app.history.checkpoint("reset")
             for r in list(app.robots):
                 r.engine.reset()
             app.changed.set()
@@ -255,6 +256,7 @@ class JointsPanel(Panel):
                 # locked at 1e298 rad could never move again: q + dq == q)
                 value = G.from_display(kind, min(max(shown, float(s.min)), float(s.max)))
                 r.slider_touched[jid] = time.monotonic()
+                self.app.history.checkpoint("slider", [r], key=(r.name, jid))
                 if actuated or r.has_loops:
                     # drive the mechanism by this joint: the other constraints follow
                     r.engine.set_passive(None, True)
@@ -367,12 +369,17 @@ class Panels:
                                     self.joints, self.constraints, self.devices]
 
     def build(self) -> None:
+        from .tabs import Tabs, tab_of
+        self.tabs = Tabs(self.app.server.gui)  # each panel in its tab (tabs.py)
         for p in self.panels:
-            p.build()
+            with self.tabs.tab(tab_of(p)):
+                p.build()
 
     def add(self, panel: Panel) -> Panel:
-        """Append a panel (built now, rebuilt and refreshed with the others)."""
-        panel.build()
+        """Append a panel (built now in its tab, rebuilt and refreshed with the others)."""
+        from .tabs import tab_of
+        with self.tabs.tab(tab_of(panel)):
+            panel.build()
         self.panels.append(panel)
         if self.app.robots:
             panel.rebuild()
