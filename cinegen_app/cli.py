@@ -1,4 +1,4 @@
-"""`cinegen` command line: serve | check | import | export | replay | publish | robot-sim | sensor | fake-device.
+"""`cinegen` command line: serve | check | import | export | replay | publish | robot-sim | sensor | fake-device | task.
 
 Each subcommand lives in the module that owns its job; this file only parses
 arguments and dispatches, importing lazily so `cinegen check` never loads viser.
@@ -89,6 +89,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_driver_arguments(r)  # replay onto a robot: --driver sim|zenoh, --latency, --zenoh-*, --command-rate
     _package_option(r)  # the recorded URDF's package:// meshes
 
+    from .tasks.commands import add_arguments as add_task_arguments
+    add_task_arguments(sub)  # task check | run | export
+
     pub = sub.add_parser("publish", help="write a recorded session as a static web page")
     pub.add_argument("file")
     pub.add_argument("--out", required=True, help="folder to write (index.html, viewer, .viser)")
@@ -143,6 +146,8 @@ def main(argv: list[str] | None = None) -> int:
         from .scene.replay import main as run
     elif args.command == "publish":
         from .record.publish import main as run
+    elif args.command == "task":
+        from .tasks.commands import main as run
     else:  # pragma: no cover - argparse refuses unknown commands
         return 2
     return int(run(args) or 0)

@@ -101,6 +101,11 @@ class RobotLink:
         self.on_measured = on_measured
         self._last_measured = None
         self._clock = clock
+        #: optional `source(now, dt, position, velocity) -> q target | None`, asked at each tick
+        #: while enabled (in the command thread, under the link's lock: quick, no link calls): a
+        #: trajectory player (tasks/run.py) picks each tick's target from the shaper's state; the
+        #: shaper, Stop, the watchdog and the limits apply to it as to any target
+        self.target_source: Callable | None = None
         self.shaper = Shaper(limits.vmax, limits.amax, limits.lower, limits.upper)
         self.events: collections.deque[RobotEvent] = collections.deque(maxlen=max_events)
         self._lock = threading.RLock()
@@ -275,6 +280,13 @@ class RobotLink:
         self._last_tick = now
         if self._enabled:
             target = self._target
+            source = self.target_source
+            if source is not None:
+                fed = source(now, dt, self.shaper.position, self.shaper.velocity)
+                if fed is not None:
+                    fed = np.asarray(fed, dtype=float)
+                    if fed.shape == (self.limits.n,) and np.isfinite(fed).all():
+                        target = self._target = fed
             self._still_since = None
         else:
             target = None  # brake to standstill and hold
