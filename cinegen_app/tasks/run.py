@@ -168,19 +168,27 @@ class TaskRunner:
             self.state = "done"
             self._pending.append(("task done", f"{self.traj.duration:.2f} s"))
 
-    # ------------------------------------------------------------------ blocking helper
+    # ------------------------------------------------------------------ watching
+    def poll(self) -> str:
+        """Deliver pending events; a Stop or a lost link ends the task (the link brakes or holds
+        by itself). Returns the state. (A disable without Stop only freezes the task time: the
+        task goes on when motion is enabled again.)"""
+        if self.state in ("running", "paused"):
+            if self.link.stopped:
+                self.abort("Stop")
+            elif self.link.link == "lost":
+                self.abort("link lost")
+        self.flush()
+        return self.state
+
     def run_until_done(self, timeout: float | None = None, poll: float = 0.02) -> str:
-        """Wait (this thread) until done, stopped or timeout; returns the state."""
+        """Wait (this thread) until done and at rest, stopped, or timeout; returns the state."""
         t_end = None if timeout is None else time.monotonic() + timeout
         while True:
-            self.flush()
-            st = self.link.status()
-            if self.state == "done" and self.link.shaper.at_rest:
+            state = self.poll()
+            if state == "done" and self.link.shaper.at_rest:
                 break
-            if self.state == "stopped":
-                break
-            if st.link == "lost":
-                self.abort("link lost")
+            if state == "stopped":
                 break
             if t_end is not None and time.monotonic() > t_end:
                 break
