@@ -37,6 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     # roles (docs/sharing.md): operator token; --share shows viser's share button
     s.add_argument("--token", default=None, help="operator token (a non-loopback --host generates one)")
     s.add_argument("--share", action="store_true", help="show viser's share button (needs a token)")
+    s.add_argument("--task", default=None, metavar="TASK",
+                   help="open the app with this task file (*.task.json) loaded in the Task folder")
 
     c = sub.add_parser("check", help="validate RAFF, URDF or xacro files and print their structure")
     c.add_argument("files", nargs="+")

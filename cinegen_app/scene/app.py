@@ -108,6 +108,8 @@ class App:
         from .singularity_view import SingularityAheadPanel
         self.panels.collision = self.panels.add(CollisionPanel(self))
         self.panels.singularity_ahead = self.panels.add(SingularityAheadPanel(self))
+        from .task_panel import TaskPanel
+        self.panels.task = self.panels.add(TaskPanel(self))  # the "Task" folder (docs/tasks.md)
         self.select(sources[0])
         self._start_threads()
         self.plots_panel.start()

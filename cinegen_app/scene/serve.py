@@ -280,6 +280,13 @@ def main(args) -> int:
         if links:  # a change of controller while robot commands are enabled stops the robots first
             roles.roles.set_robot_stop(app.stop_all_robots,
                                        lambda: any(link.enabled for link in links.values()))
+        if getattr(args, "task", None):
+            from ..tasks.format import TaskError
+            try:
+                app.panels.task.load(args.task)
+            except (TaskError, OSError) as exc:
+                print(f"cinegen serve: --task: {exc}", file=sys.stderr)
+                return EXIT_BAD_FILE
         if app.record_start_error is not None:
             print(f"cinegen serve: --record: {app.record_start_error}", file=sys.stderr)
             return EXIT_BAD_FILE

@@ -1,0 +1,142 @@
+"""The Task folder in process (panda-table, sim driver), driven through the headless client by
+its GUI labels: load, Check (infeasible waypoints red with the reason), Preview, Execute through
+the robot link, editing, Save task.
+
+Truths: the task file's poses and joints (forward kinematics of the commanded robot), the link's
+own command, the saved file read back."""
+
+from __future__ import annotations
+
+import copy
+import json
+from argparse import Namespace
+
+import numpy as np
+import pytest
+import viser
+
+import polling
+from task_helpers import FIVE, ROBOTS
+
+from cinegen_app import load_raff
+from cinegen_app.client import Client
+from cinegen_app.kinematics import Kinematics
+from cinegen_app.robot import joint_limits, make_link
+from cinegen_app.scene.app import App, Source
+from cinegen_app.tasks import load_task
+
+TABLE = ROBOTS / "panda-table.raff"
+
+
+@pytest.fixture(scope="module")
+def session():
+    doc = load_raff(TABLE)
+    robot = doc.robots["panda"]
+    kin = Kinematics(robot)
+    limits = joint_limits(robot, kin)
+    start = np.radians([FIVE["waypoints"][0]["joints"][n] for n in limits.names])
+    link = make_link(Namespace(driver="sim", latency=0.02, command_rate=100.0), "panda", limits, initial=start)
+    link.start()
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    app = App(server, [Source("panda-table.raff", TABLE, doc)], rate=200, watch=False, links={"panda": link})
+    client = Client.connect(f"http://127.0.0.1:{server.get_port()}")
+    client.wait_for_scene()
+    polling.wait_until(lambda: link.link == "ok", 10, "link ok")
+    try:
+        yield app, app.robots[0], link, client
+    finally:
+        client.close()
+        link.stop_and_close()
+        app.close()
+        server.stop()
+
+
+def listing(app) -> str:
+    return app.panels.task.listing.content
+
+
+def load(client, app, tmp_path, data, name="t.task.json"):
+    f = tmp_path / name
+    f.write_text(json.dumps(data))
+    client.set_value("Task file", str(f))
+    polling.wait_until(lambda: app.panels.task.file.value == str(f), 5, "file name")
+    client.press("Load task")
+    polling.wait_until(lambda: len(app.panels.task.task.waypoints) == len(data["waypoints"])
+                       and app.panels.task.task.source == str(f), 5, "task loaded")
+
+
+def test_check_shows_an_infeasible_waypoint_red_with_its_reason(session, tmp_path):
+    app, r, link, client = session
+    bad = copy.deepcopy(FIVE)
+    bad["waypoints"][2].update(name="inside", pose={"link": "9", "xyz": [450, 0, 250], "rpy": [180, 0, 0]})
+    load(client, app, tmp_path, bad, "bad.task.json")
+    client.press("Check")
+    polling.wait_until(lambda: "checked" in app.panels.task.message, 30, "checked")
+    text = listing(app)
+    assert "color:red" in text and "**inside**" in text and "collision with obstacle 1" in text
+    red = [line for line in text.split("\n\n") if "color:red" in line]
+    assert "inside" in red[0] and not any("start" in line or "above" in line for line in red)
+    assert app.panels.task._path_handle is not None  # the tool path is drawn
+    link.enable(True)
+    client.press("Execute")  # refused: nothing moves
+    polling.wait_until(lambda: "not executed" in app.panels.task.message, 10, "refused")
+    assert app.panels.task.runner is None
+    link.enable(False)
+
+
+def test_preview_then_execute_reach_the_waypoints(session, tmp_path):
+    app, r, link, client = session
+    panel = app.panels.task
+    load(client, app, tmp_path, FIVE)
+    q_before = r.engine.q.copy()
+    client.press("Preview")
+    polling.wait_until(lambda: panel.playing, 10, "preview started")
+    seen = []
+    polling.wait_until(lambda: seen.append(r.engine.q.copy()) or not panel.playing, 60, "preview done")
+    assert max(np.abs(q - q_before).max() for q in seen) > 0.3  # the commanded robot moved
+    assert np.allclose(r.engine.q, q_before, atol=1e-6)  # and came back
+    assert link.shaper.at_rest and not link.enabled  # the robot did not move
+    assert link.enable(True)
+    client.press("Execute")
+    polling.wait_until(lambda: panel.runner is not None, 30, "executing")
+    polling.wait_until(lambda: panel.runner is None, 60, "executed")
+    assert "task done" in panel.message
+    # the last waypoint's joints, on the command and on the commanded robot
+    tr = panel.task_robot()[1]
+    end = FIVE["waypoints"][4]["joints"]
+    for name, value in end.items():
+        c = tr.by_name[name]
+        assert abs(np.degrees(link.shaper.position[c]) - value) < 0.1
+    # the commanded robot holds the last waypoint's pose (its gizmo target re-snapped there;
+    # a redundant arm may still move in its null space)
+    assert np.linalg.norm(tr.pose(r.engine.q, 8)[:3, 3] - tr.pose(link.shaper.position, 8)[:3, 3]) < 1e-3
+    link.enable(False)
+
+
+def test_edit_and_save(session, tmp_path):
+    app, r, link, client = session
+    panel = app.panels.task
+    load(client, app, tmp_path, FIVE)
+    client.set_value("Waypoint", "above")
+    polling.wait_until(lambda: panel.select.value == "above", 5, "selected")
+    client.press("Duplicate")
+    polling.wait_until(lambda: len(panel.task.waypoints) == 6, 5, "duplicated")
+    assert [w.name for w in panel.task.waypoints][:3] == ["start", "above", "above 2"]
+    client.press("Delete")
+    polling.wait_until(lambda: len(panel.task.waypoints) == 5, 5, "deleted")
+    client.press("Add waypoint")
+    polling.wait_until(lambda: len(panel.task.waypoints) == 6, 5, "added")
+    added = next(w for w in panel.task.waypoints if w.name.startswith("wp"))
+    assert panel.task.waypoints.index(added) == panel.task.waypoints.index(panel.task.waypoints[-1])  # after "away"
+    q = r.engine.q
+    assert added.joints["joint1"] == pytest.approx(np.degrees(q[0]), abs=1e-4)
+    client.press("Up")
+    polling.wait_until(lambda: panel.task.waypoints[-2] is added, 5, "moved up")
+    out = tmp_path / "saved.task.json"
+    client.set_value("Task file", str(out))
+    polling.wait_until(lambda: panel.file.value == str(out), 5, "file name")
+    client.press("Save task")
+    polling.wait_until(out.exists, 5, "saved")
+    again = load_task(out)
+    assert [w.name for w in again.waypoints] == [w.name for w in panel.task.waypoints]
+    assert again.objects == panel.task.objects
