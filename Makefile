@@ -11,7 +11,7 @@ EXTRAS := test$(if $(filter true,$(CI)),$(comma)robots$(comma)reference)
 HOST ?= 127.0.0.1
 PORT ?= 8080
 
-.PHONY: run robots kernels test test-install bench check clean demo-spaceball demo-robot
+.PHONY: run robots kernels test test-install bench check clean demo-spaceball demo-robot demo-task
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -45,6 +45,15 @@ demo-robot: $(STAMP)
 	trap 'kill $$sim 2>/dev/null; wait $$sim 2>/dev/null' EXIT; trap 'exit 130' INT TERM; \
 	$(VENV)/bin/cinegen serve robots/panda.raff --host $(HOST) --port $(PORT) \
 	  --driver zenoh --zenoh-connect tcp/127.0.0.1:7447
+
+# The pick-and-place of docs/tasks.md: checked, then run on the simulated Panda (its own process
+# on Zenoh) with no browser; robot-sim is stopped when the task ends (Ctrl-C is Stop).
+demo-task: $(STAMP)
+	$(VENV)/bin/cinegen task check robots/panda-table.raff robots/tasks/panda-pick.task.json
+	@$(VENV)/bin/cinegen robot-sim robots/panda-table.raff --latency 0.1 --zenoh-listen tcp/127.0.0.1:7448 & sim=$$!; \
+	trap 'kill $$sim 2>/dev/null; wait $$sim 2>/dev/null' EXIT; trap 'exit 130' INT TERM; \
+	$(VENV)/bin/cinegen task run robots/panda-table.raff robots/tasks/panda-pick.task.json \
+	  --driver zenoh --zenoh-connect tcp/127.0.0.1:7448
 
 # The compiled kernels (numba), once, before the tests: 1-2 minutes on a new machine, with a
 # progress line; a second or two when ~/.cache/cinegen/numba (CINEGEN_CACHE_DIR) has them.
