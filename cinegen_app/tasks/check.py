@@ -192,6 +192,7 @@ def _check_collisions(plan, t, Q, seg_idx, reports, add, own, obstacles) -> None
     tools = {g.object: _rigid_group(kin, g.node) for g in plan.grasps}
     any_tool = set().union(*tools.values()) if tools else _rigid_group(kin, robot.tool)
     o = robot.solver.options
+    deepest: dict[int, tuple] = {}  # segment -> (deepest distance, what, node)
     for k in range(t.size):
         i = seg_idx[k]
         if i < 0:
@@ -234,6 +235,8 @@ def _check_collisions(plan, t, Q, seg_idx, reports, add, own, obstacles) -> None
             label = f"nodes {na} and {nb}"
         if d < reports[i].clearance:
             reports[i].clearance, reports[i].closest = d, label
-        if d < 0.0:
-            add(i, "collision", f"collision with {what} (node {na}, {1000 * -d:.1f} mm deep)")
+            if d < 0.0:
+                deepest[i] = (d, what, na)
     shapes_model.set_obstacles([])
+    for i, (d, what, na) in sorted(deepest.items()):
+        add(i, "collision", f"collision with {what} (node {na}, {1000 * -d:.1f} mm deep)")

@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
         c.wait_for_scene()
         browser = B.launch(p)
         page = browser.new_page(viewport={"width": args.width, "height": args.height})
-        B.open_app(page, srv.url)
+        B.open_app(page, srv.url, timeout_ms=120_000)
         B.close_notifications(page)
         folder = page.get_by_text("Task", exact=True).first
         folder.scroll_into_view_if_needed(timeout=60_000)

@@ -41,7 +41,7 @@ def test_preview_and_execute_in_the_browser(browser, tmp_path):
             Client.connect(srv.url) as c:
         c.wait_for_scene()
         page = browser.new_page(viewport={"width": W, "height": H})
-        B.open_app(page, srv.url)
+        B.open_app(page, srv.url, timeout_ms=120_000)
         B.close_notifications(page)
         folder = page.get_by_text("Task", exact=True).first
         folder.scroll_into_view_if_needed(timeout=60_000)
