@@ -136,3 +136,24 @@ def test_unknown_names_are_errors_naming_the_waypoint(panda):
     data["waypoints"][3]["object"] = "cup"
     with pytest.raises(TaskError, match=r"waypoint 4 'grab': object 'cup' is neither"):
         plan_task(task(data), panda)
+
+
+def test_minidelta_platform_lines_keep_the_loops_closed():
+    from task_helpers import ROBOTS
+    from cinegen_app.tasks import load_task
+    delta = robot("minidelta")
+    plan = plan_task(load_task(ROBOTS / "tasks" / "minidelta-square.task.json"), delta)
+    report = check_plan(plan, collisions=False)
+    assert report.feasible, report.problems
+    seg = plan.trajectory.segments[1]  # centre -> a, a line of the platform (node 30)
+    t = np.linspace(seg.t0, seg.t1, 50)
+    Q = plan.trajectory.sample(t)[0]
+    P = np.array([delta.pose(q, 30)[:3, 3] for q in Q])
+    a, b = np.array([0, 0, -0.22]), np.array([0.04, 0.04, -0.22])
+    u = (b - a) / np.linalg.norm(b - a)
+    assert np.max(np.linalg.norm((P - a) - np.outer((P - a) @ u, u), axis=1)) < 1e-4
+    assert max(delta.kin.loop_error(q) for q in Q) < 1e-6  # the spline between closed IK nodes stays closed
+    # the link commands the three motors; their limits hold by finite differences
+    q = plan.trajectory.sample(np.arange(0, plan.trajectory.duration, 1e-3))[0][:, delta.cols]
+    v = np.diff(q, axis=0) / 1e-3
+    assert np.all(np.abs(v) <= delta.limits.vmax * 0.5 * (1 + 1e-3))
