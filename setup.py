@@ -5,7 +5,7 @@ cinegen_app/robots and cinegen_app/static (cinegen_app/library.py finds them).""
 from setuptools import find_packages, setup
 from setuptools.command.build_py import build_py
 
-ROBOTS = ["cinegen_app.robots", "cinegen_app.robots.meshes"]
+ROBOTS = ["cinegen_app.robots", "cinegen_app.robots.meshes", "cinegen_app.robots.tasks"]
 STATIC = ["cinegen_app.static", "cinegen_app.static.publish", "cinegen_app.static.demo"]
 
 
