@@ -50,6 +50,7 @@ class TaskPanel(Panel):
         self.message = ""
         self._lock = threading.RLock()
         self._path_handle = None
+        self._object_handles: dict = {}
         self._stop_play = threading.Event()
         self._play_thread: threading.Thread | None = None
 
@@ -301,7 +302,29 @@ class TaskPanel(Panel):
         r = self.live()
         q = self.plan.trajectory.sample([t])[0][0]
         r.engine.set_q(q)
+        self._draw_objects(r, self.plan, t, q)
         self.app.changed.set()
+
+    def _draw_objects(self, r, plan, t: float, q) -> None:
+        """The task's objects (boxes, spheres, capsules) where they are at task time t: a grasped
+        one moves with the tool."""
+        from ..rotations import matrix_to_quat_wxyz as matrix_to_quat
+        for name, spec in plan.task.objects.items():
+            T = plan.object_pose(name, t, q)
+            h = self._object_handles.get(name)
+            if h is None:
+                path = f"{r.root}/task/objects/{name}"
+                size = spec["size"]
+                if spec["kind"] == "box":
+                    h = self.app.server.scene.add_box(path, dimensions=tuple(size), color=(230, 150, 40))
+                elif spec["kind"] == "sphere":
+                    h = self.app.server.scene.add_icosphere(path, radius=size[0], color=(230, 150, 40))
+                else:
+                    h = self.app.server.scene.add_box(path, dimensions=(2 * size[1], 2 * size[1], size[0] + 2 * size[1]),
+                                                      color=(230, 150, 40))
+                self._object_handles[name] = h
+            h.position = tuple(T[:3, 3])
+            h.wxyz = tuple(matrix_to_quat(T[:3, :3]))
 
     def execute(self):
         from ..tasks.run import TaskRunner
@@ -342,6 +365,7 @@ class TaskPanel(Panel):
             state = runner.poll()
             q = traj.sample([runner.tau])[0][0]
             r.engine.set_q(q)
+            self._draw_objects(r, runner.plan, runner.tau, q)
             self.app.changed.set()
             self.time.value = round(min(runner.tau, traj.duration), 2)
             if state in ("done", "stopped"):
@@ -368,6 +392,12 @@ class TaskPanel(Panel):
 
     # ------------------------------------------------------------------ drawing and text
     def _clear_path(self) -> None:
+        for h in self._object_handles.values():
+            try:
+                h.remove()
+            except Exception:
+                pass
+        self._object_handles = {}
         if self._path_handle is not None:
             try:
                 self._path_handle.remove()
@@ -392,6 +422,7 @@ class TaskPanel(Panel):
             for a, b in zip(P[:-1], P[1:]):
                 pts.append((a, b))
                 cols.append((colour, colour))
+        self._draw_objects(r, plan, 0.0, plan.trajectory.q_start)
         self._path_handle = self.app.server.scene.add_line_segments(
             f"{r.root}/task/path", np.asarray(pts, dtype=np.float32), np.asarray(cols, dtype=np.uint8), thickness=4.0,
             thickness_units="screen")

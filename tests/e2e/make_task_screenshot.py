@@ -32,6 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(REPO / "docs" / "tasks.png"))
     ap.add_argument("--width", type=int, default=800)
     ap.add_argument("--height", type=int, default=500)
+    ap.add_argument("--zoom", type=int, default=2, help="mouse-wheel clicks towards the hand")
     args = ap.parse_args(argv)
     reason = B.chromium_missing_reason()
     if reason:
@@ -45,6 +46,7 @@ def main(argv: list[str] | None = None) -> int:
         c.wait_for_scene()
         browser = B.launch(p)
         page = browser.new_page(viewport={"width": args.width, "height": args.height})
+        cam = B.ViewerCamera(page)
         B.open_app(page, srv.url, timeout_ms=120_000)
         B.close_notifications(page)
         folder = page.get_by_text("Task", exact=True).first
@@ -57,6 +59,9 @@ def main(argv: list[str] | None = None) -> int:
         c.press("Preview")
         c.wait_for(lambda: c.pose(HAND)[2, 3] < start - 0.12, timeout=30, what="the hand down at the box")
         c.press("Pause")  # hold the preview there for the picture
+        if args.zoom:  # towards a point left of the box: the scene's right side is under the panel
+            box = c.pose(HAND)[:3, 3] + [0.0, 0.25, 0.0]
+            B.zoom(page, cam, tuple(box), clicks=args.zoom)
         B.stable_screenshot(page, at_least=1.0, path=args.out)
         c.press("Pause")
         browser.close()

@@ -101,10 +101,15 @@ def test_five_waypoints_run_on_robot_sim_through_zenoh(tmp_path):
     u = (b - a) / np.linalg.norm(b - a)
     dev = np.linalg.norm((P - a) - np.outer((P - a) @ u, u), axis=1)
     assert dev.max() < 1e-3, f"line deviation {dev.max() * 1000:.3f} mm"
+    V = np.array([c[2] for c in cmds])
+    dv = np.abs(np.diff(V, axis=0)) / np.diff(stamps)[:, None]
+    print(f"\n{len(cmds)} commands: |v| at most {np.max(np.abs(V) / lim.vmax):.3f} of vmax, |dv/dt| at most "
+          f"{np.max(dv / lim.amax):.3f} of amax; line deviation {dev.max() * 1e6:.3f} µm over {len(P)} commands")
     # "down" (not blended) reached within 0.1 mm / 0.1 deg: the command when the grasp happens
     k = int(np.argmin(np.abs(stamps - events["grasp"])))
     T = panda.pose(Q[k], 9)
     goal = pose_matrix(DOWN["xyz"], DOWN["rpy"])
+    print(f"'down' reached within {np.linalg.norm(T[:3, 3] - goal[:3, 3]) * 1e6:.3f} µm")
     assert np.linalg.norm(T[:3, 3] - goal[:3, 3]) < 1e-4
     assert math.degrees(math.acos(np.clip((np.trace(T[:3, :3].T @ goal[:3, :3]) - 1) / 2, -1, 1))) < 0.1
     # "away" reached by the measured robot: the joints it names within 0.1 deg
@@ -116,5 +121,6 @@ def test_five_waypoints_run_on_robot_sim_through_zenoh(tmp_path):
     offset = np.linalg.inv(goal) @ pose_matrix(FIVE["objects"]["box1"]["xyz"])
     expected = (panda.pose(q_end, 9) @ offset)[:3, 3] * 1000
     box = json.loads(re.search(r"object box1 at (\[.*\]) mm", out).group(1))
+    print(f"box at the end {np.round(box, 3)} mm, hand x offset {np.round(expected, 3)} mm")
     assert np.allclose(box, expected, atol=0.01)
     assert np.linalg.norm(np.array(box) - [450, 100, 321]) > 50
