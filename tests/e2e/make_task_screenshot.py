@@ -59,9 +59,9 @@ def main(argv: list[str] | None = None) -> int:
         c.press("Preview")
         c.wait_for(lambda: c.pose(HAND)[2, 3] < start - 0.12, timeout=30, what="the hand down at the box")
         c.press("Pause")  # hold the preview there for the picture
-        if args.zoom:  # towards a point left of the box: the scene's right side is under the panel
-            box = c.pose(HAND)[:3, 3] + [0.0, 0.25, 0.0]
-            B.zoom(page, cam, tuple(box), clicks=args.zoom)
+        page.mouse.click(args.width - 35, 35)  # fold the control panel (its "-" icon) off the scene
+        if args.zoom:
+            B.zoom(page, cam, tuple(c.pose(HAND)[:3, 3]), clicks=args.zoom)
         B.stable_screenshot(page, at_least=1.0, path=args.out)
         c.press("Pause")
         browser.close()
