@@ -110,3 +110,22 @@ def test_export_writes_the_trajectory_at_the_rate(tmp_path):
     pos, vel = data[:, 1:8], data[:, 8:15]
     fd = (pos[2:-1] - pos[:-3]) / 0.04
     assert np.max(np.abs(fd - vel[1:-2])) < 0.02
+
+
+def test_a_disable_mid_task_freezes_it_and_enable_continues_within_the_limits(rig):
+    panda, driver, link = rig
+    plan = plan_task(task(), panda, link.initial_q())
+    runner = TaskRunner(plan, link)
+    link.enable(True)
+    runner.start()
+    wait_until(lambda: runner.tau > 1.5, timeout=20, what="moving")
+    link.enable(False)  # a released deadman: the link brakes off the path and holds
+    wait_until(lambda: link.shaper.at_rest, timeout=10, what="braked")
+    frozen = runner.tau
+    assert runner.poll() == "running" and runner.tau == frozen
+    assert link.enable(True)
+    assert runner.run_until_done(timeout=60) == "done"
+    with driver.lock:
+        sent = list(driver.sent)
+    check_stream(sent, panda.limits)
+    assert np.allclose(sent[-1][1], plan.trajectory.sample([plan.trajectory.duration])[0][0], atol=1e-9)
