@@ -210,7 +210,8 @@ def run_main(args) -> int:
             for p in report.problems:
                 print(f"  {p}", file=sys.stderr)
             return 1
-        runner = TaskRunner(plan, link, on_event=say)
+        runner = TaskRunner(plan, link, on_event=lambda kind, detail: print(
+            f"{runner.event_stamp:.6f} {kind}{': ' + detail if detail else ''}", flush=True))
         if not link.enable(True):
             print("cinegen task run: cannot enable motion", file=sys.stderr)
             return 1

@@ -62,6 +62,8 @@ class TaskRunner:
         self.exact_ticks = 0
         self._lock = threading.Lock()
         self._pending: list[tuple[str, str]] = []
+        self.event_stamp = 0.0
+        self._now = 0.0
         self._final = self.traj.sample([self.traj.duration])[0][0][self.cols]
 
     # ------------------------------------------------------------------ controls
@@ -107,14 +109,17 @@ class TaskRunner:
 
     def _emit(self, kind: str, detail: str) -> None:
         with self._lock:
-            self._pending.append((kind, detail))
+            self._pending.append((kind, detail, time.time()))
         self.flush()
 
     def flush(self) -> None:
+        """Deliver the pending events; `event_stamp` is each one's Unix time (for a segment or an
+        action: the command tick that reached it) while its on_event runs."""
         with self._lock:
             pending, self._pending = self._pending, []
         if self.on_event is not None:
-            for kind, detail in pending:
+            for kind, detail, stamp in pending:
+                self.event_stamp = stamp
                 try:
                     self.on_event(kind, detail)
                 except Exception:  # a listener must not stop the task
@@ -131,9 +136,10 @@ class TaskRunner:
                 return None
             if self.state == "done":
                 return self._final
+            self._now = now
             if self.link.stopped:
                 self.state = "stopped"
-                self._pending.append(("task stopped", "Stop"))
+                self._pending.append(("task stopped", "Stop", now))
                 return None
             step = dt / self.ramp if self.ramp > 0 else 1.0
             rate = min(self.rate + step, self.want) if self.rate < self.want else max(self.rate - step, self.want)
@@ -158,15 +164,15 @@ class TaskRunner:
         if seg != self.segment:
             self.segment = seg
             s = self.traj.segments[seg]
-            self._pending.append(("segment", f"{seg + 1} {s.name} ({s.move}) at {self.tau:.3f} s"))
+            self._pending.append(("segment", f"{seg + 1} {s.name} ({s.move}) at {self.tau:.3f} s", self._now))
         while self._next_event < len(self._events) and self._events[self._next_event][0] <= self.tau + 1e-9:
             t, k, action = self._events[self._next_event]
             wp = self.plan.task.waypoints[k]
-            self._pending.append((action, f"{wp.name}" + (f" {wp.object}" if wp.object else "")))
+            self._pending.append((action, f"{wp.name}" + (f" {wp.object}" if wp.object else ""), self._now))
             self._next_event += 1
         if self.tau >= self.traj.duration and self.state == "running":
             self.state = "done"
-            self._pending.append(("task done", f"{self.traj.duration:.2f} s"))
+            self._pending.append(("task done", f"{self.traj.duration:.2f} s", self._now))
 
     # ------------------------------------------------------------------ watching
     def poll(self) -> str:
