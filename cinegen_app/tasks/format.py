@@ -146,8 +146,6 @@ def _waypoint(raw, k: int, source: str) -> Waypoint:
         raise TaskError(f"{where}: give joints or pose, not both")
     if wp.pose is None and not wp.joints and k > 0:
         raise TaskError(f"{where}: a moving waypoint needs joints or pose")
-    if move == "line" and wp.pose is None and k > 0:
-        pass  # a line move to joint values: the line from the previous node pose to the one of these joints
     wp.blend = _number(raw.get("blend", 0.0), where, "blend")
     if wp.blend < 0:
         raise TaskError(f"{where}: blend must be >= 0 mm, not {wp.blend:g}")
@@ -208,7 +206,7 @@ def parse_task(data, source: str = "<task>") -> Task:
     if not isinstance(raw, list) or not raw:
         raise TaskError(f"{source}: waypoints must be a non-empty list")
     wps = [_waypoint(w, k, source) for k, w in enumerate(raw)]
-    if wps[0].is_action is False and wps[0].move == "line" and len(wps) > 0:
+    if not wps[0].is_action and wps[0].move == "line":
         wps[0].move = "joint"  # the first waypoint is reached from wherever the robot is: a joint move
     names: dict[str, int] = {}
     for k, w in enumerate(wps):

@@ -59,7 +59,7 @@ class Grasp:
     t0: float
     t1: float
     offset: np.ndarray
-    touching: set = field(default_factory=set)  # robot nodes touching it when grasped (not collisions)
+    release_pose: np.ndarray | None = None  # where it was put down (base frame), None while held
 
 
 @dataclass
@@ -347,7 +347,6 @@ def _grasps(task: Task, robot: TaskRobot, traj: Trajectory, objects: dict, wq) -
             node = _tool_before(task, robot, k)
             T_obj = _current_pose(out, name, objects, robot)
             g = Grasp(name, objects[name].id, node, t, math.inf, np.linalg.inv(robot.pose(q, node)) @ T_obj)
-            g.release_pose = None
             held[name] = g
             out.append(g)
         elif action == "release":
@@ -363,7 +362,7 @@ def _grasps(task: Task, robot: TaskRobot, traj: Trajectory, objects: dict, wq) -
 
 def _current_pose(grasps, name, objects, robot) -> np.ndarray:
     for g in reversed(grasps):
-        if g.object == name and getattr(g, "release_pose", None) is not None:
+        if g.object == name and g.release_pose is not None:
             return g.release_pose
     return obstacle_matrix(objects[name])
 

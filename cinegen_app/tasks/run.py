@@ -12,7 +12,6 @@ the shaper converges on it within its limits; then the rate ramps up again from 
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from typing import Callable

@@ -11,7 +11,7 @@ import pytest
 
 from polling import wait_until
 from robot_helpers import check_stream
-from task_helpers import FIVE, REPO, robot, task
+from task_helpers import FIVE, robot, task
 
 from cinegen_app.robot.drivers.sim import SimDriver
 from cinegen_app.robot.link import RobotLink
