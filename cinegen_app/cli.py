@@ -1,4 +1,4 @@
-"""`cinegen` command line: serve | check | import | export | replay | publish | robot-sim | sensor | fake-device.
+"""`cinegen` command line: serve | check | import | export | replay | publish | robot-sim | sensor | fake-device | task.
 
 Each subcommand lives in the module that owns its job; this file only parses
 arguments and dispatches, importing lazily so `cinegen check` never loads viser.
@@ -37,6 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     # roles (docs/sharing.md): operator token; --share shows viser's share button
     s.add_argument("--token", default=None, help="operator token (a non-loopback --host generates one)")
     s.add_argument("--share", action="store_true", help="show viser's share button (needs a token)")
+    s.add_argument("--task", default=None, metavar="TASK",
+                   help="open the app with this task file (*.task.json) loaded in the Task folder")
 
     c = sub.add_parser("check", help="validate RAFF, URDF or xacro files and print their structure")
     c.add_argument("files", nargs="+")
@@ -88,6 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .robot.factory import add_driver_arguments
     add_driver_arguments(r)  # replay onto a robot: --driver sim|zenoh, --latency, --zenoh-*, --command-rate
     _package_option(r)  # the recorded URDF's package:// meshes
+
+    from .tasks.commands import add_arguments as add_task_arguments
+    add_task_arguments(sub)  # task check | run | export
 
     pub = sub.add_parser("publish", help="write a recorded session as a static web page")
     pub.add_argument("file")
@@ -143,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
         from .scene.replay import main as run
     elif args.command == "publish":
         from .record.publish import main as run
+    elif args.command == "task":
+        from .tasks.commands import main as run
     else:  # pragma: no cover - argparse refuses unknown commands
         return 2
     return int(run(args) or 0)
