@@ -31,6 +31,7 @@ PANEL_TABS = {
     "ControlsPanel": "Drive", "DrivePanel": "Drive", "ConstraintsPanel": "Drive", "DevicesPanel": "Drive",
     "RobotPanel": "Robot link",
     "SingularityPanel": "Safety", "SingularityAheadPanel": "Safety", "CollisionPanel": "Safety",
+    "TaskPanel": "Task",
     "RecordingPanel": "Record",
     "PlotsPanel": "Plots",
     "DisplayPanel": "Info", "StatusPanel": "Info", "JointsPanel": "Info",

@@ -57,7 +57,7 @@ class TaskPanel(Panel):
     # ------------------------------------------------------------------ GUI
     def build(self) -> None:
         g = self.gui
-        self.folder = g.add_folder("Task", expand_by_default=False)
+        self.folder = g.add_folder("Task")  # open: it has the Task tab to itself
         with self.folder:
             self.status = g.add_markdown("no waypoints")
             self.add_btn = g.add_button("Add waypoint", hint="the commanded robot's current joints")
