@@ -80,6 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     rs.add_argument("--zenoh-scouting", action="store_true", help="enable multicast scouting")
     rs.add_argument("--rate", type=float, default=100.0, help="state rate in Hz (default 100)")
     rs.add_argument("--duration", type=float, default=None, help="seconds to run (default: until Ctrl-C)")
+    from .robot.factory import add_shaping_arguments
+    add_shaping_arguments(rs)  # --jitter, --loss, --thermal-time
 
     r = sub.add_parser("replay", help="replay a recorded session (.mcap) in the browser")
     r.add_argument("file")

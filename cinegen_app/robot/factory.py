@@ -6,7 +6,7 @@ from .drivers.base import Driver
 from .limits import JointLimits
 from .link import RobotLink
 
-__all__ = ["make_driver", "make_link", "DRIVERS", "add_driver_arguments"]
+__all__ = ["make_driver", "make_link", "DRIVERS", "add_driver_arguments", "add_shaping_arguments"]
 
 DRIVERS = ("sim", "zenoh")
 
@@ -24,6 +24,39 @@ def add_driver_arguments(parser) -> None:
                         help="payload: JSON (default) or CDR sensor_msgs/msg/JointState")
     parser.add_argument("--zenoh-scouting", action="store_true", help="enable zenoh multicast scouting")
     parser.add_argument("--command-rate", type=float, default=100.0, help="command stream rate, Hz (default 100)")
+    add_shaping_arguments(parser, "sim driver ")
+
+
+def _fraction(text: str) -> float:
+    import argparse
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0 <= v < 1:
+        raise argparse.ArgumentTypeError(f"{text} is not a fraction in [0, 1)")
+    return v
+
+
+def _seconds(text: str) -> float:
+    import argparse
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not v >= 0:
+        raise argparse.ArgumentTypeError(f"{text} must be >= 0 s")
+    return v
+
+
+def add_shaping_arguments(parser, what: str = "") -> None:
+    """--jitter, --loss (the simulated link) and --thermal-time (the simulated joints)."""
+    parser.add_argument("--jitter", type=_seconds, default=0.0, metavar="S",
+                        help=f"{what}latency jitter, s: each message's delay is latency ± S/2 (default 0)")
+    parser.add_argument("--loss", type=_fraction, default=0.0, metavar="P",
+                        help=f"{what}fraction of messages dropped, both directions (default 0)")
+    parser.add_argument("--thermal-time", type=float, default=30.0, metavar="S",
+                        help=f"{what}joint heating / cooling time constant, s (default 30)")
 
 
 def make_driver(args, robot_name: str, limits: JointLimits, initial=None) -> Driver | None:
@@ -35,7 +68,10 @@ def make_driver(args, robot_name: str, limits: JointLimits, initial=None) -> Dri
         return None
     if kind == "sim":
         from .drivers.sim import SimDriver
-        return SimDriver(limits, latency=float(getattr(args, "latency", 0.1)), rate=rate, initial=initial)
+        return SimDriver(limits, latency=float(getattr(args, "latency", 0.1)), rate=rate, initial=initial,
+                         jitter=float(getattr(args, "jitter", 0.0)), loss=float(getattr(args, "loss", 0.0)),
+                         thermal_time=float(getattr(args, "thermal_time", 30.0)),
+                         gravity=getattr(args, "gravity", None))
     if kind == "zenoh":
         import numpy as np
 

@@ -53,6 +53,9 @@ class RobotStatus:
     measured: np.ndarray | None = None
     commanded: np.ndarray | None = None
     driver_info: dict = field(default_factory=dict)
+    #: round trip measured from the robot's ack: {"median", "p95", "last", "samples", "at"} s, or
+    #: None while the robot has acknowledged nothing
+    latency: dict | None = None
 
 
 class RobotLink:
@@ -376,4 +379,4 @@ class RobotLink:
                 limit_joints=[self.names[i] for i in np.flatnonzero(self._clipped)],
                 measured=None if self._measured_q is None else self._measured_q.copy(),
                 commanded=None if self._commanded is None else self._commanded.copy(),
-                driver_info=self.driver.info())
+                driver_info=self.driver.info(), latency=self.driver.round_trip.stats())

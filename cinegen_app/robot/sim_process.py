@@ -10,9 +10,10 @@ import time
 import numpy as np
 
 from .drivers.sim import DelayLine, SimulatedRobot
-from .drivers.zenoh_driver import ZenohLinkError, command_key, open_session, state_key
+from .drivers.zenoh_driver import ZenohLinkError, command_key, dynamic_state_key, open_session, state_key
 from .limits import joint_limits
-from .messages import MessageError, decode_json, decode_ros2, encode_json, encode_ros2, validate
+from .messages import MessageError, decode_json, decode_ros2, encode_dynamic, encode_json, encode_ros2, validate
+from .sim_model import gravity_load
 
 
 def main(args) -> int:
@@ -51,14 +52,15 @@ def main(args) -> int:
         q0 = limits.from_gui(values)
     else:
         q0 = home
-    robot = SimulatedRobot(limits, q0)
+    robot = SimulatedRobot(limits, q0, gravity_load(kin, limits.index), args.thermal_time)
     encode, decode = (encode_json, decode_json) if args.zenoh_format == "json" else (encode_ros2, decode_ros2)
     try:
         session = open_session(args.zenoh_connect, args.zenoh_listen, args.zenoh_scouting)
     except ZenohLinkError as exc:
         print(f"cinegen robot-sim: {exc}", file=sys.stderr)
         return 1
-    inbox, outbox = DelayLine(args.latency), DelayLine(args.latency)
+    inbox = DelayLine(args.latency, args.jitter, args.loss)
+    outbox = DelayLine(args.latency, args.jitter, args.loss)
     bad = {"n": 0, "logged": 0.0}
     tolerance = np.where(limits.revolute, np.radians(1.0), 0.001)  # reject commands this far outside the limits
 
@@ -74,9 +76,11 @@ def main(args) -> int:
 
     sub = session.declare_subscriber(command_key(name), on_command)
     pub = session.declare_publisher(state_key(name))
+    dyn = session.declare_publisher(dynamic_state_key(name)) if args.zenoh_format == "ros2" else None
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
-    print(f"robot-sim {name}: {limits.n} joints, latency {args.latency} s, state on {state_key(name)}, "
+    print(f"robot-sim {name}: {limits.n} joints, latency {args.latency} s (jitter {args.jitter} s, "
+          f"loss {args.loss:.0%}), state on {state_key(name)}, "
           f"commands on {command_key(name)}", flush=True)
     period, last = 1.0 / args.rate, time.time()
     t_end = None if args.duration is None else time.monotonic() + args.duration
@@ -88,6 +92,8 @@ def main(args) -> int:
             outbox.put(now, robot.step(now, now - last))
             last = now
             for st in outbox.take(now):
+                if dyn is not None:  # ROS 2: temperature and ack on their own DynamicJointState, first
+                    dyn.put(encode_dynamic(st))
                 pub.put(encode(st))
             done.wait(period)
     except KeyboardInterrupt:
@@ -95,6 +101,8 @@ def main(args) -> int:
     finally:
         sub.undeclare()
         pub.undeclare()
+        if dyn is not None:
+            dyn.undeclare()
         session.close()
     print(f"robot-sim {name}: stopped at {np.round(limits.to_gui(robot.position), 3).tolist()}", flush=True)
     return 0

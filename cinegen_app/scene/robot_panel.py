@@ -3,7 +3,8 @@
 Shown only with `cinegen serve --driver ...`. Per robot that has a robot link:
 
     status bar   green: link ok · yellow: waiting for the first measured state · red: lost
-    text         driver, link, command rate, measured age, tracking error now / worst (joint),
+    text         driver, link, command rate, measured age, latency (the round trip from the
+                 robot's ack: "latency N ms · p95 M ms", or "latency unknown"), tracking error now / worst (joint),
                  gap commanded-measured (link), bad messages and the last one, other commanders
     Enable motion  checkbox, off at start; `link.enable(value)`, set back off when refused and
                  switched off by the link's disabled / stopped / link lost events
@@ -54,7 +55,8 @@ def status_markdown(st, limits, ghost=None) -> str:
     age = "–" if st.measured_age is None else f"{st.measured_age * 1000:.0f} ms"
     motion = "enabled" if st.enabled else ("stopped (latched)" if st.stopped else "off")
     lines = [f"driver **{st.driver}** · link {link} · motion {motion}",
-             f"command rate {st.command_rate:.1f} Hz · measured age {age} · commands {st.commands_sent}"]
+             f"command rate {st.command_rate:.1f} Hz · measured age {age} · commands {st.commands_sent}",
+             latency_text(getattr(st, "latency", None))]
     if st.worst_joint:
         lines.append(f"tracking error {_joint_value(limits, st.worst_joint, st.tracking_error)} "
                      f"({st.worst_joint}) · worst {_joint_value(limits, st.worst_joint, st.worst_tracking_error)}")
@@ -73,6 +75,13 @@ def status_markdown(st, limits, ghost=None) -> str:
         bad += f" · **{others} other app(s) command this robot**"
     lines.append(bad)
     return "\n\n".join(lines)
+
+
+def latency_text(lat: dict | None) -> str:
+    """"latency N ms · p95 M ms" (the median and 95th percentile round trip), or "latency unknown"."""
+    if not lat:
+        return "latency unknown"
+    return f"latency {lat['median'] * 1000:.0f} ms · p95 {lat['p95'] * 1000:.0f} ms"
 
 
 def events_markdown(events) -> str:

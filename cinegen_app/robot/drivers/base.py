@@ -7,6 +7,7 @@ import threading
 import time
 from typing import Callable
 
+from ..latency import LatencyMeter
 from ..messages import JointState
 
 __all__ = ["Driver"]
@@ -31,6 +32,8 @@ class Driver:
         self._event_sink: Callable[[str, str], None] | None = None
         self._bad_logged_at = -1e9
         self._bad_since_log = 0
+        #: round trips measured from the states' `ack` (subclasses call `_sent` for each command)
+        self.round_trip = LatencyMeter()
 
     # ------------------------------------------------------------------ the interface
     def start(self) -> None:
@@ -58,7 +61,12 @@ class Driver:
         if self._event_sink is not None:
             self._event_sink(kind, detail)
 
+    def _sent(self, seq: int, t: float) -> None:
+        """A command `seq` left at local Unix time `t` (for the round trip of its ack)."""
+        self.round_trip.sent(seq, t)
+
     def _set_measured(self, state: JointState) -> None:
+        self.round_trip.acked(state.ack, state.received)
         with self._lock:
             self._measured = state
 

@@ -1,34 +1,56 @@
-"""Simulated robot: joints tracking their command within speed limits, behind a one-way latency both ways."""
+"""Simulated robot: joints tracking their command within speed limits, behind a one-way latency both ways
+(optionally with jitter and loss), reporting effort, temperature (sim_model.py) and the ack of commands."""
 
 from __future__ import annotations
 
 import collections
+import random
 import threading
 import time
+from typing import Callable
 
 import numpy as np
 
 from ..limits import JointLimits
 from ..messages import JointState
 from ..shaper import Shaper
+from ..sim_model import THERMAL_TIME, JointTelemetry
 from .base import Driver
 
 __all__ = ["SimulatedRobot", "DelayLine", "SimDriver"]
 
 
 class DelayLine:
-    """Items become available `latency` seconds after they were put (FIFO, thread-safe)."""
+    """Items become available `latency` seconds after they were put (FIFO, thread-safe).
 
-    def __init__(self, latency: float):
+    `jitter` J: each item's delay is latency + a uniform draw in [-J/2, J/2] (at least 0), never
+    overtaking an earlier item (in order, like a TCP link: a late item holds back the ones
+    behind it). `loss` P: each item is dropped with probability P. `seed` fixes the draws."""
+
+    def __init__(self, latency: float, jitter: float = 0.0, loss: float = 0.0, seed: int | None = None):
         if not latency >= 0:
             raise ValueError(f"latency must be >= 0 s, not {latency}")
+        if not jitter >= 0:
+            raise ValueError(f"jitter must be >= 0 s, not {jitter}")
+        if not 0 <= loss < 1:
+            raise ValueError(f"loss must be a fraction in [0, 1), not {loss}")
         self.latency = float(latency)
+        self.jitter = float(jitter)
+        self.loss = float(loss)
+        self.dropped = 0
+        self._rng = random.Random(seed)
         self._q: collections.deque = collections.deque()
         self._lock = threading.Lock()
 
     def put(self, now: float, item) -> None:
         with self._lock:
-            self._q.append((now + self.latency, item))
+            if self.loss and self._rng.random() < self.loss:
+                self.dropped += 1
+                return
+            due = now + max(0.0, self.latency + (self._rng.random() - 0.5) * self.jitter)
+            if self._q and due < self._q[-1][0]:
+                due = self._q[-1][0]
+            self._q.append((due, item))
 
     def take(self, now: float) -> list:
         """Every item due at `now`, oldest first."""
@@ -42,13 +64,16 @@ class DelayLine:
 class SimulatedRobot:
     """The robot's own controller: each joint follows the latest command position within its limits."""
 
-    def __init__(self, limits: JointLimits, initial=None):
+    def __init__(self, limits: JointLimits, initial=None, gravity: Callable | None = None,
+                 thermal_time: float = THERMAL_TIME):
         self.limits = limits
         q0 = np.clip(np.zeros(limits.n) if initial is None else np.asarray(initial, dtype=float),
                      limits.lower, limits.upper)
         self._shaper = Shaper(limits.vmax, limits.amax, limits.lower, limits.upper, q0)
         self.target: np.ndarray | None = None
         self.seq = 0
+        self.ack: int | None = None  # seq of the last command taken
+        self.telemetry = JointTelemetry(limits.revolute, gravity, thermal_time)
 
     @property
     def position(self) -> np.ndarray:
@@ -62,34 +87,43 @@ class SimulatedRobot:
             if n in idx:
                 target[j] = state.position[idx[n]]
         self.target = target
+        self.ack = state.seq
 
     def step(self, now: float, dt: float) -> JointState:
         """Move for dt seconds and return the measured state stamped `now`."""
         if dt > 0:
             self._shaper.step(self.target, dt)  # target None: brake / hold
         self.seq += 1
-        return JointState(now, list(self.limits.names), self._shaper.position.copy(),
-                          self._shaper.velocity.copy(), self.seq)
+        q, v = self._shaper.position.copy(), self._shaper.velocity.copy()
+        self.telemetry.step(q, v, dt)
+        return JointState(now, list(self.limits.names), q, v, self.seq,
+                          effort=self.telemetry.effort.copy(), temperature=self.telemetry.temperature.copy(),
+                          ack=self.ack)
 
 
 class SimDriver(Driver):
-    """In-process simulated robot (`--driver sim`): commands and states each delayed by `latency` s.
+    """In-process simulated robot (`--driver sim`): commands and states each delayed by `latency` s
+    (plus `jitter`, dropped with probability `loss`: see DelayLine).
 
     With `thread=False` nothing runs by itself: call `advance(now)` (tests use a fake clock)."""
 
     name = "sim"
 
     def __init__(self, limits: JointLimits, latency: float = 0.1, rate: float = 100.0, initial=None,
-                 clock=time.time, thread: bool = True):
+                 clock=time.time, thread: bool = True, jitter: float = 0.0, loss: float = 0.0,
+                 seed: int | None = None, gravity: Callable | None = None, thermal_time: float = THERMAL_TIME):
         super().__init__()
         if not rate > 0:
             raise ValueError(f"rate must be > 0 Hz, not {rate}")
         self.robot_limits = limits
-        self.robot: SimulatedRobot | None = SimulatedRobot(limits, initial)
+        self._gravity, self._thermal_time = gravity, thermal_time
+        self.robot: SimulatedRobot | None = SimulatedRobot(limits, initial, gravity, thermal_time)
         self.latency = float(latency)
+        self.jitter, self.loss = float(jitter), float(loss)
         self.rate = float(rate)
-        self._to_robot = DelayLine(latency)
-        self._from_robot = DelayLine(latency)
+        self._to_robot = DelayLine(latency, jitter, loss, seed)
+        self._from_robot = DelayLine(latency, jitter, loss, None if seed is None else seed + 1)
+        self._seq = 0
         self._clock = clock
         self._use_thread = thread
         self._thread: threading.Thread | None = None
@@ -104,8 +138,11 @@ class SimDriver(Driver):
             self._thread.start()
 
     def send(self, stamp, names, position, velocity) -> None:
-        self._to_robot.put(self._clock(), JointState(stamp, list(names), np.array(position, dtype=float),
-                                                     np.array(velocity, dtype=float)))
+        self._seq += 1
+        now = self._clock()
+        self._sent(self._seq, now)
+        self._to_robot.put(now, JointState(stamp, list(names), np.array(position, dtype=float),
+                                           np.array(velocity, dtype=float), self._seq))
 
     def kill(self) -> None:
         """The simulated robot dies: no more states (those already in transit still arrive)."""
@@ -113,7 +150,7 @@ class SimDriver(Driver):
 
     def restart(self, initial) -> None:
         """A new simulated robot at `initial` (SI q), as after a controller restart."""
-        self.robot = SimulatedRobot(self.robot_limits, initial)
+        self.robot = SimulatedRobot(self.robot_limits, initial, self._gravity, self._thermal_time)
         self._last = None
 
     def advance(self, now: float) -> None:
@@ -149,4 +186,5 @@ class SimDriver(Driver):
             self._thread = None
 
     def info(self) -> dict:
-        return {"latency": self.latency}
+        return {"latency": self.latency, "jitter": self.jitter, "loss": self.loss,
+                "dropped": self._to_robot.dropped + self._from_robot.dropped}

@@ -10,11 +10,12 @@ import uuid
 
 import numpy as np
 
-from ..messages import JointState, MessageError, decode_json, decode_ros2, encode_json, encode_ros2, validate
+from ..messages import (JointState, MessageError, decode_dynamic, decode_json, decode_ros2, encode_json, encode_ros2,
+                        validate)
 from .base import Driver
 
 __all__ = ["ZenohDriver", "ZenohLinkError", "zenoh_config", "command_key", "state_key", "commanders_key",
-           "check_endpoint", "FORMATS"]
+           "dynamic_state_key", "check_endpoint", "FORMATS"]
 
 FORMATS = ("json", "ros2")
 
@@ -29,6 +30,15 @@ def command_key(robot: str) -> str:
 
 def state_key(robot: str) -> str:
     return f"cinegen/{robot}/state"
+
+
+def dynamic_state_key(robot: str) -> str:
+    """`--zenoh-format ros2`: control_msgs/msg/DynamicJointState (temperature, named fields, ack)."""
+    return f"cinegen/{robot}/dynamic_state"
+
+
+#: s a DynamicJointState stays merged into the states that follow it
+DYNAMIC_KEPT = 1.0
 
 
 def commanders_key(robot: str) -> str:
@@ -109,7 +119,8 @@ class ZenohDriver(Driver):
         self.scouting = scouting
         self.id = uuid.uuid4().hex
         self._session = None
-        self._pub = self._sub = self._token = self._live = None
+        self._pub = self._sub = self._token = self._live = self._dyn = None
+        self._dynamic: tuple[float, list, dict, int | None] | None = None  # (arrival, names, series, ack)
         self._seq = 0
         self._others: set[str] = set()
         self._state_lock = threading.Lock()
@@ -123,6 +134,8 @@ class ZenohDriver(Driver):
         s = self._session
         self._pub = s.declare_publisher(command_key(self.robot))
         self._sub = s.declare_subscriber(state_key(self.robot), self._on_state)
+        if self.format == "ros2":
+            self._dyn = s.declare_subscriber(dynamic_state_key(self.robot), self._on_dynamic)
         mine = f"{commanders_key(self.robot)}/{self.id}"
         self._token = s.liveliness().declare_token(mine)
         self._live = s.liveliness().declare_subscriber(f"{commanders_key(self.robot)}/*", self._on_commander,
@@ -143,9 +156,44 @@ class ZenohDriver(Driver):
                 kind, detail = "commander gone", f"the other app (id {other[:8]}) left"
         self._event(kind, detail)
 
+    def _on_dynamic(self, sample) -> None:
+        try:
+            names, series, ack = decode_dynamic(sample.payload.to_bytes())
+        except MessageError as exc:
+            self._bad(f"{dynamic_state_key(self.robot)}: {exc}")
+            return
+        except Exception as exc:
+            self._bad(f"{dynamic_state_key(self.robot)}: {type(exc).__name__}: {exc}")
+            return
+        with self._state_lock:
+            self._dynamic = (time.time(), names, series, ack)
+
+    def _merge_dynamic(self, st: JointState) -> JointState:
+        """The latest DynamicJointState's series into a ROS 2 state (validated with it)."""
+        with self._state_lock:
+            dyn = self._dynamic
+        if dyn is None or time.time() - dyn[0] > DYNAMIC_KEPT:
+            return st
+        _, names, series, ack = dyn
+        if set(names) != set(st.name):
+            raise MessageError(f"{dynamic_state_key(self.robot)} joint_names {names} are not the state's {st.name}")
+        order = [names.index(x) for x in st.name]
+        for k, v in series.items():
+            if k == "temperature":
+                st.temperature = v[order]
+            elif k == "effort":
+                if st.effort is None:
+                    st.effort = v[order]
+            elif k not in ("position", "velocity"):
+                st.fields[k] = v[order]
+        st.ack = ack
+        return st
+
     def _on_state(self, sample) -> None:
         try:
             st = self._decode(sample.payload.to_bytes())
+            if self.format == "ros2":
+                st = self._merge_dynamic(st)
             st = validate(st, self.names, self.lower, self.upper, self.tolerance)
         except MessageError as exc:
             self._bad(f"{state_key(self.robot)}: {exc}")
@@ -160,6 +208,7 @@ class ZenohDriver(Driver):
         if self._pub is None:
             raise RuntimeError("ZenohDriver.send before start()")
         self._seq += 1
+        self._sent(self._seq, time.time())
         self._pub.put(self._encode(JointState(stamp, list(names), np.asarray(position), np.asarray(velocity),
                                               self._seq)))
 
@@ -172,12 +221,12 @@ class ZenohDriver(Driver):
         s, self._session = self._session, None
         if s is None:
             return
-        for ent in (self._live, self._token, self._sub, self._pub):
+        for ent in (self._live, self._token, self._dyn, self._sub, self._pub):
             try:
                 ent.undeclare()
             except Exception:
                 pass
-        self._live = self._token = self._sub = self._pub = None
+        self._live = self._token = self._sub = self._pub = self._dyn = None
         s.close()
 
     def info(self) -> dict:
