@@ -9,6 +9,7 @@ the CSV export.
 |-------------------------------|--------------------------|------------------------------|
 | ``/<robot>/joints/commanded`` | ``sensor_msgs/JointState``| engine tick / command sent   |
 | ``/<robot>/joints/measured``  | ``sensor_msgs/JointState``| driver feedback sample       |
+|                               | (+ temperature, fields, units, ack, latency when the robot sent them) |  |
 | ``/<robot>/targets``          | ``cinegen/Targets``       | tick where a target changed  |
 | ``/<robot>/sensors/<sensor>`` | ``cinegen/SensorReading`` | raw reading of one sensor    |
 | ``/<robot>/solver``           | ``cinegen/SolverStatus``  | solver step                  |
@@ -57,14 +58,23 @@ _POSE = {
 SCHEMAS: dict[str, dict] = {
     "sensor_msgs/JointState": {
         "title": "sensor_msgs/JointState",
-        "description": "joint positions (rad or m) and velocities (rad/s or m/s), as sensor_msgs/JointState",
+        "description": "joint positions (rad or m) and velocities (rad/s or m/s), as sensor_msgs/JointState; "
+                       "a measured state adds what the robot sent: effort (N·m or N), temperature (°C), "
+                       "fields (other per-joint series) with their units, ack (the seq of the last command "
+                       "applied) and latency (the link's measured round trip, s)",
         "type": "object",
         "properties": {
             "header": _HEADER,
             "name": {"type": "array", "items": {"type": "string"}},
             "position": _NUMBERS,
             "velocity": _NUMBERS,
-            "effort": _NUMBERS,
+            "effort": {**_NUMBERS, "description": "N·m (revolute) or N (prismatic) per joint; empty: not sent"},
+            "temperature": {**_NUMBERS, "description": "°C per joint"},
+            "fields": {"type": "object", "description": "other per-joint series by name",
+                       "additionalProperties": _NUMBERS},
+            "units": {"type": "object", "description": "units of the fields", "additionalProperties": {"type": "string"}},
+            "ack": {"type": "integer", "description": "seq of the last command the robot has applied"},
+            "latency": {"type": "number", "description": "median round trip of the link, s"},
         },
         "required": ["header", "name", "position", "velocity"],
     },
@@ -237,14 +247,35 @@ def pose_matrix(d: dict) -> np.ndarray:
     return T
 
 
-def joint_state(stamp_ns: int, names, position, velocity) -> dict:
+def joint_state(stamp_ns: int, names, position, velocity, telemetry: dict | None = None) -> dict:
+    """`telemetry`: {"effort", "temperature", "fields", "units", "ack", "latency"}, each optional."""
     names = [str(n) for n in names]
     pos = _nums(position)
     vel = _nums(velocity) if velocity is not None else []
     if len(pos) != len(names) or (vel and len(vel) != len(names)):
         raise ValueError(f"joint state: {len(names)} names, {len(pos)} positions, {len(vel)} velocities")
-    return {"header": {"stamp": stamp_dict(stamp_ns), "frame_id": ""}, "name": names,
-            "position": pos, "velocity": vel, "effort": []}
+    msg = {"header": {"stamp": stamp_dict(stamp_ns), "frame_id": ""}, "name": names,
+           "position": pos, "velocity": vel, "effort": []}
+    tel = telemetry or {}
+    for key in ("effort", "temperature"):
+        if tel.get(key) is not None:
+            msg[key] = _nums(tel[key])
+            if len(msg[key]) != len(names):
+                raise ValueError(f"joint state: {len(names)} names, {len(msg[key])} {key} values")
+    if tel.get("fields"):
+        msg["fields"] = {str(k): _nums(v) for k, v in tel["fields"].items()}
+        msg["units"] = {str(k): str(u) for k, u in (tel.get("units") or {}).items()}
+    if tel.get("ack") is not None:
+        msg["ack"] = int(tel["ack"])
+    if tel.get("latency") is not None:
+        msg["latency"] = float(tel["latency"])
+    return msg
+
+
+def telemetry_of(state, latency: float | None = None) -> dict:
+    """The `telemetry` argument of `joint_state` from a robot link JointState."""
+    return {"effort": state.effort, "temperature": state.temperature, "fields": dict(state.fields),
+            "units": dict(state.units), "ack": state.ack, "latency": latency}
 
 
 def targets_msg(stamp_ns: int, targets: list) -> dict:

@@ -25,12 +25,19 @@ class RecordingError(ValueError):
 
 @dataclass
 class JointSeries:
-    """Joint samples of one channel: t (N,) s, position / velocity (N, n) SI, names (n)."""
+    """Joint samples of one channel: t (N,) s, position / velocity (N, n) SI, names (n); a
+    measured channel adds the telemetry the robot sent: `series` name -> (N, n) (effort,
+    temperature, each named field; NaN where a sample lacks it), their `units`, and per sample
+    `ack` and `latency` (NaN where absent)."""
 
     names: list[str]
     t: np.ndarray
     position: np.ndarray
     velocity: np.ndarray
+    series: dict[str, np.ndarray] = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)
+    ack: np.ndarray | None = None
+    latency: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.t)
@@ -179,7 +186,8 @@ def _decode(ch, schema, data: bytes) -> dict:
         if schema.name == "sensor_msgs/msg/JointState":
             st = m.header.stamp
             return {"header": {"stamp": {"sec": st.sec, "nsec": st.nanosec}}, "name": list(m.name),
-                    "position": [float(v) for v in m.position], "velocity": [float(v) for v in m.velocity]}
+                    "position": [float(v) for v in m.position], "velocity": [float(v) for v in m.velocity],
+                    "effort": [float(v) for v in m.effort]}
         if schema.name == "std_msgs/msg/String":
             try:
                 return json.loads(m.data)
@@ -209,7 +217,41 @@ def _series(items: list[tuple[int, dict]]) -> JointSeries:
             pos[k] = [_f(x) for x in p]
         if len(v) == n:
             vel[k] = [_f(x) for x in v]
-    return JointSeries(names=names, t=t, position=pos, velocity=vel)
+    return _telemetry(JointSeries(names=names, t=t, position=pos, velocity=vel), items)
+
+
+def _telemetry(js: JointSeries, items: list[tuple[int, dict]]) -> JointSeries:
+    """The measured extras of each sample, mapped by joint name."""
+    n, N = len(js.names), len(items)
+    col = {nm: j for j, nm in enumerate(js.names)}
+    ack, lat = np.full(N, np.nan), np.full(N, np.nan)
+    for k, (_, m) in enumerate(items):
+        per = {}
+        if m.get("effort"):
+            per["effort"] = m["effort"]
+        if m.get("temperature"):
+            per["temperature"] = m["temperature"]
+        per.update(m.get("fields") or {})
+        js.units.update(m.get("units") or {})
+        names = list(m.get("name", []))
+        for key, vals in per.items():
+            if not isinstance(vals, list) or len(vals) != len(names):
+                continue
+            arr = js.series.get(key)
+            if arr is None:
+                arr = js.series[key] = np.full((N, n), np.nan)
+            for i, nm in enumerate(names):
+                if nm in col:
+                    arr[k, col[nm]] = _f(vals[i])
+        if isinstance(m.get("ack"), int):
+            ack[k] = m["ack"]
+        if isinstance(m.get("latency"), (int, float)):
+            lat[k] = m["latency"]
+    if np.isfinite(ack).any():
+        js.ack = ack
+    if np.isfinite(lat).any():
+        js.latency = lat
+    return js
 
 
 def _f(x) -> float:

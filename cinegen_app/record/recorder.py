@@ -302,14 +302,20 @@ class Recorder:
         return self._state == "recording"
 
     # -- samples (any thread; never block, never raise) --------------------------------------
-    def joints(self, robot: str, kind: str, stamp: float, names, position, velocity=None) -> bool:
-        """A JointState sample: kind "commanded" or "measured"; SI units (rad, m)."""
+    def joints(self, robot: str, kind: str, stamp: float, names, position, velocity=None,
+               telemetry: dict | None = None) -> bool:
+        """A JointState sample: kind "commanded" or "measured"; SI units (rad, m); `telemetry`
+        the measured extras (`channels.joint_state`)."""
         if self._state != "recording":
             return False
         try:
             topic = C.joints_topic(robot, kind)
             vel = None if velocity is None else np.array(velocity, dtype=float)
-            item = (topic, C.to_ns(stamp), "joints", (tuple(names), np.array(position, dtype=float), vel))
+            tel = None if not telemetry else _snapshot({k: v for k, v in telemetry.items() if k not in ("fields", "units")})
+            if tel is not None and telemetry.get("fields"):
+                tel["fields"] = {k: np.array(v, dtype=float) for k, v in telemetry["fields"].items()}
+                tel["units"] = dict(telemetry.get("units") or {})
+            item = (topic, C.to_ns(stamp), "joints", (tuple(names), np.array(position, dtype=float), vel, tel))
         except Exception as exc:
             return self._reject(f"joints {robot!r} {kind!r}: {exc}")
         return self._put(item)
@@ -441,8 +447,8 @@ def _snapshot(data: dict) -> dict:
 
 def _build(what: str, stamp_ns: int, payload) -> dict:
     if what == "joints":
-        names, pos, vel = payload
-        return C.joint_state(stamp_ns, names, pos, vel)
+        names, pos, vel, tel = payload
+        return C.joint_state(stamp_ns, names, pos, vel, tel)
     if what == "targets":
         return C.targets_msg(stamp_ns, payload)
     if what == "sensor":

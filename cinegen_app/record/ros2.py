@@ -47,7 +47,7 @@ def joint_state_cdr(msg: dict) -> bytes:
         header=header, name=list(msg["name"]),
         position=np.array([np.nan if v is None else v for v in msg["position"]], dtype=np.float64),
         velocity=np.array([np.nan if v is None else v for v in msg["velocity"]], dtype=np.float64),
-        effort=np.zeros(0, dtype=np.float64))
+        effort=np.array([np.nan if v is None else v for v in msg.get("effort", [])], dtype=np.float64))
     return bytes(ts.serialize_cdr(js, "sensor_msgs/msg/JointState"))
 
 

@@ -117,10 +117,12 @@ class SessionRecorder:
             self.recorder.targets(robot, t, [{"node": n, "pose": p, "sensor": k, "translation": a, "rotation": b}
                                              for n, (p, k, a, b) in sorted(targets.items())])
 
-    def on_measured(self, robot: str, names, position, velocity=None, stamp: float | None = None) -> None:
-        """A driver's feedback sample."""
+    def on_measured(self, robot: str, names, position, velocity=None, stamp: float | None = None,
+                    telemetry: dict | None = None) -> None:
+        """A driver's feedback sample (`telemetry`: effort, temperature, fields, units, ack, latency)."""
         if self.recorder.recording:
-            self.recorder.joints(robot, "measured", self.clock() if stamp is None else stamp, names, position, velocity)
+            self.recorder.joints(robot, "measured", self.clock() if stamp is None else stamp, names, position, velocity,
+                                 telemetry)
 
     def on_reading(self, robot: str, sensor: str, reading, node: int | None = None, buttons=None,
                    stamp: float | None = None) -> None:

@@ -76,8 +76,10 @@ class Teleop:
         """Link thread: each new measured state goes to the recording (`/<robot>/joints/measured`)."""
         rec = getattr(self.app, "recording", None)
         if rec is not None and rec.recording:
+            from ..record.channels import telemetry_of
+            lat = self.link.driver.round_trip.stats()
             rec.on_measured(self.robot.robot.name, list(state.name), state.position, state.velocity,
-                            stamp=state.stamp)
+                            stamp=state.stamp, telemetry=telemetry_of(state, None if lat is None else lat["median"]))
     def _on_q(self, q: np.ndarray) -> None:
         """Engine thread (engine lock held): the commanded robot moved."""
         target = q if self.index is None else q[self.index]
