@@ -59,9 +59,10 @@ def add_shaping_arguments(parser, what: str = "") -> None:
                         help=f"{what}joint heating / cooling time constant, s (default 30)")
 
 
-def make_driver(args, robot_name: str, limits: JointLimits, initial=None) -> Driver | None:
+def make_driver(args, robot_name: str, limits: JointLimits, initial=None, gravity=None) -> Driver | None:
     """The driver `args.driver` names (None when no driver). `args` needs the attributes of
-    `add_driver_arguments`; missing ones take their defaults. `initial`: SI q of the sim robot."""
+    `add_driver_arguments`; missing ones take their defaults. `initial`: SI q of the sim robot;
+    `gravity`: its static joint load (`sim_model.gravity_load`), None: none."""
     kind = getattr(args, "driver", None)
     rate = float(getattr(args, "command_rate", 100.0))
     if kind is None:
@@ -71,7 +72,7 @@ def make_driver(args, robot_name: str, limits: JointLimits, initial=None) -> Dri
         return SimDriver(limits, latency=float(getattr(args, "latency", 0.1)), rate=rate, initial=initial,
                          jitter=float(getattr(args, "jitter", 0.0)), loss=float(getattr(args, "loss", 0.0)),
                          thermal_time=float(getattr(args, "thermal_time", 30.0)),
-                         gravity=getattr(args, "gravity", None))
+                         gravity=gravity)
     if kind == "zenoh":
         import numpy as np
 
@@ -85,9 +86,10 @@ def make_driver(args, robot_name: str, limits: JointLimits, initial=None) -> Dri
     raise ValueError(f"unknown driver {kind!r} (choose from {DRIVERS})")
 
 
-def make_link(args, robot_name: str, limits: JointLimits, initial=None, **link_kwargs) -> RobotLink | None:
+def make_link(args, robot_name: str, limits: JointLimits, initial=None, gravity=None,
+              **link_kwargs) -> RobotLink | None:
     """`make_driver` wrapped in a RobotLink at `args.command_rate` (not started), or None."""
-    driver = make_driver(args, robot_name, limits, initial)
+    driver = make_driver(args, robot_name, limits, initial, gravity)
     if driver is None:
         return None
     return RobotLink(driver, limits, command_rate=float(getattr(args, "command_rate", 100.0)), **link_kwargs)

@@ -10,6 +10,7 @@ Shown only with `cinegen serve --driver ...`. Per robot that has a robot link:
                  switched off by the link's disabled / stopped / link lost events
     Stop         button: decelerate to standstill within the limits, latched (any client may stop)
     events       the last few link events
+    Colour by    (below the rows) each link coloured by a value the robot reports (colour_by.py)
 
 Deadman: `cinegen serve ... --deadman-button KEY` makes key KEY of the robot's serial 6-dof
 device a deadman: motion is enabled while it is held and disabled when it is released (a
@@ -156,6 +157,9 @@ class RobotPanel(Panel):
         except (AttributeError, TypeError, ValueError):
             order = None
         self.folder = self.gui.add_folder("Robot link", order=order)
+        from .colour_by import ColourBy
+        with self.folder:  # below the rows (they are rebuilt, this stays)
+            self.colour_by = ColourBy(self.app, order=1e6)
 
     def rebuild(self) -> None:
         for row in self.rows:
@@ -168,6 +172,7 @@ class RobotPanel(Panel):
         for row in self.rows:
             row.enable.value = row.link.enabled
             self.refresh_row(row)
+        self.colour_by.set_robots([(row.robot, row.link) for row in self.rows])
         if self.deadman_button is not None and self._deadman_thread is None:
             self._deadman_thread = threading.Thread(target=self._deadman, name="cinegen-deadman", daemon=True)
             self._deadman_thread.start()
@@ -175,6 +180,10 @@ class RobotPanel(Panel):
     def refresh(self, now: float) -> None:
         for row in list(self.rows):
             self.refresh_row(row)
+        try:
+            self.colour_by.update()
+        except Exception:
+            log.exception("colour by")
 
     def refresh_row(self, row: RobotRow) -> None:
         st = row.link.status()

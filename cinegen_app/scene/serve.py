@@ -328,7 +328,8 @@ def make_links(args, doc) -> dict:
             limits = joint_limits(robot, kin, joints=joints)
             home = kin.home()
             initial = home if limits.index is None else home[limits.index]
-            link = make_link(args, robot.name, limits, initial=initial)
+            from ..robot.sim_model import gravity_load
+            link = make_link(args, robot.name, limits, initial=initial, gravity=gravity_load(kin, limits.index))
             link.start()
             links[robot.name] = link
             print(f"robot link {robot.name}: driver {args.driver}, {limits.n} joints "

@@ -1,0 +1,105 @@
+"""Colour by in the app, with the in-process sim driver: a hot joint's link turns to the warm end of
+viridis in what the client receives, the others stay cool; thresholds; back to their own colours.
+
+Truths: the simulated temperatures (the first-order model's closed form is tested in
+tests/robot/test_sim_telemetry.py) and matplotlib's published viridis end colours."""
+
+from __future__ import annotations
+
+from argparse import Namespace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import viser
+
+import polling
+from cinegen_app import load_raff
+from cinegen_app.client import Client
+from cinegen_app.kinematics import Kinematics
+from cinegen_app.robot import joint_limits, make_link
+from cinegen_app.robot.sim_model import gravity_load
+from cinegen_app.scene import colour_by as CB
+from cinegen_app.scene.app import App, Source
+
+PANDA = Path(__file__).resolve().parents[2] / "robots" / "panda.raff"
+HOME = np.radians([0.0, -45.0, 0.0, -135.0, 0.0, 90.0, 45.0])
+
+
+@pytest.fixture(scope="module")
+def session():
+    doc = load_raff(PANDA)
+    robot = doc.robots["panda"]
+    kin = Kinematics(robot)
+    limits = joint_limits(robot, kin)
+    link = make_link(Namespace(driver="sim", latency=0.02, command_rate=100.0, thermal_time=0.3), "panda", limits,
+                     initial=HOME, gravity=gravity_load(kin))
+    link.start()
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    app = App(server, [Source("panda.raff", PANDA, doc)], rate=500, watch=False, links={"panda": link})
+    client = Client.connect(f"http://127.0.0.1:{server.get_port()}")
+    client.wait_for_scene()
+    try:
+        yield app, app.robots[0], link, client
+    finally:
+        client.close()
+        link.stop_and_close()
+        app.close()
+        server.stop()
+
+
+def body_colour(client, nid):
+    return tuple(client.node(f"/robots/panda/links/{nid}/geom/body").props.get("color") or ())
+
+
+def test_viridis_table_ends_are_matplotlibs():
+    assert CB.colour_at(0.0) == (68, 1, 84) and CB.colour_at(1.0) == (253, 231, 37)
+    assert CB.colour_at(0.5) == (33, 145, 140)
+
+
+def test_temperature_colours_the_hot_link_warm(session):
+    app, r, link, c = session
+    polling.wait_until(lambda: link.link == "ok", 10, "link ok")
+    # the sim's hottest joint: the one holding the largest gravity load (joint 4 at this pose)
+    st = polling.wait_until(lambda: (lambda s: s if s is not None and s.temperature.max() > 60 else None)(
+        link.driver.measured()), 10, "a joint warm")
+    hot = int(np.argmax(st.temperature))
+    nid_hot = r.kin.joints[hot]
+    polling.wait_until(lambda: "temperature" in c.gui("Colour by").props.get("options", ()), 5, "option offered")
+    c.set_value("Colour by", "temperature")
+    polling.wait_until(lambda: body_colour(c, nid_hot) not in ((), tuple(r.view.body_meshes[nid_hot][1])),
+                       10, "hot link coloured")
+    T = link.driver.measured().temperature
+    hot_c = np.array(body_colour(c, nid_hot))
+    assert T[hot] >= 60.0  # the default warn threshold: amber
+    assert tuple(hot_c) == CB.WARN_COLOR or tuple(hot_c) == CB.ALARM_COLOR
+    for j, nid in enumerate(r.kin.joints):
+        if j != hot and T[j] < 40.0 and nid in r.view.body_meshes:
+            col = np.array(polling.wait_until(lambda: body_colour(c, nid) or None, 5, "cool link coloured"))
+            assert col[2] > col[1] - 40  # toward the violet / blue end, not yellow
+            assert np.linalg.norm(col - np.array(CB.colour_at(0.0))) < np.linalg.norm(col - np.array(CB.colour_at(1.0)))
+    # thresholds off: the hot link on the map itself, near the warm end (yellow: red and green high, blue low)
+    c.set_value("warn", 0.0)
+    c.set_value("alarm", 0.0)
+    x = (T[hot] - 20.0) / 60.0
+
+    def on_map():
+        col = body_colour(c, nid_hot)
+        return col if col not in ((), CB.WARN_COLOR, CB.ALARM_COLOR) else None
+
+    col = np.array(polling.wait_until(on_map, 10, "hot link on the colour map"))
+    assert np.abs(col - np.array(CB.colour_at(x))).max() <= 12  # within a level or two (the value moves)
+    assert col[0] > 120 and col[1] > 150 and col[2] < 120
+    legend = " ".join(c.gui_texts()) + " ".join(str(g.props.get("content", "")) for g in c.gui_components())
+    assert "temperature [°C]" in legend
+    c.set_value("Colour by", "none")
+    own = tuple(r.view.body_meshes[nid_hot][1])
+    polling.wait_until(lambda: body_colour(c, nid_hot) == own, 10, "own colour back")
+
+
+def test_options_follow_what_the_robot_sends(session):
+    app, r, link, c = session
+    opts = polling.wait_until(lambda: c.gui("Colour by").props.get("options") or None, 5, "options")
+    assert list(opts)[:3] == ["none", "temperature", "effort"]
+    assert {"tracking error", "limit margin", "speed"} <= set(opts)
+    assert "latency" in "\n".join(c.gui_texts())
