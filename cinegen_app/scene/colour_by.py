@@ -11,7 +11,7 @@ In the "Robot link" folder (with `cinegen serve --driver ...`):
     legend      the colour map with its range and unit, and the thresholds
 
 Each joint's value colours the link that joint moves (the commanded robot's graphics files,
-URDF meshes and generated geometry, `RobotView.tint`). The map is viridis (perceptually
+URDF meshes and generated geometry: body and joint cylinder; `RobotView.tint`). The map is viridis (perceptually
 uniform; matplotlib's, sampled at 9 stops and interpolated): dark violet at the good end of the
 range, yellow at the bad end (for the limit margin the small values are the bad end). Fixed
 ranges: temperature 20-80 °C, tracking error 0-5, limit margin 0-45, speed 0-100 %; effort and
@@ -139,6 +139,7 @@ class Painter:
         self.shown: dict[int, Any] = {}  # node -> the level / threshold key last queued
         self.coloured: set[int] = set()  # nodes drawn in a colour of the map (not their own)
         self.pending: dict[int, tuple[int, int, int] | None] = {}
+        self._joint_own: dict[int, tuple] = {}  # the joint cylinders' own colours
         self.lock = threading.Lock()
 
     def state(self):
@@ -183,9 +184,14 @@ class Painter:
         """Publisher thread: send the queued colours; returns how many links were set."""
         with self.lock:
             pending, self.pending = self.pending, {}
+        view = self.robot.view
         for nid, colour in pending.items():
             try:
-                self.robot.view.tint(nid, colour)
+                view.tint(nid, colour)  # the body and the graphics files
+                for h in view.geom_nodes.get(nid, []):  # and the joint's own cylinder
+                    if str(getattr(h, "name", "")).endswith("/geom/joint"):
+                        own = self._joint_own.setdefault(nid, tuple(h.color))
+                        h.color = own if colour is None else colour
             except Exception:
                 log.debug("colour link %s", nid, exc_info=True)
         return len(pending)

@@ -149,6 +149,7 @@ class RobotPanel(Panel):
         self.deadman_button = deadman_button
         self._deadman_held: dict[str, bool] = {}
         self._deadman_thread: threading.Thread | None = None
+        self.latency_chart = None  # in the Plots folder, made on the first refresh (latency_plot.py)
 
     def build(self) -> None:
         # right after the top controls ("free"), above Display: visible without scrolling
@@ -173,6 +174,9 @@ class RobotPanel(Panel):
             row.enable.value = row.link.enabled
             self.refresh_row(row)
         self.colour_by.set_robots([(row.robot, row.link) for row in self.rows])
+        if self.latency_chart is not None:
+            self.latency_chart.remove()
+            self.latency_chart = None
         if self.deadman_button is not None and self._deadman_thread is None:
             self._deadman_thread = threading.Thread(target=self._deadman, name="cinegen-deadman", daemon=True)
             self._deadman_thread.start()
@@ -182,8 +186,19 @@ class RobotPanel(Panel):
             self.refresh_row(row)
         try:
             self.colour_by.update()
+            self._latency(now)
         except Exception:
-            log.exception("colour by")
+            log.exception("colour by / latency chart")
+
+    def _latency(self, now: float) -> None:
+        plots = getattr(self.app, "plots", None)
+        folder = getattr(plots, "folder", None)
+        if not self.rows or folder is None:
+            return
+        if self.latency_chart is None:
+            from .latency_plot import LatencyChart
+            self.latency_chart = LatencyChart(self.app.server, folder, [row.robot.name for row in self.rows])
+        self.latency_chart.sample(now, {row.robot.name: row.link.status().latency for row in self.rows})
 
     def refresh_row(self, row: RobotRow) -> None:
         st = row.link.status()

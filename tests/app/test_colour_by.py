@@ -103,3 +103,23 @@ def test_options_follow_what_the_robot_sends(session):
     assert list(opts)[:3] == ["none", "temperature", "effort"]
     assert {"tracking error", "limit margin", "speed"} <= set(opts)
     assert "latency" in "\n".join(c.gui_texts())
+
+
+def test_latency_chart_plots_the_round_trip(session):
+    """The Plots folder's latency chart carries the link's median round trip: the sim's 2 x 20 ms."""
+    app, r, link, c = session
+    panel = app.panels.robot
+    polling.wait_until(lambda: panel.latency_chart is not None and len(panel.latency_chart.rows) > 3, 10, "samples")
+
+    def median_ms():
+        for g in c.gui_components():
+            if "latency (round trip" in str(g.props.get("title", "")):
+                data = g.props.get("data")
+                if data is not None and len(data) >= 2 and len(data[1]) > 1 and np.isfinite(data[1][-1]):
+                    return float(data[1][-1])
+        return None
+
+    ms = polling.wait_until(median_ms, 10, "a latency sample in the chart")
+    # 2 x 20 ms, plus the sim robot taking a command and delivering a state at its 100 Hz ticks (a
+    # loaded machine delays its thread further)
+    assert 40.0 * 0.8 <= ms <= 40.0 + 30.0
