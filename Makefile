@@ -41,7 +41,7 @@ demo-spaceball: $(STAMP)
 # The simulated Panda as its own process on Zenoh (0.3 s latency each way) and the app driving it;
 # robot-sim is stopped when the server exits (Ctrl-C included: the robot is stopped first).
 demo-robot: $(STAMP)
-	@$(VENV)/bin/cinegen robot-sim robots/panda.raff --latency 0.3 --zenoh-listen tcp/127.0.0.1:7447 & sim=$$!; \
+	@$(VENV)/bin/cinegen robot-sim robots/panda.raff --latency 0.3 --thermal-time 10 --zenoh-listen tcp/127.0.0.1:7447 & sim=$$!; \
 	trap 'kill $$sim 2>/dev/null; wait $$sim 2>/dev/null' EXIT; trap 'exit 130' INT TERM; \
 	$(VENV)/bin/cinegen serve robots/panda.raff --host $(HOST) --port $(PORT) \
 	  --driver zenoh --zenoh-connect tcp/127.0.0.1:7447

@@ -218,6 +218,7 @@ class Replay:
         self.time_slider = g.add_slider("Time (s)", min=0.0, max=round(self.t1 - self.t0, 3), step=0.001,
                                         initial_value=0.0)
         self.events_md = g.add_markdown("")
+        self.telemetry_md = g.add_markdown("")  # the recorded telemetry at the replay time (replay_telemetry.py)
         self._setting = False
         if args is not None and getattr(args, "driver", None):
             self._robot_links(args)
@@ -275,6 +276,10 @@ class Replay:
         show_at(self.rec, self.drawings, self.now, self.target_handles)
         for r in self.robots:
             r.follow(self.now)
+        from .replay_telemetry import telemetry_markdown
+        text = telemetry_markdown(self.rec, [name for name, _, _ in self.drawings], self.now)
+        if text != self.telemetry_md.content:
+            self.telemetry_md.content = text
         ev = [m for t, m in self.rec.events if t <= self.now][-8:]
         self.events_md.content = "**Events**\n\n" + ("\n".join(
             f"- {e['header']['stamp']['sec'] + e['header']['stamp']['nsec'] * 1e-9 - self.t0:.2f} s "

@@ -83,3 +83,29 @@ def test_ros2_recording_keeps_the_effort(tmp_path, minidelta_source):
     s = open_recording(path).series("minidelta", "measured")
     cols = [NAMES.index(n) for n in s.names]
     np.testing.assert_allclose(s.series["effort"], [[tel["effort"][c] for c in cols] for _, tel in truth])
+
+
+def test_replay_shows_the_recorded_telemetry_at_the_replay_time(tmp_path, minidelta_source):
+    import viser
+
+    from cinegen_app.scene.replay import Replay
+
+    path, truth = _write(tmp_path, minidelta_source)
+    rec = open_recording(path)
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    replay = Replay(server, rec)
+    try:
+        k = 7
+        t_k, tel = truth[k]
+        replay.seek(t_k + 0.004 - rec.start)  # between measured sample k and k + 1
+        text = replay.telemetry_md.content
+        assert f"latency {tel['latency'] * 1000:.0f} ms" in text and "temperature (°C)" in text and "current (A)" in text
+        row = next(line for line in text.splitlines() if line.startswith("| joint11 |"))
+        j = NAMES.index("joint11")
+        cells = [c.strip() for c in row.strip("|").split("|")][1:]
+        s = rec.series("minidelta", "measured")
+        expect = {"effort": tel["effort"][j], "temperature": tel["temperature"][j], "current": tel["fields"]["current"][j]}
+        assert [float(x) for x in cells] == pytest.approx([expect[key] for key in s.series], rel=1e-3)
+    finally:
+        replay.close()
+        server.stop()
