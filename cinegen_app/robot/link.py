@@ -222,6 +222,13 @@ class RobotLink:
     def link(self) -> str:
         return self._link
 
+    def predicted(self) -> np.ndarray | None:
+        """Where the measured robot will be once the commands already sent are applied (SI,
+        limits order; prediction.py), or None before the first measured state."""
+        lat = self.driver.round_trip.stats()
+        return self.driver.history.predict(self.driver.measured(), self.limits,
+                                           None if lat is None else lat["median"])
+
     def reset_worst(self) -> None:
         self._worst = 0.0
 

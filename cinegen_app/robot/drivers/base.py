@@ -9,6 +9,7 @@ from typing import Callable
 
 from ..latency import LatencyMeter
 from ..messages import JointState
+from ..prediction import CommandHistory
 
 __all__ = ["Driver"]
 
@@ -34,6 +35,8 @@ class Driver:
         self._bad_since_log = 0
         #: round trips measured from the states' `ack` (subclasses call `_sent` for each command)
         self.round_trip = LatencyMeter()
+        #: the commands sent, for the predicted robot (prediction.py)
+        self.history = CommandHistory()
 
     # ------------------------------------------------------------------ the interface
     def start(self) -> None:
@@ -61,9 +64,12 @@ class Driver:
         if self._event_sink is not None:
             self._event_sink(kind, detail)
 
-    def _sent(self, seq: int, t: float) -> None:
-        """A command `seq` left at local Unix time `t` (for the round trip of its ack)."""
+    def _sent(self, seq: int, t: float, position=None) -> None:
+        """A command `seq` left at local Unix time `t` (for the round trip of its ack and the
+        predicted robot)."""
         self.round_trip.sent(seq, t)
+        if position is not None:
+            self.history.sent(seq, t, position)
 
     def _set_measured(self, state: JointState) -> None:
         self.round_trip.acked(state.ack, state.received)

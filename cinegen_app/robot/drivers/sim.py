@@ -140,7 +140,7 @@ class SimDriver(Driver):
     def send(self, stamp, names, position, velocity) -> None:
         self._seq += 1
         now = self._clock()
-        self._sent(self._seq, now)
+        self._sent(self._seq, now, position)
         self._to_robot.put(now, JointState(stamp, list(names), np.array(position, dtype=float),
                                            np.array(velocity, dtype=float), self._seq))
 

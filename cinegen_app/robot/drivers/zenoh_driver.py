@@ -208,7 +208,7 @@ class ZenohDriver(Driver):
         if self._pub is None:
             raise RuntimeError("ZenohDriver.send before start()")
         self._seq += 1
-        self._sent(self._seq, time.time())
+        self._sent(self._seq, time.time(), position)
         self._pub.put(self._encode(JointState(stamp, list(names), np.asarray(position), np.asarray(velocity),
                                               self._seq)))
 
