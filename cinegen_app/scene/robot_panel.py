@@ -9,6 +9,7 @@ Shown only with `cinegen serve --driver ...`. Per robot that has a robot link:
     Enable motion  checkbox, off at start; `link.enable(value)`, set back off when refused and
                  switched off by the link's disabled / stopped / link lost events
     Stop         button: decelerate to standstill within the limits, latched (any client may stop)
+    Show prediction  checkbox, off at start: the predicted robot (prediction_view.py)
     events       the last few link events
     Colour by    (below the rows) each link coloured by a value the robot reports (colour_by.py)
 
@@ -96,6 +97,7 @@ class RobotRow:
 
     def __init__(self, panel: "RobotPanel", r: "LiveRobot"):
         g = panel.gui
+        self.panel_app = panel.app
         self.robot = r
         self.link = r.teleop.link
         p = r.prefix
@@ -104,8 +106,11 @@ class RobotRow:
         self.enable = g.add_checkbox(f"{p}Enable motion", False,
                                      hint="stream the commanded robot to the robot (within its limits)")
         self.stop = g.add_button(f"{p}Stop", color="red", hint="decelerate to standstill and stay stopped")
+        self.show_prediction = g.add_checkbox(f"{p}Show prediction", False,
+                                              hint="where the robot will be once the commands sent have arrived")
+        self.prediction = None  # made when first shown
         self.events_md = g.add_markdown("")
-        self.handles = [self.bar, self.md, self.enable, self.stop, self.events_md]
+        self.handles = [self.bar, self.md, self.enable, self.stop, self.show_prediction, self.events_md]
         self._callbacks(panel)
         r.teleop.on_motion_off = self.motion_off
 
@@ -131,6 +136,20 @@ class RobotRow:
             self.enable.value = False
             panel.refresh_row(self)
 
+        @self.show_prediction.on_update
+        async def _(event) -> None:
+            self.predict(bool(event.target.value))
+
+    def predict(self, on: bool) -> None:
+        """Show or hide the predicted robot (built the first time)."""
+        if on and self.prediction is None:
+            from .prediction_view import Prediction
+            with self.panel_app.build_lock, self.robot.server.atomic():
+                self.prediction = Prediction(self.panel_app, self.robot, self.link)
+                self.prediction.build()
+        if self.prediction is not None:
+            self.prediction.show(on)
+
     def motion_off(self, kind: str) -> None:
         """Link thread: the link disabled motion (disabled, stopped, link lost)."""
         if not self.link.enabled:
@@ -138,6 +157,10 @@ class RobotRow:
 
     def remove(self) -> None:
         _remove_all(self.handles)
+        if self.prediction is not None:
+            self.prediction.close()
+            self.prediction.view.remove()
+            self.prediction = None
 
 
 class RobotPanel(Panel):

@@ -123,3 +123,28 @@ def test_latency_chart_plots_the_round_trip(session):
     # 2 x 20 ms, plus the sim robot taking a command and delivering a state at its 100 Hz ticks (a
     # loaded machine delays its thread further)
     assert 40.0 * 0.8 <= ms <= 40.0 + 30.0
+
+
+def test_show_prediction_draws_the_predicted_robot_on_the_measured_one_at_rest(session):
+    """Show prediction: /robots/panda/predicted/links/<id> appear; the robot at rest, every
+    predicted link is on its measured twin within 2 mm (poses as the client received them)."""
+    app, r, link, c = session
+    link.disable()
+    c.set_value("Show prediction", True)
+    flange = "/robots/panda/predicted/links/8"
+    c.wait_for(lambda: c.has_node(flange), timeout=10, what="predicted robot drawn")
+
+    def settled():
+        st = link.driver.measured()
+        return st is not None and np.abs(st.velocity).max() == 0.0 and np.abs(link.predicted() - st.position).max() < 1e-9
+
+    polling.wait_until(settled, 15, "robot at rest")
+
+    def on_measured():
+        return all(np.linalg.norm(c.pose(f"/robots/panda/predicted/links/{n}")[:3, 3]
+                                  - c.pose(f"/robots/panda/measured/links/{n}")[:3, 3]) < 0.002
+                   for n in c.links("panda"))
+
+    polling.wait_until(on_measured, 10, "predicted on measured")
+    c.set_value("Show prediction", False)
+    c.wait_for(lambda: c.node("/robots/panda/predicted").visible is False, timeout=5, what="hidden")
