@@ -148,3 +148,44 @@ def test_show_prediction_draws_the_predicted_robot_on_the_measured_one_at_rest(s
     polling.wait_until(on_measured, 10, "predicted on measured")
     c.set_value("Show prediction", False)
     c.wait_for(lambda: c.node("/robots/panda/predicted").visible is False, timeout=5, what="hidden")
+
+
+def test_a_recording_of_the_app_keeps_the_measured_telemetry(session, tmp_path):
+    """app.recording: each measured state's temperature, effort, ack and the latency on
+    /panda/joints/measured, read back as the driver delivered them."""
+    from cinegen_app.record.reader import open_recording
+    from cinegen_app.record.session import SessionRecorder
+
+    app, r, link, c = session
+    rec = SessionRecorder(tmp_path)
+    rec.add_robot("panda", r.robot, path=PANDA)
+    old = getattr(app, "recording", None)
+    app.recording = rec
+    seen = []
+    orig = link.on_measured
+
+    def spy(state):  # what the link hands the recording, kept as the truth
+        seen.append((state.stamp, state.temperature.copy(), state.ack))
+        orig(state)
+
+    link.on_measured = spy
+    try:
+        path = rec.start()
+        polling.wait_until(lambda: len(seen) > 30, 10, "measured states")
+        rec.stop()
+    finally:
+        link.on_measured = orig
+        app.recording = old
+    s = open_recording(path).series("panda", "measured")
+    assert s is not None and len(s) >= 20
+    truth = {round(t, 6): (T, a) for t, T, a in seen}
+    matched = 0
+    for k, t in enumerate(s.t):
+        if round(float(t), 6) in truth:
+            T, a = truth[round(float(t), 6)]
+            np.testing.assert_allclose(s.series["temperature"][k], T)
+            assert s.ack[k] == a
+            matched += 1
+    assert matched >= 20
+    assert np.nanmedian(s.latency) == pytest.approx(0.04, abs=0.03)
+    assert "effort" in s.series
