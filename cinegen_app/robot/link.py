@@ -229,6 +229,12 @@ class RobotLink:
         return self.driver.history.predict(self.driver.measured(), self.limits,
                                            None if lat is None else lat["median"])
 
+    def predicted_path(self) -> list[np.ndarray] | None:
+        """The joints from the measured state to `predicted()`, one per command in flight."""
+        lat = self.driver.round_trip.stats()
+        return self.driver.history.predict_path(self.driver.measured(), self.limits,
+                                                None if lat is None else lat["median"])
+
     def reset_worst(self) -> None:
         self._worst = 0.0
 

@@ -52,24 +52,32 @@ class CommandHistory:
 
     def predict(self, measured, limits, rtt: float | None = None) -> np.ndarray | None:
         """The predicted joints (SI, limits order), or None without a measured state."""
+        path = self.predict_path(measured, limits, rtt)
+        return None if path is None else path[-1]
+
+    def predict_path(self, measured, limits, rtt: float | None = None) -> list[np.ndarray] | None:
+        """The joints from the measured state to the prediction, one per replayed command (the
+        path the robot will follow over the next round trip), or None without a measured state."""
         if measured is None:
             return None
+        here = np.asarray(measured.position, dtype=float).copy()
         cmds = self.in_flight(measured, rtt)
         if cmds is None:
             last = self.last()
-            return np.asarray(measured.position, dtype=float).copy() if last is None else last
+            return [here] if last is None else [here, last]
         if not cmds:
-            return np.asarray(measured.position, dtype=float).copy()
+            return [here]
         sh = Shaper(limits.vmax, limits.amax, limits.lower, limits.upper,
                     np.clip(measured.position, limits.lower, limits.upper))
         sh.velocity = np.clip(np.asarray(measured.velocity, dtype=float), -limits.vmax, limits.vmax)
         prev_t = None
+        path = [here]
         for _, t, pos in cmds:
             dt = 0.01 if prev_t is None else t - prev_t
             prev_t = t
             if dt > 1e-6:
-                sh.step(pos, min(dt, 0.1))
+                path.append(sh.step(pos, min(dt, 0.1))[0])
         dt = 0.01 if len(cmds) < 2 else max(1e-3, (cmds[-1][1] - cmds[0][1]) / (len(cmds) - 1))
         for _ in range(HOLD):
-            sh.step(cmds[-1][2], dt)
-        return sh.position.copy()
+            path.append(sh.step(cmds[-1][2], dt)[0])
+        return path

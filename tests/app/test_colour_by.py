@@ -189,3 +189,30 @@ def test_a_recording_of_the_app_keeps_the_measured_telemetry(session, tmp_path):
     assert matched >= 20
     assert np.nanmedian(s.latency) == pytest.approx(0.04, abs=0.03)
     assert "effort" in s.series
+
+
+def test_the_tool_path_runs_from_the_measured_tool_to_the_predicted_one(session):
+    """During a move the green path starts at the measured robot's last link and ends at the
+    predicted robot's (reference FK of the link's own measured and predicted joints)."""
+    app, r, link, c = session
+    c.set_value("Show prediction", True)
+    polling.wait_until(lambda: link.link == "ok", 10, "link ok")
+    link.enable(True)
+    q = r.engine.q
+    q[0] += np.radians(20.0)
+    r.engine.set_joint(r.joints[0], q[0])
+    tool = max(r.kin.nodes)
+
+    def path():
+        if not c.has_node("/robots/panda/predicted/path"):
+            return None
+        pts = np.asarray(c.node("/robots/panda/predicted/path").props["points"], dtype=float).reshape(-1, 2, 3)
+        return (pts,) if np.linalg.norm(pts[-1, 1] - pts[0, 0]) > 0.003 else None  # 30 deg/s x 40 ms: ~8 mm
+
+    pts, = polling.wait_until(path, 10, "a path of some length")
+    ends = [r.kin.forward_reference(p)[tool][:3, 3] for p in (link.driver.measured().position, link.predicted())]
+    # the path is that of the states around this instant: its ends within the motion of a few ticks
+    assert np.linalg.norm(pts[0, 0] - ends[0]) < 0.05 and np.linalg.norm(pts[-1, 1] - ends[1]) < 0.05
+    assert np.all(np.isfinite(pts))
+    link.stop()
+    c.set_value("Show prediction", False)

@@ -7,7 +7,7 @@ import pytest
 from robot_helpers import check_stream, panda
 
 from cinegen_app.robot.drivers.sim import SimDriver
-from cinegen_app.robot.link import LINK_LOST, LINK_OK, RobotLink
+from cinegen_app.robot.link import LINK_OK, RobotLink
 
 DT = 0.01
 
