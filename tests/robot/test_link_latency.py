@@ -44,7 +44,7 @@ class Rig:
         return [k for _, k in self.events]
 
 
-@pytest.mark.parametrize("latency", [0.1, 0.3, 1.0])
+@pytest.mark.parametrize("latency", [0.05, 0.1, 0.15, 0.3, 0.5, 1.0])  # one way: round trips 0.1 to 2 s
 def test_latency_reads_the_round_trip(latency):
     rig = Rig(latency)
     assert rig.link.status().latency is None  # nothing acknowledged yet: "latency unknown"
