@@ -57,6 +57,9 @@ class RobotStatus:
     measured: np.ndarray | None = None
     commanded: np.ndarray | None = None
     driver_info: dict = field(default_factory=dict)
+    #: round trip measured from the robot's ack: {"median", "p95", "last", "samples", "at"} s, or
+    #: None while the robot has acknowledged nothing
+    latency: dict | None = None
 
 
 class RobotLink:
@@ -229,6 +232,19 @@ class RobotLink:
     @property
     def link(self) -> str:
         return self._link
+
+    def predicted(self) -> np.ndarray | None:
+        """Where the measured robot will be once the commands already sent are applied (SI,
+        limits order; prediction.py), or None before the first measured state."""
+        lat = self.driver.round_trip.stats()
+        return self.driver.history.predict(self.driver.measured(), self.limits,
+                                           None if lat is None else lat["median"])
+
+    def predicted_path(self) -> list[np.ndarray] | None:
+        """The joints from the measured state to `predicted()`, one per command in flight."""
+        lat = self.driver.round_trip.stats()
+        return self.driver.history.predict_path(self.driver.measured(), self.limits,
+                                                None if lat is None else lat["median"])
 
     def reset_worst(self) -> None:
         self._worst = 0.0
@@ -412,4 +428,4 @@ class RobotLink:
                 limit_joints=[self.names[i] for i in np.flatnonzero(self._clipped)],
                 measured=None if self._measured_q is None else self._measured_q.copy(),
                 commanded=None if self._commanded is None else self._commanded.copy(),
-                driver_info=self.driver.info())
+                driver_info=self.driver.info(), latency=self.driver.round_trip.stats())

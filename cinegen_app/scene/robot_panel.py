@@ -3,12 +3,15 @@
 Shown only with `cinegen serve --driver ...`. Per robot that has a robot link:
 
     status bar   green: link ok · yellow: waiting for the first measured state · red: lost
-    text         driver, link, command rate, measured age, tracking error now / worst (joint),
+    text         driver, link, command rate, measured age, latency (the round trip from the
+                 robot's ack: "latency N ms · p95 M ms", or "latency unknown"), tracking error now / worst (joint),
                  gap commanded-measured (link), bad messages and the last one, other commanders
     Enable motion  checkbox, off at start; `link.enable(value)`, set back off when refused and
                  switched off by the link's disabled / stopped / link lost events
     Stop         button: decelerate to standstill within the limits, latched (any client may stop)
+    Show prediction  checkbox, off at start: the predicted robot (prediction_view.py)
     events       the last few link events
+    Colour by    (below the rows) each link coloured by a value the robot reports (colour_by.py)
 
 Deadman: `cinegen serve ... --deadman-button KEY` makes key KEY of the robot's serial 6-dof
 device a deadman: motion is enabled while it is held and disabled when it is released (a
@@ -54,7 +57,8 @@ def status_markdown(st, limits, ghost=None) -> str:
     age = "–" if st.measured_age is None else f"{st.measured_age * 1000:.0f} ms"
     motion = "enabled" if st.enabled else ("stopped (latched)" if st.stopped else "off")
     lines = [f"driver **{st.driver}** · link {link} · motion {motion}",
-             f"command rate {st.command_rate:.1f} Hz · measured age {age} · commands {st.commands_sent}"]
+             f"command rate {st.command_rate:.1f} Hz · measured age {age} · commands {st.commands_sent}",
+             latency_text(getattr(st, "latency", None))]
     if st.worst_joint:
         lines.append(f"tracking error {_joint_value(limits, st.worst_joint, st.tracking_error)} "
                      f"({st.worst_joint}) · worst {_joint_value(limits, st.worst_joint, st.worst_tracking_error)}")
@@ -75,6 +79,13 @@ def status_markdown(st, limits, ghost=None) -> str:
     return "\n\n".join(lines)
 
 
+def latency_text(lat: dict | None) -> str:
+    """"latency N ms · p95 M ms" (the median and 95th percentile round trip), or "latency unknown"."""
+    if not lat:
+        return "latency unknown"
+    return f"latency {lat['median'] * 1000:.0f} ms · p95 {lat['p95'] * 1000:.0f} ms"
+
+
 def events_markdown(events) -> str:
     rows = [f"{time.strftime('%H:%M:%S', time.localtime(e.time))} {e.kind}" + (f": {e.detail}" if e.detail else "")
             for e in events]
@@ -86,6 +97,7 @@ class RobotRow:
 
     def __init__(self, panel: "RobotPanel", r: "LiveRobot"):
         g = panel.gui
+        self.panel_app = panel.app
         self.robot = r
         self.link = r.teleop.link
         p = r.prefix
@@ -96,8 +108,11 @@ class RobotRow:
         with panel.app.panels.tabs.above() as order:  # visible from every tab (tabs.py)
             self.stop = g.add_button(f"{p}Stop", color="red", hint="decelerate to standstill and stay stopped",
                                      order=order)
+        self.show_prediction = g.add_checkbox(f"{p}Show prediction", False,
+                                              hint="where the robot will be once the commands sent have arrived")
+        self.prediction = None  # made when first shown
         self.events_md = g.add_markdown("")
-        self.handles = [self.bar, self.md, self.enable, self.stop, self.events_md]
+        self.handles = [self.bar, self.md, self.enable, self.stop, self.show_prediction, self.events_md]
         self._callbacks(panel)
         r.teleop.on_motion_off = self.motion_off
 
@@ -123,6 +138,20 @@ class RobotRow:
             self.enable.value = False
             panel.refresh_row(self)
 
+        @self.show_prediction.on_update
+        async def _(event) -> None:
+            self.predict(bool(event.target.value))
+
+    def predict(self, on: bool) -> None:
+        """Show or hide the predicted robot (built the first time)."""
+        if on and self.prediction is None:
+            from .prediction_view import Prediction
+            with self.panel_app.build_lock, self.robot.server.atomic():
+                self.prediction = Prediction(self.panel_app, self.robot, self.link)
+                self.prediction.build()
+        if self.prediction is not None:
+            self.prediction.show(on)
+
     def motion_off(self, kind: str) -> None:
         """Link thread: the link disabled motion (disabled, stopped, link lost)."""
         if not self.link.enabled:
@@ -130,6 +159,10 @@ class RobotRow:
 
     def remove(self) -> None:
         _remove_all(self.handles)
+        if self.prediction is not None:
+            self.prediction.close()
+            self.prediction.view.remove()
+            self.prediction = None
 
 
 class RobotPanel(Panel):
@@ -141,6 +174,7 @@ class RobotPanel(Panel):
         self.deadman_button = deadman_button
         self._deadman_held: dict[str, bool] = {}
         self._deadman_thread: threading.Thread | None = None
+        self.latency_chart = None  # in the Plots folder, made on the first refresh (latency_plot.py)
 
     def build(self) -> None:
         # right after the top controls ("free"), above Display: visible without scrolling
@@ -149,6 +183,9 @@ class RobotPanel(Panel):
         except (AttributeError, TypeError, ValueError):
             order = None
         self.folder = self.gui.add_folder("Robot link", order=order)
+        from .colour_by import ColourBy
+        with self.folder:  # below the rows (they are rebuilt, this stays)
+            self.colour_by = ColourBy(self.app, order=1e6)
 
     def rebuild(self) -> None:
         for row in self.rows:
@@ -161,6 +198,10 @@ class RobotPanel(Panel):
         for row in self.rows:
             row.enable.value = row.link.enabled
             self.refresh_row(row)
+        self.colour_by.set_robots([(row.robot, row.link) for row in self.rows])
+        if self.latency_chart is not None:
+            self.latency_chart.remove()
+            self.latency_chart = None
         if self.deadman_button is not None and self._deadman_thread is None:
             self._deadman_thread = threading.Thread(target=self._deadman, name="cinegen-deadman", daemon=True)
             self._deadman_thread.start()
@@ -168,6 +209,21 @@ class RobotPanel(Panel):
     def refresh(self, now: float) -> None:
         for row in list(self.rows):
             self.refresh_row(row)
+        try:
+            self.colour_by.update()
+            self._latency(now)
+        except Exception:
+            log.exception("colour by / latency chart")
+
+    def _latency(self, now: float) -> None:
+        plots = getattr(self.app, "plots", None)
+        folder = getattr(plots, "folder", None)
+        if not self.rows or folder is None:
+            return
+        if self.latency_chart is None:
+            from .latency_plot import LatencyChart
+            self.latency_chart = LatencyChart(self.app.server, folder, [row.robot.name for row in self.rows])
+        self.latency_chart.sample(now, {row.robot.name: row.link.status().latency for row in self.rows})
 
     def refresh_row(self, row: RobotRow) -> None:
         st = row.link.status()
