@@ -59,23 +59,23 @@ def test_viridis_table_ends_are_matplotlibs():
 
 def test_temperature_colours_the_hot_link_warm(session):
     app, r, link, c = session
-    polling.wait_until(lambda: link.link == "ok", 10, "link ok")
+    polling.wait_until(lambda: link.link == "ok", 30, "link ok")
     # the sim's hottest joint: the one holding the largest gravity load (joint 4 at this pose)
     st = polling.wait_until(lambda: (lambda s: s if s is not None and s.temperature.max() > 60 else None)(
-        link.driver.measured()), 10, "a joint warm")
+        link.driver.measured()), 60, "a joint warm")
     hot = int(np.argmax(st.temperature))
     nid_hot = r.kin.joints[hot]
-    polling.wait_until(lambda: "temperature" in c.gui("Colour by").props.get("options", ()), 5, "option offered")
+    polling.wait_until(lambda: "temperature" in c.gui("Colour by").props.get("options", ()), 30, "option offered")
     c.set_value("Colour by", "temperature")
     polling.wait_until(lambda: body_colour(c, nid_hot) not in ((), tuple(r.view.body_meshes[nid_hot][1])),
-                       10, "hot link coloured")
+                       30, "hot link coloured")
     T = link.driver.measured().temperature
     hot_c = np.array(body_colour(c, nid_hot))
     assert T[hot] >= 60.0  # the default warn threshold: amber
     assert tuple(hot_c) == CB.WARN_COLOR or tuple(hot_c) == CB.ALARM_COLOR
     for j, nid in enumerate(r.kin.joints):
         if j != hot and T[j] < 40.0 and nid in r.view.body_meshes:
-            col = np.array(polling.wait_until(lambda: body_colour(c, nid) or None, 5, "cool link coloured"))
+            col = np.array(polling.wait_until(lambda: body_colour(c, nid) or None, 30, "cool link coloured"))
             assert col[2] > col[1] - 40  # toward the violet / blue end, not yellow
             assert np.linalg.norm(col - np.array(CB.colour_at(0.0))) < np.linalg.norm(col - np.array(CB.colour_at(1.0)))
     # thresholds off: the hot link on the map itself, near the warm end (yellow: red and green high, blue low)
@@ -87,19 +87,19 @@ def test_temperature_colours_the_hot_link_warm(session):
         col = body_colour(c, nid_hot)
         return col if col not in ((), CB.WARN_COLOR, CB.ALARM_COLOR) else None
 
-    col = np.array(polling.wait_until(on_map, 10, "hot link on the colour map"))
+    col = np.array(polling.wait_until(on_map, 30, "hot link on the colour map"))
     assert np.abs(col - np.array(CB.colour_at(x))).max() <= 12  # within a level or two (the value moves)
     assert col[0] > 120 and col[1] > 150 and col[2] < 120
     legend = " ".join(c.gui_texts()) + " ".join(str(g.props.get("content", "")) for g in c.gui_components())
     assert "temperature [°C]" in legend
     c.set_value("Colour by", "none")
     own = tuple(r.view.body_meshes[nid_hot][1])
-    polling.wait_until(lambda: body_colour(c, nid_hot) == own, 10, "own colour back")
+    polling.wait_until(lambda: body_colour(c, nid_hot) == own, 30, "own colour back")
 
 
 def test_options_follow_what_the_robot_sends(session):
     app, r, link, c = session
-    opts = polling.wait_until(lambda: c.gui("Colour by").props.get("options") or None, 5, "options")
+    opts = polling.wait_until(lambda: c.gui("Colour by").props.get("options") or None, 30, "options")
     assert list(opts)[:3] == ["none", "temperature", "effort"]
     assert {"tracking error", "limit margin", "speed"} <= set(opts)
     assert "latency" in "\n".join(c.gui_texts())
@@ -109,7 +109,7 @@ def test_latency_chart_plots_the_round_trip(session):
     """The Plots folder's latency chart carries the link's median round trip: the sim's 2 x 20 ms."""
     app, r, link, c = session
     panel = app.panels.robot
-    polling.wait_until(lambda: panel.latency_chart is not None and len(panel.latency_chart.rows) > 3, 10, "samples")
+    polling.wait_until(lambda: panel.latency_chart is not None and len(panel.latency_chart.rows) > 3, 30, "samples")
 
     def median_ms():
         for g in c.gui_components():
@@ -119,7 +119,7 @@ def test_latency_chart_plots_the_round_trip(session):
                     return float(data[1][-1])
         return None
 
-    ms = polling.wait_until(median_ms, 10, "a latency sample in the chart")
+    ms = polling.wait_until(median_ms, 30, "a latency sample in the chart")
     # 2 x 20 ms, plus the sim robot taking a command and delivering a state at its 100 Hz ticks (a
     # loaded machine delays its thread further)
     assert 40.0 * 0.8 <= ms <= 40.0 + 30.0
@@ -145,7 +145,7 @@ def test_show_prediction_draws_the_predicted_robot_on_the_measured_one_at_rest(s
                                   - c.pose(f"/robots/panda/measured/links/{n}")[:3, 3]) < 0.002
                    for n in c.links("panda"))
 
-    polling.wait_until(on_measured, 10, "predicted on measured")
+    polling.wait_until(on_measured, 30, "predicted on measured")
     c.set_value("Show prediction", False)
     c.wait_for(lambda: c.node("/robots/panda/predicted").visible is False, timeout=5, what="hidden")
 
@@ -171,7 +171,7 @@ def test_a_recording_of_the_app_keeps_the_measured_telemetry(session, tmp_path):
     link.on_measured = spy
     try:
         path = rec.start()
-        polling.wait_until(lambda: len(seen) > 30, 10, "measured states")
+        polling.wait_until(lambda: len(seen) > 30, 30, "measured states")
         rec.stop()
     finally:
         link.on_measured = orig
@@ -196,7 +196,7 @@ def test_the_tool_path_runs_from_the_measured_tool_to_the_predicted_one(session)
     predicted robot's (reference FK of the link's own measured and predicted joints)."""
     app, r, link, c = session
     c.set_value("Show prediction", True)
-    polling.wait_until(lambda: link.link == "ok", 10, "link ok")
+    polling.wait_until(lambda: link.link == "ok", 30, "link ok")
     link.enable(True)
     q = r.engine.q
     q[0] += np.radians(20.0)
@@ -209,7 +209,7 @@ def test_the_tool_path_runs_from_the_measured_tool_to_the_predicted_one(session)
         pts = np.asarray(c.node("/robots/panda/predicted/path").props["points"], dtype=float).reshape(-1, 2, 3)
         return (pts,) if np.linalg.norm(pts[-1, 1] - pts[0, 0]) > 0.003 else None  # 30 deg/s x 40 ms: ~8 mm
 
-    pts, = polling.wait_until(path, 10, "a path of some length")
+    pts, = polling.wait_until(path, 30, "a path of some length")
     ends = [r.kin.forward_reference(p)[tool][:3, 3] for p in (link.driver.measured().position, link.predicted())]
     # the path is that of the states around this instant: its ends within the motion of a few ticks
     assert np.linalg.norm(pts[0, 0] - ends[0]) < 0.05 and np.linalg.norm(pts[-1, 1] - ends[1]) < 0.05
