@@ -4,8 +4,9 @@
       Gizmo frame        world: the gizmo's arrows and rings are the world axes; link: the link's own
       Snap (mm)          0 = off; else a dragged target's position snaps to this grid of the frame
       Snap (deg)         0 = off; else the turn of a drag snaps to multiples of this angle
-      Translate <node>   the gizmo's arrows and planes (per gizmo; "<robot> Translate <node>" with several robots)
-      Rotate <node>      the gizmo's rings (not for a position-only constraint)
+      Gizmo <node>       a folder per gizmo ("<robot> Gizmo <node>" with several robots) holding
+        Translate        the gizmo's arrows and planes
+        Rotate           the gizmo's rings (not for a position-only constraint)
 
 viser's transform controls have no snapping and always show the axes of the node's orientation,
 so both are done here (by hand) on the server: `snap_pose` filters every pose a client drags
@@ -161,15 +162,18 @@ class GizmoOptions:
                     if c is None:
                         continue
                     key = (r.name, node)
-                    t = g.add_checkbox(f"{r.prefix}Translate {node}", self.translate.get(key, True),
-                                       hint="the gizmo's arrows and planes")
-                    self.handles.append(t)
-                    self._toggle(r, c, t, "translate")
-                    if c.rotation != 0:
-                        ro = g.add_checkbox(f"{r.prefix}Rotate {node}", self.rotate.get(key, True),
-                                            hint="the gizmo's rings")
-                        self.handles.append(ro)
-                        self._toggle(r, c, ro, "rotate")
+                    # one folder per gizmo, its toggles labelled "Translate" and "Rotate"
+                    sub = g.add_folder(f"{r.prefix}Gizmo {node}")
+                    self.handles.append(sub)
+                    with sub:
+                        t = g.add_checkbox("Translate", self.translate.get(key, True),
+                                           hint="the gizmo's arrows and planes")
+                        self.handles.append(t)
+                        self._toggle(r, c, t, "translate")
+                        if c.rotation != 0:
+                            ro = g.add_checkbox("Rotate", self.rotate.get(key, True), hint="the gizmo's rings")
+                            self.handles.append(ro)
+                            self._toggle(r, c, ro, "rotate")
                     self.apply(r, c)
 
     def _toggle(self, r: "LiveRobot", c: "Constraint", box, which: str) -> None:

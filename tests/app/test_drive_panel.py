@@ -139,3 +139,19 @@ def test_undo_and_redo_hotkeys(delta):
         wait_until(lambda: np.linalg.norm(_platform(v)[:3, 3] - want) < 5e-5, what="redone by the hotkey")
         cl.set_value("Jog step", "continuous")
         wait_until(lambda: app.jogger.step_label == "continuous", what="continuous")
+
+
+def test_translate_and_rotate_toggle_the_gizmo_parts(delta):
+    """Each gizmo's folder "Gizmo <id>" holds "Translate" and "Rotate" (the MiniDelta's platform
+    gizmo is position-only: no "Rotate"); Translate off hides the gizmo's arrows and planes.
+    Truth: the transform-control handle's own flags, as viser sends them to the browser."""
+    app, v = delta
+    with _client(app) as cl:
+        cl.wait_for(lambda: "Gizmo 30" in cl.gui_labels() and "Translate" in cl.gui_labels(), what="the gizmo's folder")
+        assert "Rotate" not in cl.gui_labels()  # the platform gizmo: position only
+        handle = v.constraints[30].handle
+        assert not handle.disable_axes and not handle.disable_sliders
+        cl.set_value("Translate", False)
+        wait_until(lambda: handle.disable_axes and handle.disable_sliders, what="arrows hidden")
+        cl.set_value("Translate", True)
+        wait_until(lambda: not handle.disable_axes and not handle.disable_sliders, what="arrows back")
