@@ -128,6 +128,19 @@ SCHEMAS: dict[str, dict] = {
         },
         "required": ["header", "status"],
     },
+    "cinegen/TaskEvent": {
+        "title": "cinegen/TaskEvent",
+        "description": "a task's life on the robot: kind 'task' with the whole task (cinegen-task/1, mm and "
+                       "degrees) when it starts, then its events (segment, waypoint, paused, resumed, done, stopped...)",
+        "type": "object",
+        "properties": {
+            "header": _HEADER,
+            "kind": {"type": "string"},
+            "task": {"type": ["object", "null"], "description": "the task file's content (kind 'task')"},
+            "detail": {"type": "object"},
+        },
+        "required": ["header", "kind"],
+    },
     "cinegen/Event": {
         "title": "cinegen/Event",
         "description": "an operator or system event (enable, stop, reload, constraint added/removed, link lost...)",
@@ -171,6 +184,10 @@ def solver_topic(robot: str) -> str:
     return f"/{topic_part(robot)}/solver"
 
 
+def task_topic(robot: str) -> str:
+    return f"/{topic_part(robot)}/task"
+
+
 EVENTS_TOPIC = "/events"
 
 
@@ -186,6 +203,8 @@ def schema_of(topic: str) -> str:
         return "cinegen/SensorReading"
     if topic.endswith("/solver"):
         return "cinegen/SolverStatus"
+    if topic.endswith("/task"):
+        return "cinegen/TaskEvent"
     raise ValueError(f"{topic!r} is not a recording channel")
 
 
@@ -319,6 +338,11 @@ def solver_msg(stamp_ns: int, data: dict) -> dict:
             "target_error": _num(data.get("target_error")),
             "sigma_min": _num(data.get("sigma_min")),
             "iterations": None if it is None else int(it)}
+
+
+def task_msg(stamp_ns: int, kind: str, task: dict | None, detail: dict | None) -> dict:
+    return {"header": {"stamp": stamp_dict(stamp_ns), "frame_id": ""}, "kind": str(kind),
+            "task": _jsonable(task) if task is not None else None, "detail": _jsonable(detail or {})}
 
 
 def event_msg(stamp_ns: int, kind: str, detail: dict | None, robot: str | None = None) -> dict:

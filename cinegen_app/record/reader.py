@@ -62,6 +62,10 @@ class Recording:
     def targets(self, robot: str) -> list[tuple[float, dict]]:
         return self.messages.get(C.targets_topic(robot), [])
 
+    def task(self, robot: str) -> list[tuple[float, dict]]:
+        """The robot's task channel: (t, {"kind", "task", "detail"}), the task first."""
+        return self.messages.get(C.task_topic(robot), [])
+
     def solver(self, robot: str) -> list[tuple[float, dict]]:
         return self.messages.get(C.solver_topic(robot), [])
 

@@ -362,6 +362,18 @@ class Recorder:
             return self._reject(f"event {kind!r}: {exc}")
         return self._put(item)
 
+    def task(self, stamp: float, robot: str, kind: str, task: dict | None = None,
+             detail: dict | None = None) -> bool:
+        """A task event on /<robot>/task: kind "task" with the task file's content at its start,
+        then its events (segment, paused, resumed, done, stopped...)."""
+        if self._state != "recording":
+            return False
+        try:
+            item = (C.task_topic(robot), C.to_ns(stamp), "task", (str(kind), task, _snapshot(detail or {})))
+        except Exception as exc:
+            return self._reject(f"task {kind!r}: {exc}")
+        return self._put(item)
+
     def _put(self, item) -> bool:
         q = self._q
         if q is None:
@@ -458,6 +470,9 @@ def _build(what: str, stamp_ns: int, payload) -> dict:
     if what == "event":
         kind, detail, robot = payload
         return C.event_msg(stamp_ns, kind, detail, robot)
+    if what == "task":
+        kind, task, detail = payload
+        return C.task_msg(stamp_ns, kind, task, detail)
     raise ValueError(f"unknown sample {what!r}")
 
 

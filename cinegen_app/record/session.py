@@ -135,6 +135,11 @@ class SessionRecorder:
         if self.recorder.recording:
             self.recorder.event(self.clock() if stamp is None else stamp, kind, detail, robot=robot)
 
+    def task(self, robot: str, kind: str, task: dict | None = None, stamp: float | None = None, **detail) -> None:
+        """A task event on /<robot>/task (`Recorder.task`)."""
+        if self.recorder.recording:
+            self.recorder.task(self.clock() if stamp is None else stamp, robot, kind, task, detail)
+
 
 def _same_targets(a: dict, b: dict | None) -> bool:
     if b is None or set(a) != set(b):

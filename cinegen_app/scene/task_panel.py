@@ -346,13 +346,13 @@ class TaskPanel(Panel):
             raise ValueError(f"not executed: {len(report.problems)} problem(s) (red in the list)")
         rec = getattr(self.app, "recording", None)
 
-        def on_event(kind: str, detail: str) -> None:
+        def on_event(kind: str, detail: str) -> None:  # recorded on /<robot>/task (docs/recording.md)
             if rec is not None:
-                rec.event(kind, robot=r.robot.name, detail=detail)
+                rec.task(r.robot.name, kind, detail=detail)
         runner = TaskRunner(self.plan, link, on_event=on_event)
         if rec is not None:
             from ..tasks.format import task_to_dict
-            rec.event("task", robot=r.robot.name, task=task_to_dict(self.task))
+            rec.task(r.robot.name, "task", task=task_to_dict(self.task))
         self.runner = runner
         runner.start()
         threading.Thread(target=self._follow, args=(r, runner), name="cinegen-task-execute", daemon=True).start()

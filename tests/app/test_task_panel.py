@@ -23,6 +23,7 @@ from cinegen_app.client import Client
 from cinegen_app.kinematics import Kinematics
 from cinegen_app.robot import joint_limits, make_link
 from cinegen_app.scene.app import App, Source
+from cinegen_app.record.reader import open_recording
 from cinegen_app.tasks import load_task
 
 TABLE = ROBOTS / "panda-table.raff"
@@ -97,6 +98,8 @@ def test_preview_then_execute_reach_the_waypoints(session, tmp_path):
     assert np.allclose(r.engine.q, q_before, atol=1e-6)  # and came back
     assert link.shaper.at_rest and not link.enabled  # the robot did not move
     assert link.enable(True)
+    app.recording.directory = tmp_path  # the execution is recorded: /panda/task
+    app.start_recording()
     client.press("Execute")
     polling.wait_until(lambda: panel.runner is not None, 30, "executing")
     polling.wait_until(lambda: panel.runner is None, 60, "executed")
@@ -110,6 +113,20 @@ def test_preview_then_execute_reach_the_waypoints(session, tmp_path):
     # the commanded robot holds the last waypoint's pose (its gizmo target re-snapped there;
     # a redundant arm may still move in its null space)
     assert np.linalg.norm(tr.pose(r.engine.q, 8)[:3, 3] - tr.pose(link.shaper.position, 8)[:3, 3]) < 1e-3
+    path = app.recording_panel.stop()
+    task_channel = open_recording(path).task("panda")
+    kinds = [m["kind"] for _, m in task_channel]
+    assert kinds[0] == "task" and kinds[-1] == "task done", kinds
+    recorded = task_channel[0][1]["task"]
+    assert [w["name"] for w in recorded["waypoints"]] == [w["name"] for w in FIVE["waypoints"]]
+    segments = [m["detail"]["detail"] for _, m in task_channel if m["kind"] == "segment"]
+    moves = [w["name"] for w in FIVE["waypoints"][1:] if "action" not in w]
+    assert [d.split()[1] for d in segments] == moves
+    actions = [(m["kind"], m["detail"]["detail"]) for _, m in task_channel if m["kind"] not in ("task", "segment")]
+    grasp = [w for w in FIVE["waypoints"] if w.get("action") == "grasp"][0]
+    assert ("grasp", f"{grasp['name']} {grasp['object']}") in actions, actions
+    stamps = [t for t, _ in task_channel]
+    assert stamps == sorted(stamps)
     link.enable(False)
 
 
