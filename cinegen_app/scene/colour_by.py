@@ -5,16 +5,19 @@ In the "Robot link" folder (with `cinegen serve --driver ...`):
     Colour by   none, and as available: temperature (°C), effort (|N·m| or |N|), tracking error
                 (|commanded - measured|, deg or mm), limit margin (distance of the measured joint
                 to its nearer limit, deg or mm), speed (|measured velocity| as % of the joint's
-                velocity limit) and each named field the robot sends (its own unit)
+                velocity limit), clearance (for a robot with collision shapes or obstacles: each
+                link's distance to the nearest obstacle or other link, mm) and each named field
+                the robot sends (its own unit)
     warn, alarm thresholds of the chosen value (0: off); a link beyond them is drawn amber / red
-                (for the limit margin: below them)
+                (for the limit margin and the clearance: below them)
     legend      the colour map with its range and unit, and the thresholds
 
 Each joint's value colours the link that joint moves (the commanded robot's graphics files,
 URDF meshes and generated geometry: body and joint cylinder; `RobotView.tint`). The map is viridis (perceptually
 uniform; matplotlib's, sampled at 9 stops and interpolated): dark violet at the good end of the
 range, yellow at the bad end (for the limit margin the small values are the bad end). Fixed
-ranges: temperature 20-80 °C, tracking error 0-5, limit margin 0-45, speed 0-100 %; effort and
+ranges: temperature 20-80 °C, tracking error 0-5, limit margin 0-45, speed 0-100 %, clearance
+0-200 mm (of the commanded robot: the links drawn); effort and
 named fields range from 0 (or their smallest value) to the largest value seen since chosen.
 
 Cost: the values are read in the GUI thread (`update`, at the GUI refresh rate) from the link's
@@ -73,12 +76,16 @@ SPECS = {
     "tracking error": Spec("deg or mm", 0.0, 5.0, 2.0, 4.0),
     "limit margin": Spec("deg or mm", 0.0, 45.0, 10.0, 3.0, low_is_bad=True),
     "speed": Spec("% of vmax", 0.0, 100.0, 80.0, 95.0),
+    "clearance": Spec("mm", 0.0, 200.0, 50.0, 20.0, low_is_bad=True),
 }
+#: per link, not per joint: the distance of its collision shapes to the nearest obstacle or other link
+CLEARANCE = "clearance"
 DERIVED = ("tracking error", "limit margin", "speed")
 
 
-def available(states) -> list[str]:
-    """The dropdown's options for the latest measured states of the linked robots."""
+def available(states, clearance: bool = False) -> list[str]:
+    """The dropdown's options for the latest measured states of the linked robots (clearance:
+    a robot has collision pairs)."""
     out = [NONE]
     fields: list[str] = []
     any_state = False
@@ -92,7 +99,28 @@ def available(states) -> list[str]:
         fields += [k for k in getattr(st, "fields", {}) if k not in fields]
     if any_state:
         out += list(DERIVED)
+    if clearance:
+        out.append(CLEARANCE)
     return out + [f for f in fields if f not in out]
+
+
+def link_clearance(kin, model, q) -> dict[int, float]:
+    """{node: the smallest distance (m) of its collision shapes to an obstacle or another link's
+    shapes} over the model's checked pairs at q (numpy: `collision.rows.distances_reference`)."""
+    from ..collision.rows import distances_reference
+    arrays = model.arrays
+    if arrays.n_pairs == 0:
+        return {}
+    dist, _ = distances_reference(kin, q, arrays)
+    out: dict[int, float] = {}
+    P = arrays.n_pairs
+    pa, pb, ptype = (np.asarray(x)[:P] for x in (arrays.pa, arrays.pb, arrays.ptype))
+    for k in range(P):
+        ends = [pa[k]] + ([pb[k]] if ptype[k] == 0 else [])
+        for shape in ends:
+            node = kin.nodes[int(arrays.snode[shape])]
+            out[node] = min(out.get(node, np.inf), float(dist[k]))
+    return out
 
 
 def joint_values(kind: str, state, status, limits) -> np.ndarray | None:
@@ -144,6 +172,27 @@ class Painter:
 
     def state(self):
         return self.link.driver.measured()
+
+    def collision_model(self):
+        """The robot's collision model when it has checked pairs (shapes or obstacles), else None."""
+        from ..collision.avoid import wants_avoidance
+        solver = self.robot.engine.solver
+        try:
+            if getattr(solver, "_collision", None) is None and not wants_avoidance(self.robot.kin):
+                return None
+            model = solver.collision_model()
+            return model if model.arrays.n_pairs else None
+        except Exception:
+            log.debug("collision model of %s", self.robot.name, exc_info=True)
+            return None
+
+    def clearance(self) -> np.ndarray | None:
+        """Per joint (the link it moves) the link's clearance, mm; NaN for links without shapes."""
+        model = self.collision_model()
+        if model is None:
+            return None
+        by_node = link_clearance(self.robot.kin, model, np.asarray(self.robot.engine.q, dtype=float))
+        return np.array([by_node.get(nid, np.nan) * 1000.0 if nid is not None else np.nan for nid in self.nodes])
 
     def paint(self, values: np.ndarray | None, lo: float, hi: float, spec_low_bad: bool,
               warn: float, alarm: float) -> int:
@@ -258,7 +307,7 @@ class ColourBy:
         with self._lock:
             painters = list(self.painters)
         states = [p.state() for p in painters]
-        opts = available(states)
+        opts = available(states, clearance=any(p.collision_model() is not None for p in painters))
         if self.kind not in opts and self.kind != NONE:
             opts.append(self.kind)  # keep the choice while its value is absent for a moment
         if opts != self.options:
@@ -268,8 +317,11 @@ class ColourBy:
         spec = SPECS.get(kind, Spec(unit_of(kind, states), None, None))
         vals = []
         for p, st in zip(painters, states):
-            v = None if kind == NONE else joint_values(kind, st, p.link.status() if kind == "tracking error" else None,
-                                                       p.link.limits)
+            if kind == CLEARANCE:
+                v = p.clearance()
+            else:
+                v = None if kind == NONE else joint_values(kind, st, p.link.status() if kind == "tracking error" else None,
+                                                           p.link.limits)
             vals.append(v)
         lo, hi = self._range(spec, [v for v in vals if v is not None])
         warn, alarm = self.thresholds.get(kind, (0.0, 0.0))

@@ -216,3 +216,55 @@ def test_the_tool_path_runs_from_the_measured_tool_to_the_predicted_one(session)
     assert np.all(np.isfinite(pts))
     link.stop()
     c.set_value("Show prediction", False)
+
+
+TABLE = Path(__file__).resolve().parents[2] / "robots" / "panda-table.raff"
+
+
+def test_clearance_colours_each_link_by_its_distance_to_the_table(tmp_path):
+    """panda-table.raff (a table obstacle): "clearance" is offered; each link's value is its
+    shapes' smallest distance over the checked pairs. Truth: the compiled collision rows
+    (`collision.rows.evaluate` with every pair, `Kinematics.forward_array`), not the numpy
+    reference the panel uses; the closest link gets the threshold's colour or the map's bad end."""
+    from cinegen_app.collision.rows import evaluate
+    doc = load_raff(TABLE)
+    robot = doc.robots["panda"]
+    kin = Kinematics(robot)
+    limits = joint_limits(robot, kin)
+    link = make_link(Namespace(driver="sim", latency=0.02, command_rate=100.0), "panda", limits, initial=HOME)
+    link.start()
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    app = App(server, [Source("panda-table.raff", TABLE, doc)], rate=500, watch=False, links={"panda": link})
+    try:
+        with Client.connect(f"http://127.0.0.1:{server.get_port()}") as c:
+            c.wait_for_scene()
+            polling.wait_until(lambda: "clearance" in (c.gui("Colour by").props.get("options") or ()), 30,
+                               "clearance offered")
+            c.set_value("Colour by", "clearance")
+            r = app.robots[0]
+            model = r.engine.solver.collision_model()
+            q = np.asarray(r.engine.q, dtype=float)
+            res = evaluate(r.kin, model.arrays, q, 0.05, 0.01, 0.02, np.inf)
+            a = model.arrays
+            truth: dict[int, float] = {}
+            for k in range(a.n_pairs):
+                for s in [a.pa[k]] + ([a.pb[k]] if a.ptype[k] == 0 else []):
+                    node = r.kin.nodes[int(a.snode[s])]
+                    truth[node] = min(truth.get(node, np.inf), res.dist[k] * 1000.0)
+            values = CB.link_clearance(r.kin, model, q)
+            assert set(values) == set(truth)
+            for node, mm in truth.items():
+                assert abs(values[node] * 1000.0 - mm) < 1e-6
+            painter = app.panels.robot.colour_by.painters[0]
+            drawn = [n for n in painter.nodes if n is not None and n in truth]  # links a joint moves
+            closest = min(drawn, key=truth.get)
+            spec = CB.SPECS["clearance"]
+            v = truth[closest]
+            level = round(min(max(1.0 - v / spec.hi, 0.0), 1.0) * (CB.LEVELS - 1))  # near: the bad end
+            want = (CB.ALARM_COLOR if v <= spec.alarm else CB.WARN_COLOR if v <= spec.warn
+                    else CB.colour_at(level / (CB.LEVELS - 1)))
+            polling.wait_until(lambda: body_colour(c, closest) == tuple(want), 30, "the closest link coloured")
+    finally:
+        link.stop_and_close()
+        app.close()
+        server.stop()
