@@ -156,7 +156,7 @@ def prepare_in_background(phases: Sequence[str] = ENGINE_ORDER[:4]) -> "threadin
 
 
 def main() -> int:
-    """`python -m cinegen_app.kinematics.prepare`: compile (or load) every kernel, with progress."""
+    """`make kernels`: compile (or load) every kernel, with a progress line per phase."""
     import sys
 
     from .kernels import CACHE_DIR
@@ -168,6 +168,3 @@ def main() -> int:
     print(f"({seconds:.1f} s)", file=sys.stderr)
     return 0
 
-
-if __name__ == "__main__":
-    raise SystemExit(main())
