@@ -159,7 +159,8 @@ def test_settle_gc_freezes_what_start_up_built():
         frozen = gc.get_freeze_count()
         assert frozen >= len(built)
         later = [[i] for i in range(10)]
-        assert gc.get_freeze_count() == frozen
+        # nothing later is frozen (another thread may still free frozen objects: never more)
+        assert gc.get_freeze_count() <= frozen
         assert any(later[0] is o for o in gc.get_objects(generation=0))
     finally:
         gc.unfreeze()

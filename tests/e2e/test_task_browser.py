@@ -43,9 +43,7 @@ def test_preview_and_execute_in_the_browser(browser, tmp_path):
         page = browser.new_page(viewport={"width": W, "height": H})
         B.open_app(page, srv.url, timeout_ms=120_000)
         B.close_notifications(page)
-        folder = page.get_by_text("Task", exact=True).first
-        folder.scroll_into_view_if_needed(timeout=60_000)
-        folder.click(timeout=60_000)  # open the folder
+        page.get_by_role("tab", name="Task").click(timeout=60_000)  # the Task tab (its folder open)
         page.get_by_role("button", name="Check").click()
         page.get_by_text("feasible, cycle time").first.wait_for(timeout=60_000)
         img = B.stable_screenshot(page, at_least=0.5)
@@ -76,8 +74,10 @@ def test_preview_and_execute_in_the_browser(browser, tmp_path):
         # Execute: refused while motion is off, runs with it on
         page.get_by_role("button", name="Execute").click()
         page.get_by_text("Execute needs Enable motion on").first.wait_for(timeout=10_000)
-        page.get_by_text("Enable motion").first.click()
-        c.wait_for(lambda: c.gui_value("Enable motion") is True, what="motion enabled")
+        page.get_by_role("tab", name="Robot link").click(timeout=60_000)  # Enable motion is there
+        page.get_by_text("Enable motion", exact=True).first.click(timeout=60_000)
+        c.wait_for(lambda: c.gui_value("Enable motion") is True, timeout=30, what="motion enabled")
+        page.get_by_role("tab", name="Task").click(timeout=60_000)
         page.get_by_role("button", name="Execute").click()
         page.get_by_text("s left").first.wait_for(timeout=30_000)  # progress: segment and time left
         c.wait_for(lambda: np.linalg.norm(c.pose(HAND)[:3, 3] - start) > 0.05, timeout=30, what="the hand moving")
