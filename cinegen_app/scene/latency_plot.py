@@ -1,8 +1,12 @@
-"""The latency chart of the Plots folder: each linked robot's round trip (median and p95, ms) over time.
+"""The robot link's charts of the Plots folder: the round trip, and the telemetry a robot reports.
 
 `LatencyChart(server, folder)` adds one uPlot chart ("latency"); `sample(now, stats)` (the Robot
 panel's refresh, in the GUI thread) appends each robot's `RobotStatus.latency` and sends the
 last `WINDOW_S` seconds. A robot that acknowledges nothing draws no line.
+
+`TelemetryChart(server, folder, robot, kind, unit, names)`: one per-joint series a linked robot
+reports in its measured state (`temperature`, `effort`), one line per joint, made when the robot
+first sends it; `sample(now, values)` the same way.
 """
 
 from __future__ import annotations
@@ -10,6 +14,8 @@ from __future__ import annotations
 import collections
 
 import numpy as np
+
+from .plots import PALETTE
 
 WINDOW_S = 60.0
 COLORS = ("#2f7ed8", "#e08a3a", "#3aa657", "#c03030")
@@ -40,6 +46,39 @@ class LatencyChart:
             row += [np.nan, np.nan] if not lat else [lat["median"] * 1000.0, lat["p95"] * 1000.0]
         self.rows.append(row)
         while self.rows and self.rows[0][0] < row[0] - WINDOW_S:
+            self.rows.popleft()
+        a = np.array(self.rows, dtype=float)
+        self.handle.data = tuple(a[:, k].copy() for k in range(a.shape[1]))
+
+    def remove(self) -> None:
+        try:
+            self.handle.remove()
+        except Exception:
+            pass
+
+
+class TelemetryChart:
+    """One measured per-joint quantity of a linked robot over the last WINDOW_S seconds."""
+
+    def __init__(self, server, folder, robot: str, kind: str, unit: str, names: list[str]):
+        self.kind = kind
+        self.t0: float | None = None
+        self.rows: collections.deque = collections.deque()
+        self.n = len(names)
+        series = [{"label": "t (s)"}] + [{"label": f"{nm} ({unit})", "stroke": PALETTE[i % len(PALETTE)], "width": 1.5}
+                                         for i, nm in enumerate(names)]
+        with folder:
+            self.handle = server.gui.add_uplot(data=tuple(np.zeros(1) for _ in series), series=tuple(series),
+                                               title=f"{robot} {kind} ({unit})", aspect=1.6,
+                                               legend={"live": False}, scales={"x": {"time": False}})
+
+    def sample(self, now: float, values) -> None:
+        """`values`: the joints' latest values (None: not sent this time, drawn as a gap)."""
+        if self.t0 is None:
+            self.t0 = now
+        v = np.full(self.n, np.nan) if values is None else np.asarray(values, dtype=float).reshape(-1)[:self.n]
+        self.rows.append([now - self.t0, *v.tolist(), *([np.nan] * (self.n - v.size))])
+        while self.rows and self.rows[0][0] < now - self.t0 - WINDOW_S:
             self.rows.popleft()
         a = np.array(self.rows, dtype=float)
         self.handle.data = tuple(a[:, k].copy() for k in range(a.shape[1]))

@@ -40,6 +40,8 @@ LINK_COLORS = {"ok": "green", "waiting": "yellow", "lost": "red"}
 EVENTS_SHOWN = 5
 #: Deadman polls a second.
 DEADMAN_HZ = 50.0
+#: The measured telemetry drawn in the Plots folder when a robot sends it: (state field, unit).
+TELEMETRY_CHARTS = (("temperature", "°C"), ("effort", "N·m or N"))
 
 
 def _joint_value(limits, joint: str, value: float) -> str:
@@ -175,6 +177,7 @@ class RobotPanel(Panel):
         self._deadman_held: dict[str, bool] = {}
         self._deadman_thread: threading.Thread | None = None
         self.latency_chart = None  # in the Plots folder, made on the first refresh (latency_plot.py)
+        self.telemetry_charts: dict = {}  # (robot, kind) -> TelemetryChart, made when first sent
 
     def build(self) -> None:
         # right after the top controls ("free"), above Display: visible without scrolling
@@ -202,6 +205,9 @@ class RobotPanel(Panel):
         if self.latency_chart is not None:
             self.latency_chart.remove()
             self.latency_chart = None
+        for chart in self.telemetry_charts.values():
+            chart.remove()
+        self.telemetry_charts = {}
         if self.deadman_button is not None and self._deadman_thread is None:
             self._deadman_thread = threading.Thread(target=self._deadman, name="cinegen-deadman", daemon=True)
             self._deadman_thread.start()
@@ -224,6 +230,18 @@ class RobotPanel(Panel):
             from .latency_plot import LatencyChart
             self.latency_chart = LatencyChart(self.app.server, folder, [row.robot.name for row in self.rows])
         self.latency_chart.sample(now, {row.robot.name: row.link.status().latency for row in self.rows})
+        for row in list(self.rows):  # the telemetry the robot reports: a chart each, once sent
+            state = row.link.driver.measured()
+            for kind, unit in TELEMETRY_CHARTS:
+                values = getattr(state, kind, None) if state is not None else None
+                key = (row.robot.name, kind)
+                chart = self.telemetry_charts.get(key)
+                if chart is None and values is not None:
+                    from .latency_plot import TelemetryChart
+                    chart = self.telemetry_charts[key] = TelemetryChart(self.app.server, folder, row.robot.name, kind,
+                                                                        unit, list(row.link.limits.names))
+                if chart is not None:
+                    chart.sample(now, values)
 
     def refresh_row(self, row: RobotRow) -> None:
         st = row.link.status()

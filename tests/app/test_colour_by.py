@@ -269,3 +269,27 @@ def test_clearance_colours_each_link_by_its_distance_to_the_table(tmp_path):
         link.stop_and_close()
         app.close()
         server.stop()
+
+
+def test_the_plots_draw_the_reported_effort_and_temperature(session):
+    """The Plots folder gets a chart per reported quantity; at rest at home the simulated robot's
+    effort is the gravity load. Truth: `sim_model.gravity_load` of the robot at the measured q
+    (the model's own function, its closed form tested in tests/robot/test_sim_telemetry.py)."""
+    app, r, link, c = session
+
+    def chart(title):
+        for g in c.gui_components():
+            if str(g.props.get("title", "")) == title:
+                data = g.props.get("data")
+                if data is not None and len(data) == link.limits.n + 1 and len(data[0]) > 2:
+                    return [np.asarray(col, dtype=float) for col in data]
+        return None
+
+    polling.wait_until(lambda: chart("panda temperature (°C)"), 30, "the temperature chart")
+    data = polling.wait_until(lambda: chart("panda effort (N·m or N)"), 30, "the effort chart")
+    state = link.driver.measured()
+    assert np.abs(state.velocity).max() < 1e-9  # at rest: the effort is the gravity load alone
+    load = gravity_load(r.kin)(np.asarray(state.position, dtype=float))
+    last = np.array([col[-1] for col in data[1:]])
+    np.testing.assert_allclose(last, load, rtol=1e-3, atol=1e-3)
+    assert np.abs(load).max() > 1.0  # a load worth drawing (N·m)
