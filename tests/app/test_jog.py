@@ -89,11 +89,10 @@ def test_ten_mm_step_moves_exactly_ten_mm(robot_app, frame):
                 assert np.linalg.norm(P[25][:3, 3] - P[33][:3, 3]) < 1e-5
 
 
+@pytest.mark.parametrize("robot_app", ["panda"], indirect=True)  # the MiniDelta's platform only translates
 def test_ten_degree_step_turns_about_the_tool_axis(robot_app):
     """+Rz in tool frame turns the Panda's hand 10° about its own z, its origin kept."""
     name, app = robot_app
-    if name != "panda":
-        pytest.skip("the MiniDelta's platform only translates")
     r, node = _fresh(app)
     jg = app.jogger
     jg.frame, jg.step_label = "tool", "10 mm / 10°"
@@ -184,12 +183,11 @@ def test_nothing_to_jog_and_bad_frame():
         J.moved(np.eye(4), "X", 0.01, "camera")
 
 
+@pytest.mark.parametrize("robot_app", ["panda"], indirect=True)  # the MiniDelta's platform only translates
 def test_world_frame_gizmo_is_drawn_unrotated_and_turns_the_link_about_world_z(robot_app):
     """Gizmo frame `world` (a real client): the Panda's gizmo is shown with the world's axes; a drag
     turning it 10° about world z turns the hand 10° about world z from its start orientation."""
     name, app = robot_app
-    if name != "panda":
-        pytest.skip("the MiniDelta's platform only translates")
     from cinegen_app.client import Client
     from cinegen_app.rotations import rotvec_to_matrix
     r, node = _fresh(app)

@@ -216,7 +216,7 @@ def test_invalid_escapes_and_caret_before_cr():
 
 
 def test_problems_name_their_byte_offset():
-    """Truth: the brief ("every bad input gets a clear error that names ... the byte offset") and
+    """Truth: the project's rule ("every bad input gets a clear error that names ... the byte offset") and
     offsets counted by hand on the stream below: a stray byte at 15, a Spaceball `D` packet with a
     body one byte short starting at 17, a good packet after it."""
     from cinegen_app.sensors.spaceball import SpaceballDecoder

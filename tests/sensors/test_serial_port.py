@@ -285,7 +285,7 @@ def test_reader_thread_survives_an_unexpected_exception(tmp_path, cleanup, caplo
 
 
 def test_bad_input_is_logged_with_device_port_and_byte_offset(tmp_path, cleanup, caplog):
-    """Truth: the brief (a bad serial input names the device and the byte offset): garbage after
+    """Truth: the project's rule (a bad serial input names the device and the byte offset): garbage after
     a good connection is skipped, the sensor keeps running, and the log line and `last_problem`
     name the device, the port and the offset of the bad byte in the stream since connect."""
     import logging
