@@ -89,8 +89,11 @@ def test_temperature_colours_the_hot_link_warm(session):
 
     col = np.array(polling.wait_until(on_map, 30, "hot link on the colour map"))
     assert np.abs(col - np.array(CB.colour_at(x))).max() <= 12  # within a level or two (the value moves)
-    # toward the warm end of the map (the value above 60 °C: past two thirds of 20-80 °C)
-    assert np.linalg.norm(col - np.array(CB.colour_at(1.0))) < np.linalg.norm(col - np.array(CB.colour_at(0.0)))
+    # in the warm half of the map (the value above 60 °C: past two thirds of 20-80 °C): the map's
+    # position nearest to the drawn colour
+    xs = np.linspace(0.0, 1.0, 481)
+    nearest = xs[int(np.argmin([np.linalg.norm(col - np.array(CB.colour_at(x))) for x in xs]))]
+    assert nearest > 0.5, nearest
     legend = " ".join(c.gui_texts()) + " ".join(str(g.props.get("content", "")) for g in c.gui_components())
     assert "temperature [°C]" in legend
     c.set_value("Colour by", "none")
