@@ -64,10 +64,6 @@ def mark_ready(group: str = "core") -> None:
     _ready[group].set()
 
 
-def wait_ready(group: str = "core", timeout: float | None = None) -> bool:
-    return _ready[group].wait(timeout)
-
-
 def _is_dispatcher(value) -> bool:
     return hasattr(value, "py_func") and hasattr(value, "overloads")
 
