@@ -218,7 +218,8 @@ def main(args) -> int:
             break
     # the collision kernels only for robots with collision shapes or obstacles (else on demand)
     from ..kinematics.prepare import APP_ORDER
-    wanted = _wants_collision(sources[0].doc)
+    first = sources[0].doc  # None for a library URDF robot listed without loading
+    wanted = first is not None and _wants_collision(first)
     preparation.start([p for p in APP_ORDER if p != "collision" or wanted])
 
     # roles (docs/sharing.md): a token makes every client without it a viewer
