@@ -1,5 +1,5 @@
 """In-process scene sessions shared by the tests in tests/app: the MiniDelta and the four-bar on a
-viser server on a free port (the four-bar with one connected client), and their helpers."""
+viser server on a free port (the four-bar with one connected client), and their helpers; `linked_session`, a robot served with the in-process sim robot link."""
 
 from __future__ import annotations
 
@@ -103,3 +103,34 @@ def barrier(app, cl):
     want = not app.show_frames
     cl.set_value("Show frames", want)
     wait_until(lambda: app.show_frames == want, what="barrier")
+
+
+def linked_session(path, robot: str, initial, rate: float = 500, latency: float = 0.02, link_args=None,
+                   link_kwargs=None, **app_kwargs):
+    """Generator for a module fixture: `path`'s robot `robot` served by an App with the
+    in-process sim robot link (started at `initial`, SI) and one connected client; yields (app,
+    live robot, link, client), then closes all. `link_args`: more `--driver sim` options
+    (thermal_time...), `link_kwargs`: more `make_link` keywords (gravity...)."""
+    from argparse import Namespace
+
+    from cinegen_app.kinematics import Kinematics
+    from cinegen_app.robot import joint_limits, make_link
+
+    doc = load_raff(path)
+    model = doc.robots[robot]
+    kin = Kinematics(model)
+    limits = joint_limits(model, kin)
+    options = Namespace(driver="sim", latency=latency, command_rate=100.0, **(link_args or {}))
+    link = make_link(options, robot, limits, initial=initial, **(link_kwargs or {}))
+    link.start()
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    app = App(server, [Source(Path(path).name, path, doc)], rate=rate, watch=False, links={robot: link}, **app_kwargs)
+    client = Client.connect(f"http://127.0.0.1:{server.get_port()}")
+    client.wait_for_scene()
+    try:
+        yield app, app.robots[0], link, client
+    finally:
+        client.close()
+        link.stop_and_close()
+        app.close()
+        server.stop()

@@ -14,6 +14,7 @@ import pytest
 import viser
 
 import polling
+from scene_sessions import linked_session
 from cinegen_app import load_raff
 from cinegen_app.client import Client
 from cinegen_app.kinematics import Kinematics
@@ -28,24 +29,9 @@ HOME = np.radians([0.0, -45.0, 0.0, -135.0, 0.0, 90.0, 45.0])
 
 @pytest.fixture(scope="module")
 def session():
-    doc = load_raff(PANDA)
-    robot = doc.robots["panda"]
-    kin = Kinematics(robot)
-    limits = joint_limits(robot, kin)
-    link = make_link(Namespace(driver="sim", latency=0.02, command_rate=100.0, thermal_time=0.3), "panda", limits,
-                     initial=HOME, gravity=gravity_load(kin))
-    link.start()
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    app = App(server, [Source("panda.raff", PANDA, doc)], rate=500, watch=False, links={"panda": link})
-    client = Client.connect(f"http://127.0.0.1:{server.get_port()}")
-    client.wait_for_scene()
-    try:
-        yield app, app.robots[0], link, client
-    finally:
-        client.close()
-        link.stop_and_close()
-        app.close()
-        server.stop()
+    robot = load_raff(PANDA).robots["panda"]
+    yield from linked_session(PANDA, "panda", HOME, link_args={"thermal_time": 0.3},
+                              link_kwargs={"gravity": gravity_load(Kinematics(robot))})
 
 
 def body_colour(client, nid):

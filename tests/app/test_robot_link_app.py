@@ -7,21 +7,15 @@ kernels the app uses) for the commanded-measured gap, the link's own state for t
 from __future__ import annotations
 
 import types
-from argparse import Namespace
 from pathlib import Path
 
 import numpy as np
 import pytest
-import viser
 
 import polling
-from cinegen_app import load_raff
-from cinegen_app.client import Client
-from cinegen_app.kinematics import Kinematics
-from cinegen_app.robot import joint_limits, make_link
+from scene_sessions import linked_session
 from cinegen_app.robot.link import LINK_OK
 from cinegen_app.scene import ghost as G
-from cinegen_app.scene.app import App, Source
 
 PANDA = Path(__file__).resolve().parents[2] / "robots" / "panda.raff"
 START = np.radians([20.0, -30.0, 10.0, -120.0, 5.0, 100.0, 40.0])
@@ -29,24 +23,7 @@ START = np.radians([20.0, -30.0, 10.0, -120.0, 5.0, 100.0, 40.0])
 
 @pytest.fixture(scope="module")
 def session():
-    doc = load_raff(PANDA)
-    robot = doc.robots["panda"]
-    kin = Kinematics(robot)
-    limits = joint_limits(robot, kin)
-    link = make_link(Namespace(driver="sim", latency=0.02, command_rate=100.0), "panda", limits, initial=START)
-    link.start()
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    app = App(server, [Source("panda.raff", PANDA, doc)], rate=500, watch=False, links={"panda": link},
-              deadman_button=5)
-    client = Client.connect(f"http://127.0.0.1:{server.get_port()}")
-    client.wait_for_scene()
-    try:
-        yield app, app.robots[0], link, client
-    finally:
-        client.close()
-        link.stop_and_close()
-        app.close()
-        server.stop()
+    yield from linked_session(PANDA, "panda", START, deadman_button=5)
 
 
 def color_of_ghost(r):

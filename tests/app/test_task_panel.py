@@ -9,20 +9,17 @@ from __future__ import annotations
 
 import copy
 import json
-from argparse import Namespace
 
 import numpy as np
 import pytest
-import viser
 
 import polling
+from scene_sessions import linked_session
 from task_helpers import FIVE, ROBOTS
 
 from cinegen_app import load_raff
-from cinegen_app.client import Client
 from cinegen_app.kinematics import Kinematics
-from cinegen_app.robot import joint_limits, make_link
-from cinegen_app.scene.app import App, Source
+from cinegen_app.robot import joint_limits
 from cinegen_app.record.reader import open_recording
 from cinegen_app.tasks import load_task
 
@@ -31,25 +28,16 @@ TABLE = ROBOTS / "panda-table.raff"
 
 @pytest.fixture(scope="module")
 def session():
-    doc = load_raff(TABLE)
-    robot = doc.robots["panda"]
-    kin = Kinematics(robot)
-    limits = joint_limits(robot, kin)
-    start = np.radians([FIVE["waypoints"][0]["joints"][n] for n in limits.names])
-    link = make_link(Namespace(driver="sim", latency=0.02, command_rate=100.0), "panda", limits, initial=start)
-    link.start()
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    app = App(server, [Source("panda-table.raff", TABLE, doc)], rate=200, watch=False, links={"panda": link})
-    client = Client.connect(f"http://127.0.0.1:{server.get_port()}")
-    client.wait_for_scene()
-    polling.wait_until(lambda: link.link == "ok", 10, "link ok")
+    robot = load_raff(TABLE).robots["panda"]
+    names = joint_limits(robot, Kinematics(robot)).names
+    start = np.radians([FIVE["waypoints"][0]["joints"][n] for n in names])
+    sessions = linked_session(TABLE, "panda", start, rate=200)
+    s = next(sessions)
     try:
-        yield app, app.robots[0], link, client
+        polling.wait_until(lambda: s[2].link == "ok", 10, "link ok")
+        yield s
     finally:
-        client.close()
-        link.stop_and_close()
-        app.close()
-        server.stop()
+        sessions.close()
 
 
 def listing(app) -> str:
