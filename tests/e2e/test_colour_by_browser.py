@@ -156,6 +156,11 @@ def test_hot_joint_turns_its_link_warm(rig, browser):
         assert (warm(img) & changed(img)).sum() < 30
         c.set_value("Colour by", "none")
         img = B.stable_screenshot(page, at_least=1.0, region=VIEW[1])
-        assert changed(img).sum() < 100  # its own colours again
+        # its own colours again: none of the map's colours nor the alarm red left on the links
+        h, sat = hue_sat(img)
+        assert (warm(img) & changed(img)).sum() < 30
+        assert (cool(img) & changed(img)).sum() < 30
+        assert (changed(img) & ((h < 15) | (h > 345)) & (sat > 0.35)).sum() < 30
+        assert changed(img).sum() < 1000  # (a redraw of the view's edges may differ by a few hundred)
     finally:
         page.close()
