@@ -275,12 +275,13 @@ class SerialDeviceSensor(Sensor):
         seen = getattr(dec, "problem_count", 0)
         events = dec.feed(data)
         if getattr(dec, "problem_count", 0) != seen:
-            self.last_problem = f"{dec.last_problem} (since connect)"
+            problem = f"{dec.last_problem} (since connect)"
             now = time.monotonic()
             if now - self._problem_logged >= 1.0:  # at most one line a second
                 self._problem_logged = now
                 log.warning("%s on %s: %s; %d bad bytes in all", self.name, self.port,
-                            self.last_problem, self.bad_bytes)
+                            problem, self.bad_bytes)
+            self.last_problem = problem  # after the log line: whoever sees it can find the line
         self.model = self.decoder.model
         for ev in events:
             if self.on_event is not None:

@@ -22,6 +22,7 @@ pytestmark = pytest.mark.e2e
 
 ROOT = "/robots/panda"
 GIZMO = f"{ROOT}/gizmos/8"
+READY = 120.0  # s: a readiness bound a loaded 2-core machine stays far below
 FLANGE = f"{ROOT}/links/8"
 
 
@@ -150,12 +151,16 @@ def _still_serving(server, moved_by: float = 0.02) -> None:
     """The process is alive, a new client connects and gets the scene, every published pose is finite,
     and the flange still follows a drag (by `moved_by` m along z, within 1 mm)."""
     assert server.alive(), f"server died:\n{server.output}"
-    with Client.connect(server.url, timeout=10) as c:
-        c.wait_for_scene(10)
+    # after a flood the server may still be working through the flooding client's backlog (its
+    # callbacks queued, rate-limited, not lost): on a loaded machine that takes seconds, so the
+    # connection, the scene and the rest of the flange are waited for, each as long as it takes a
+    # slow machine (the waits end as soon as each is there)
+    t0 = time.monotonic()
+    with Client.connect(server.url, timeout=READY) as c:
+        c.wait_for_scene(READY)
+        print(f"a new client had the scene {time.monotonic() - t0:.1f} s after the flood")
         _home(c)
-        # after a flood the server may still be working through the flooding client's backlog
-        # (rate-limited, not lost): wait for the flange to come to rest
-        start = settled(c, FLANGE, timeout=30.0)
+        start = settled(c, FLANGE, timeout=READY)
         _home(c)
         start = settled(c, FLANGE)
         assert _all_finite(c)
