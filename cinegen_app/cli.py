@@ -20,7 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     s.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 = any free port)")
     s.add_argument("--rate", type=float, default=500.0, help="solver rate in Hz (default 500)")
-    from .engine_types import ENGINE_KINDS
+    from .engine.types import ENGINE_KINDS
     s.add_argument("--engine", choices=sorted(ENGINE_KINDS), default="process",
                    help="where each robot's solver thread runs: a process of its own (default; its "
                         "deadlines do not wait for the web server) or a thread of the app")

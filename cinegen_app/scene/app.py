@@ -32,7 +32,7 @@ from typing import Iterator
 
 import viser
 
-from ..engine_types import ENGINE_KINDS
+from ..engine.types import ENGINE_KINDS
 from ..record.recorder import RecordError
 from ..record.session import DEFAULT_DIRECTORY, SessionRecorder
 from .camera import Camera

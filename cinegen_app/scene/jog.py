@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Callable, Iterable
 
 import numpy as np
 
-from ..engine_targets import apply_delta
+from ..engine.targets import apply_delta
 from ..rotations import matrix_to_rotvec
 
 if TYPE_CHECKING:

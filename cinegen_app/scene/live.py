@@ -42,7 +42,7 @@ class LiveRobot:
         self.notes = notes
         self.kin = Kinematics(robot)
         if engine == "process":  # the fixed-rate thread away from viser's interpreter lock
-            from ..engine_remote import ProcessEngine
+            from ..engine.remote import ProcessEngine
             self.engine: Engine = ProcessEngine(self.kin, robot, rate=rate)
         else:
             self.engine = Engine(self.kin, rate=rate)

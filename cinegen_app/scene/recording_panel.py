@@ -176,7 +176,7 @@ class RecordingPanel(Panel):
                 self._lock.release()
 
     def _engine_stats(self) -> None:
-        """An `engine_stats` event per robot (at start and stop): the engine's own counters, so
+        """An `engine.stats` event per robot (at start and stop): the engine's own counters, so
         a reader can check that every solver step is in the file."""
         for r in list(self.app.robots):
             st = r.engine.stats

@@ -34,7 +34,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..engine_stats import settle_gc
+from ..engine.stats import settle_gc
 from .roles import is_loopback  # one definition: what counts as a local host
 
 log = logging.getLogger("cinegen.serve")
@@ -186,7 +186,7 @@ def main(args) -> int:
     plain.defer(on_demand={"collision": lambda: preparation.add("collision")})
     engine_kind = getattr(args, "engine", "process")
     if engine_kind == "process":
-        from ..engine_remote import prestart
+        from ..engine.remote import prestart
         # the first robot's engine process imports and prepares meanwhile; a spare for the next
         # robot is kept only where the Robot dropdown offers several (else 120 MB idle)
         prestart(keep=not args.files or len(args.files) > 1)
@@ -315,7 +315,7 @@ def main(args) -> int:
         if app is not None:
             app.close()
         if engine_kind == "process":
-            from ..engine_remote import close_spares
+            from ..engine.remote import close_spares
             close_spares()
         roles.close()
         server.stop()

@@ -43,7 +43,7 @@ class Sensor:
 
     device = "generic"
     #: Whoever pushes into this sensor calls the engine's `wake()` afterwards (the scene does for a
-    #: gizmo); an engine in another process then needs not poll it (`engine_remote`).
+    #: gizmo); an engine in another process then needs not poll it (`engine.remote`).
     wakes_engine = False
 
     def __init__(self, sensor_id: int, translation: int = 3, rotation: int = 3, name: str | None = None):

@@ -440,8 +440,8 @@ class SlowSolver(BusySolver):
 def test_missed_rate_is_missed_over_counted_ticks(monkeypatch):
     """Truth: the wall clock. A solver that takes two periods on every step misses every
     deadline: the rate (over the last ticks) is 1; the GUI line shows it in percent."""
-    import cinegen_app.engine as engine_mod
-    from cinegen_app.engine_stats import ADAPT_UP
+    import cinegen_app.engine.core as engine_mod
+    from cinegen_app.engine.stats import ADAPT_UP
     from cinegen_app.scene.gui import stats_markdown
     monkeypatch.setattr(engine_mod, "STARTUP_GRACE_S", 0.0)
     solver = SlowSolver()
@@ -464,8 +464,8 @@ def test_an_engine_that_cannot_hold_its_rate_lowers_it_and_says_so(monkeypatch):
     """Truth: the wall clock. Steps of 8 ms cannot hold 500 Hz (2 ms): the engine lowers its rate
     to at most 1 / 8 ms = 125 Hz and the GUI line says so; at a slow requested rate (40 Hz) a
     cheap solver holds, an engine started low climbs back to the requested rate."""
-    import cinegen_app.engine as engine_mod
-    from cinegen_app.engine_stats import ADAPT_UP
+    import cinegen_app.engine.core as engine_mod
+    from cinegen_app.engine.stats import ADAPT_UP
     from cinegen_app.scene.gui import stats_markdown
     monkeypatch.setattr(engine_mod, "STARTUP_GRACE_S", 0.0)
     monkeypatch.setattr(engine_mod, "ADAPT_EVERY_S", 0.1)
@@ -512,7 +512,7 @@ def test_start_lowers_the_thread_switch_interval_and_never_raises_it():
     to SWITCH_INTERVAL_S; an interval already below it is left alone."""
     import sys
 
-    from cinegen_app import engine as E
+    from cinegen_app.engine import core as engine_core
 
     before = sys.getswitchinterval()
     try:
@@ -520,11 +520,11 @@ def test_start_lowers_the_thread_switch_interval_and_never_raises_it():
         eng = Engine(PlanarKin(), StillSolver(), rate=100)
         eng.start()
         eng.stop()
-        assert sys.getswitchinterval() == pytest.approx(E.SWITCH_INTERVAL_S)
-        sys.setswitchinterval(E.SWITCH_INTERVAL_S / 2)
+        assert sys.getswitchinterval() == pytest.approx(engine_core.SWITCH_INTERVAL_S)
+        sys.setswitchinterval(engine_core.SWITCH_INTERVAL_S / 2)
         eng.start()
         eng.stop()
-        assert sys.getswitchinterval() == pytest.approx(E.SWITCH_INTERVAL_S / 2)
+        assert sys.getswitchinterval() == pytest.approx(engine_core.SWITCH_INTERVAL_S / 2)
     finally:
         sys.setswitchinterval(before)
 
@@ -584,7 +584,7 @@ def test_misses_of_short_ticks_that_woke_late_do_not_lower_the_rate(monkeypatch)
     engine with 8 ms steps at 500 Hz still lowers it (the other test above). At 200 Hz a tick's own
     work would have to take 2.5 ms (ADAPT_SLOW_TICK of the period) to count against the rate,
     which a loaded machine's hiccups do not reach (at 500 Hz, 1 ms, they did)."""
-    import cinegen_app.engine as engine_mod
+    import cinegen_app.engine.core as engine_mod
     monkeypatch.setattr(engine_mod, "STARTUP_GRACE_S", 0.0)
     monkeypatch.setattr(engine_mod, "ADAPT_EVERY_S", 0.25)
     eng = Engine(PlanarKin(), BusySolver(), rate=200)

@@ -12,7 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from cinegen_app import engine as engine_mod
+from cinegen_app.engine import core as engine_mod
 from cinegen_app.engine import Engine
 from cinegen_app.kinematics import Kinematics
 from cinegen_app.kinematics.constraints import Target

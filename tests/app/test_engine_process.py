@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from cinegen_app.engine import Engine
-from cinegen_app.engine_remote import ProcessEngine
+from cinegen_app.engine.remote import ProcessEngine
 from cinegen_app.kinematics import Kinematics, Solver
 from cinegen_app.model import Obstacle
 from cinegen_app.raff.parser import load_raff
@@ -283,3 +283,15 @@ def test_a_sensor_that_does_not_wake_the_engine_is_polled(pair):
     goal = T0[:3, 3] + [0.005, 0.0, 0.0]
     wait_until(lambda: np.allclose(remote.target(node)[:3, 3], goal, atol=1e-12), 10.0, "the summed increments")
     wait_until(lambda: np.linalg.norm(remote.poses()[node][:3, 3] - goal) < 1e-6, 10.0, "the platform")
+
+
+def test_every_command_of_the_protocol_has_its_handler_in_the_process():
+    """Truth: the protocol module's own lists: each Command the app can send is applied by the
+    process (one handler each, none left over), and a forwarded command is an Engine method."""
+    from cinegen_app.engine import Engine
+    from cinegen_app.engine.host import COMMANDS
+    from cinegen_app.engine.protocol import FORWARDED, Command
+
+    assert set(COMMANDS) == set(Command) - {Command.EXIT}  # exit ends the serving loop itself
+    assert all(callable(getattr(Engine, c.value, None)) for c in FORWARDED)
+    assert all(COMMANDS[c.value] is COMMANDS[c] for c in COMMANDS)  # found by the plain string sent

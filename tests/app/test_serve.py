@@ -151,7 +151,7 @@ def test_settle_gc_freezes_what_start_up_built():
     the permanent generation (full collections no longer scan them); a later object does not."""
     import gc
 
-    from cinegen_app.engine_stats import settle_gc
+    from cinegen_app.engine.stats import settle_gc
 
     built = [[i] for i in range(1000)]
     try:
@@ -177,7 +177,7 @@ def _engine_hosts(parent: int) -> set[int]:
             ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
         except (OSError, ValueError, IndexError):
             continue
-        if ppid == parent and b"cinegen_app.engine_host" in cmd:
+        if ppid == parent and b"cinegen_app.engine.host" in cmd:
             out.add(int(d.name))
     return out
 

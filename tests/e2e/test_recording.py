@@ -2,7 +2,7 @@
 
 Truths: what the client sent (the drag poses) and saw (the published link poses, decomposed
 into joint values with the Khalil-Kleinfinger definition in tests/truth.py, see
-`joint_values_from_poses`), the engine's own step counters (written as `engine_stats` events
+`joint_values_from_poses`), the engine's own step counters (written as `engine.stats` events
 at start and stop), and the `mcap` package's own readers (the summary-based `make_reader` for
 a finished file, the `NonSeekingReader` for a file cut short).
 """

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cinegen_app.engine import Engine
-from cinegen_app.engine_remote import ProcessEngine
+from cinegen_app.engine.remote import ProcessEngine
 from cinegen_app.kinematics import Kinematics, Solver
 from cinegen_app.raff.parser import load_raff
 from cinegen_app.rotations import rotvec_to_matrix

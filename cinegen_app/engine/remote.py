@@ -1,10 +1,10 @@
-"""The app's side of an engine process: `ProcessEngine`, an `Engine` whose fixed-rate thread runs in `engine_host`.
+"""The app's side of an engine process: `ProcessEngine`, an `Engine` whose fixed-rate thread runs in `host`.
 
 In the served app the engine thread shared one interpreter lock with viser's event loop, the
 publisher and the GUI; a tick woken on time then often waited for the lock and missed its 2 ms
 deadline. `ProcessEngine` keeps the same API and contracts as `Engine` (it is one) but runs the
 solver, its fixed-rate thread, the singularity guard's filter and collision avoidance in a
-process of its own (`python -m cinegen_app.engine_host`), over a socket pair:
+process of its own (`python -m cinegen_app.engine.host`), over a socket pair:
 
 - Every method that changes the state (attach, set_target, set_lock, set_joint, set_q, reset,
   ...) is applied here at once, as `Engine` does (so a caller reads its effect back at once, and
@@ -39,9 +39,10 @@ from typing import Any
 
 import numpy as np
 
-from .engine import Engine
-from .engine_stats import EngineStats, TickRecord
-from .sensors.base import Sensor
+from .core import Engine
+from .protocol import Call, Command, Reply
+from .stats import EngineStats, TickRecord
+from ..sensors.base import Sensor
 
 log = logging.getLogger(__name__)
 
@@ -70,12 +71,12 @@ _keep_spare = False
 
 
 def _start_host() -> tuple[subprocess.Popen, Connection]:
-    """An engine process (`engine_host`) and our end of its socket; it imports and waits for a robot."""
+    """An engine process (`host`) and our end of its socket; it imports and waits for a robot."""
     ours, theirs = socket.socketpair()
     env = dict(os.environ)
     root = str(Path(__file__).resolve().parent.parent)  # cinegen_app importable from anywhere
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    proc = subprocess.Popen([sys.executable, "-m", "cinegen_app.engine_host", str(theirs.fileno())],
+    proc = subprocess.Popen([sys.executable, "-m", "cinegen_app.engine.host", str(theirs.fileno())],
                             pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, env=env)
     theirs.close()
     return proc, Connection(ours.detach())
@@ -179,7 +180,7 @@ class ProcessEngine(Engine):
     an engine process (see the module). `kin` is the app's own kinematics of the same robot."""
 
     def __init__(self, kin, robot, rate: float = 500.0, solver=None):
-        from .kinematics.solver import Solver
+        from ..kinematics.solver import Solver
         super().__init__(kin, solver if solver is not None else Solver(kin), rate)
         self.solver = SolverRelay(self.solver, self)
         self._robot = robot
@@ -220,7 +221,7 @@ class ProcessEngine(Engine):
         conn.send((self._robot, self.rate))
         threading.Thread(target=self._receive, args=(conn, proc), name=RECEIVER, daemon=True).start()
 
-    def _send(self, name: str, *args: Any, mirror: bool = False) -> int:
+    def _send(self, command: Command, *args: Any, mirror: bool = False) -> int:
         """Send one command; `mirror`: it changes q, targets or locks (see `_apply`)."""
         with self._send_lock:
             self._seq += 1
@@ -229,7 +230,7 @@ class ProcessEngine(Engine):
             conn = self._conn
             if conn is not None:
                 try:
-                    conn.send((self._seq, name, args))
+                    conn.send((self._seq, command.value, args))
                 except (OSError, ValueError):  # the process ended: a restart replays the state
                     pass
             return self._seq
@@ -266,8 +267,8 @@ class ProcessEngine(Engine):
             self.restarts += 1
             self._renew()
             if self._started:
-                self._send("call", -1, "warmup")
-                self._send("start")
+                self._send(Command.CALL, -1, Call.WARMUP.value)
+                self._send(Command.START)
 
     def _renew(self) -> None:  # caller holds self._send_lock
         """A new process given the state kept here."""
@@ -276,34 +277,34 @@ class ProcessEngine(Engine):
 
     def _replay(self) -> None:  # caller holds self._send_lock
         q, atts, locks = self.snapshot()
-        self._send("set_q", q, False, mirror=True)
+        self._send(Command.SET_Q, q, False, mirror=True)
         for name, value in self._options.items():
-            self._send("option", name, value)
+            self._send(Command.OPTION, name, value)
         if self._obstacles is not None:
-            self._send("obstacles", self._obstacles)
-        self._send("step_options", dict(self._step_kwargs))
-        self._send("guard", self._guard_spec)
+            self._send(Command.OBSTACLES, self._obstacles)
+        self._send(Command.STEP_OPTIONS, dict(self._step_kwargs))
+        self._send(Command.GUARD, self._guard_spec)
         self._guard_sent = None
         self._sync_guard()
         for n, a in atts.items():
-            self._send("attach", n, id(a.sensor), a.sensor.name, a.translation, a.rotation, mirror=True)
-            self._send("restore", n, a.target, a.passive, mirror=True)
+            self._send(Command.ATTACH, n, id(a.sensor), a.sensor.name, a.translation, a.rotation, mirror=True)
+            self._send(Command.RESTORE, n, a.target, a.passive, mirror=True)
         for j, v in locks.items():
-            self._send("set_lock", j, v, mirror=True)
+            self._send(Command.SET_LOCK, j, v, mirror=True)
 
     def _dispatch(self, msg: tuple) -> None:
         kind = msg[0]
-        if kind in ("step", "state"):
+        if kind in (Reply.STEP, Reply.STATE):
             self._apply(*msg[1:])
-        elif kind == "stats":
+        elif kind == Reply.STATS:
             self._timing(msg[1:])
-        elif kind == "reply":
+        elif kind == Reply.REPLY:
             with self._calls:
                 self._replies[msg[1]] = msg[2]
                 self._calls.notify_all()
-        elif kind == "hello":
+        elif kind == Reply.HELLO:
             self._hello.set()
-        elif kind == "failed":
+        elif kind == Reply.FAILED:
             self._failed = msg[1]
             self._record_error(RuntimeError(msg[1]), "engine process start")
             self._closing = True  # the same robot would fail again: no restart
@@ -337,12 +338,12 @@ class ProcessEngine(Engine):
             except Exception as exc:  # a listener must not stop the engine
                 self._record_error(exc, "step listener")
 
-    def _call(self, what: str, timeout: float) -> Any:
+    def _call(self, what: Call, timeout: float) -> Any:
         with self._calls:
             self._call_id += 1
             cid = self._call_id
         proc = self._proc
-        self._send("call", cid, what)
+        self._send(Command.CALL, cid, what.value)
         with self._calls:
             self._calls.wait_for(lambda: cid in self._replies or proc is None or proc.poll() is not None,
                                  timeout)
@@ -368,7 +369,7 @@ class ProcessEngine(Engine):
             if items:
                 if any(rd is not None for rd, _ in items.values()):
                     self._fresh = True
-                self._send("readings", items)
+                self._send(Command.READINGS, items)
 
     def _poll(self) -> None:
         period = POLL_S
@@ -389,7 +390,7 @@ class ProcessEngine(Engine):
         key = (guard.revision, guard.mode)
         if key != self._guard_sent:
             self._guard_sent = key
-            self._send("guard_state", guard.mode, guard.snapshot())
+            self._send(Command.GUARD_STATE, guard.mode, guard.snapshot())
 
     def wake(self) -> None:
         """A sensor has a new reading: it is sent now (the process then ticks at once)."""
@@ -403,13 +404,13 @@ class ProcessEngine(Engine):
         """The process's warm-up tick (waits for the process to start); its result."""
         if not self._hello.wait(START_TIMEOUT_S) or self._failed is not None:
             raise RuntimeError(f"the engine process did not start: {self._failed or 'timed out'}")
-        return self._call("warmup", START_TIMEOUT_S)
+        return self._call(Call.WARMUP, START_TIMEOUT_S)
 
     def tick(self):
         """One synchronous tick in the process (readings and the guard's state sent first); its result."""
         self._forward()
         self._sync_guard()
-        out = self._call("tick", CALL_TIMEOUT_S)
+        out = self._call(Call.TICK, CALL_TIMEOUT_S)
         return None if isinstance(out, BaseException) else out
 
     def start(self) -> None:
@@ -417,7 +418,7 @@ class ProcessEngine(Engine):
             if self._proc is None or self._proc.poll() is not None:
                 self._renew()
             self._started = True
-            self._send("start")
+            self._send(Command.START)
         if self._poller is None or not self._poller.is_alive():
             self._poll_stop.clear()
             self._poller = threading.Thread(target=self._poll, name="cinegen-engine-poll", daemon=True)
@@ -430,7 +431,7 @@ class ProcessEngine(Engine):
             self._closing = True
             self._started = False
             conn, proc = self._conn, self._proc
-            self._send("exit")
+            self._send(Command.EXIT)
         if proc is not None:
             _end(proc, timeout)
         if conn is not None:
@@ -454,7 +455,7 @@ class ProcessEngine(Engine):
         received here; else the latest it sent), summarised here."""
         # (not on the receiving thread, a listener's: the answer would wait behind it)
         if self.running and self._hello.is_set() and threading.current_thread().name != RECEIVER:
-            fresh = self._call("stats", STATS_TIMEOUT_S)
+            fresh = self._call(Call.STATS, STATS_TIMEOUT_S)
             if isinstance(fresh, tuple):
                 self._timing(fresh)
         with self._lock:
@@ -473,53 +474,53 @@ class ProcessEngine(Engine):
 
     def reset_stats(self) -> None:
         super().reset_stats()
-        self._send("reset_stats")
+        self._send(Command.RESET_STATS)
 
     # -- the state: applied here, then sent ---------------------------------------------------
     def attach(self, node: int, sensor: Sensor, translation: int = 3, rotation: int = 3) -> None:
         super().attach(node, sensor, translation, rotation)
-        self._send("attach", node, id(sensor), sensor.name, int(translation), int(rotation), mirror=True)
+        self._send(Command.ATTACH, node, id(sensor), sensor.name, int(translation), int(rotation), mirror=True)
 
     def detach(self, node: int) -> Sensor | None:
         out = super().detach(node)
-        self._send("detach", node, mirror=True)
+        self._send(Command.DETACH, node, mirror=True)
         return out
 
     def set_target(self, node: int, base_T_target: np.ndarray) -> None:
         super().set_target(node, base_T_target)
-        self._send("set_target", node, np.array(base_T_target, dtype=float), mirror=True)
+        self._send(Command.SET_TARGET, node, np.array(base_T_target, dtype=float), mirror=True)
 
     def rezero(self, node: int | None = None) -> None:
         super().rezero(node)
-        self._send("rezero", node, mirror=True)
+        self._send(Command.REZERO, node, mirror=True)
 
     def set_passive(self, node: int | None, passive: bool) -> None:
         super().set_passive(node, passive)
-        self._send("set_passive", node, bool(passive), mirror=True)
+        self._send(Command.SET_PASSIVE, node, bool(passive), mirror=True)
 
     def set_lock(self, joint: int, value: float) -> None:
         super().set_lock(joint, value)
-        self._send("set_lock", joint, float(value), mirror=True)
+        self._send(Command.SET_LOCK, joint, float(value), mirror=True)
 
     def release_lock(self, joint: int | None = None) -> None:
         super().release_lock(joint)
-        self._send("release_lock", joint, mirror=True)
+        self._send(Command.RELEASE_LOCK, joint, mirror=True)
 
     def set_joint(self, joint: int, value: float, rezero: bool = True) -> None:
         super().set_joint(joint, value, rezero)
-        self._send("set_joint", joint, float(value), bool(rezero), mirror=True)
+        self._send(Command.SET_JOINT, joint, float(value), bool(rezero), mirror=True)
 
     def set_q(self, q: np.ndarray, rezero: bool = True) -> None:
         super().set_q(q, rezero)
-        self._send("set_q", np.asarray(q, dtype=float).reshape(-1), bool(rezero), mirror=True)
+        self._send(Command.SET_Q, np.asarray(q, dtype=float).reshape(-1), bool(rezero), mirror=True)
 
     def reset(self) -> None:
         super().reset()
-        self._send("reset", mirror=True)
+        self._send(Command.RESET, mirror=True)
 
     def set_step_options(self, **options: Any) -> None:
         super().set_step_options(**options)
-        self._send("step_options", options)
+        self._send(Command.STEP_OPTIONS, options)
 
     def set_step_guard(self, guard: Any) -> None:
         super().set_step_guard(guard)
@@ -530,15 +531,15 @@ class ProcessEngine(Engine):
         with self._send_lock:
             self._guard_spec = spec
             self._guard_sent = None
-            self._send("guard", spec)
+            self._send(Command.GUARD, spec)
             self._sync_guard()
 
     def _set_option(self, name: str, value: Any) -> None:
         with self._send_lock:
             self._options[name] = value
-            self._send("option", name, value)
+            self._send(Command.OPTION, name, value)
 
     def _set_obstacles(self, obstacles: list) -> None:
         with self._send_lock:
             self._obstacles = list(obstacles)
-            self._send("obstacles", self._obstacles)
+            self._send(Command.OBSTACLES, self._obstacles)

@@ -1,13 +1,13 @@
 """The engine: a fixed-rate thread that turns sensor readings into joint motion.
 
 Each tick (default 500 Hz) reads every attached sensor once, turns the readings into targets
-(`engine_targets`), runs one bounded `solver.step(q, targets, locked)` (the dragged target below
+(`targets`), runs one bounded `solver.step(q, targets, locked)` (the dragged target below
 the pins) and stores the new q under a lock. The engine lowers its own rate to one the machine
-can hold (`engine_stats.adapt_rate`), rehearses the latest step on idle ticks of a live drag
+can hold (`stats.adapt_rate`), rehearses the latest step on idle ticks of a live drag
 (`solver.rehearse`), sleeps on an Event between deadlines (`wake()` ends the wait) and never
 dies: a tick's exception is counted and the last good q kept. Every public method is
 thread-safe; the solver runs outside the state lock, and a `reset()` / `set_joint()` during a
-step wins. Kinematics and solver are injected (`engine_types` protocols): no viser, no device
+step wins. Kinematics and solver are injected (`types` protocols): no viser, no device
 driver here. The whole story, with the reasons: docs/engine.md.
 """
 
@@ -22,14 +22,14 @@ from typing import Any
 
 import numpy as np
 
-from .engine_stats import (  # noqa: F401  (re-exported: the engine's public names)
+from .stats import (  # noqa: F401  (re-exported: the engine's public names)
     ADAPT_DOWN, ADAPT_HIGH, ADAPT_LOW, ADAPT_SLOW_TICK, ADAPT_UP, IDLE_AFTER_S, MIN_RATE_HZ, STATS_WINDOW,
     EngineStats, TickRecord, adapt_rate)
-from .engine_targets import (  # noqa: F401
+from .targets import (  # noqa: F401
     apply_delta, apply_reading, dragged_targets, solver_target, solver_targets)
-from .engine_types import (  # noqa: F401
+from .types import (  # noqa: F401
     Attachment, KinematicsModel, StepListener, StepResult, StepSolver)
-from .sensors.base import Reading, Sensor
+from ..sensors.base import Reading, Sensor
 
 log = logging.getLogger(__name__)
 
@@ -62,7 +62,7 @@ class Engine:
             raise ValueError(f"rate must be a positive number of Hz, got {rate!r}")
         self.kin = kin
         if solver is None:
-            from .kinematics.solver import Solver
+            from ..kinematics.solver import Solver
             solver = Solver(kin)
         self.solver = solver
         self.rate = float(rate)
@@ -577,7 +577,7 @@ class Engine:
         return dragged_targets(self._attachments.values(), now, DRAG_WINDOW_S)
 
     def _targets_locked(self) -> dict:  # caller holds self._lock
-        """The solver's targets (`engine_targets.solver_targets`: pins and the dragged level)."""
+        """The solver's targets (`targets.solver_targets`: pins and the dragged level)."""
         targets, self._dragged = solver_targets(self._attachments, self._dragged,
                                                 lambda: self._dragged_locked(time.monotonic()), self._poses_locked)
         return targets

@@ -7,9 +7,9 @@ from typing import Callable, Iterable, Mapping
 
 import numpy as np
 
-from .engine_types import Attachment
-from .rotations import rotvec_to_matrix
-from .sensors.base import Reading
+from .types import Attachment
+from ..rotations import rotvec_to_matrix
+from ..sensors.base import Reading
 
 
 def apply_delta(base_T_target: np.ndarray, delta: np.ndarray, frame: str,
@@ -89,7 +89,7 @@ def solver_target(att: Attachment, priority: int | None = None):
             return att.target[:3, 3].copy()
         if att.translation == 3 and att.rotation == 3:
             return att.target.copy()
-    from .kinematics.constraints import Target
+    from ..kinematics.constraints import Target
     if att.position_only and att.translation == 3:
         return Target(att.target[:3, 3].copy(), 3, 0, priority=priority or 0)
     return Target(att.target.copy(), att.translation, att.rotation, priority=priority or 0)

@@ -7,9 +7,9 @@ from typing import Any, Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 
-from .sensors.base import Sensor
+from ..sensors.base import Sensor
 
-#: Where a robot's engine runs: "thread" (in the app's process) or "process" (`engine_remote`).
+#: Where a robot's engine runs: "thread" (in the app's process) or "process" (`remote`).
 ENGINE_KINDS = ("thread", "process")
 
 

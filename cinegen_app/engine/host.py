@@ -1,6 +1,6 @@
-"""The engine process: one robot's `Engine` in an interpreter of its own, driven over a socket by `engine_remote`.
+"""The engine process: one robot's `Engine` in an interpreter of its own, driven over a socket by `remote`.
 
-`python -m cinegen_app.engine_host FD` is started by `engine_remote.ProcessEngine` with one end
+`python -m cinegen_app.engine.host FD` is started by `remote.ProcessEngine` with one end
 of a socket pair as FD. The first message is (robot, rate); the host builds the kinematics, the
 solver and the `Engine` from it, answers ("hello",), then applies the commands it receives in
 order (`(seq, name, args)`, see `COMMANDS`) and sends back, batched by one sender thread:
@@ -30,13 +30,14 @@ import threading
 import time
 from multiprocessing.connection import Connection
 
-from .engine import Engine
-from .engine_stats import settle_gc
-from .kinematics.solver import Solver  # imported before the robot comes: a spare host is ready sooner
-from .kinematics.tree import Kinematics
-from .sensors.base import Sensor
+from .core import Engine
+from .protocol import FORWARDED, Call, Command, Reply
+from .stats import settle_gc
+from ..kinematics.solver import Solver  # imported before the robot comes: a spare host is ready sooner
+from ..kinematics.tree import Kinematics
+from ..sensors.base import Sensor
 
-log = logging.getLogger("cinegen.engine_host")
+log = logging.getLogger("cinegen.engine.host")
 
 #: The engine's timing record is sent this often, s (the app also asks for it: `stats`).
 STATS_EVERY_S = 1.0
@@ -106,7 +107,7 @@ class Host:
 
     def _on_step(self, q, result, atts) -> None:
         """The engine's step listener (engine thread): enqueue the step, nothing more."""
-        self.out.put(("step", self.applied, q, lite(result), *self._targets(atts), self.engine.locks))
+        self.out.put((Reply.STEP.value, self.applied, q, lite(result), *self._targets(atts), self.engine.locks))
 
     @staticmethod
     def _targets(atts, copy: bool = True) -> tuple[dict, dict, dict]:
@@ -115,7 +116,7 @@ class Host:
 
     def _state(self) -> None:
         q, atts, locks = self.engine.snapshot()  # copies already
-        self.out.put(("state", self.applied, q, None, *self._targets(atts, copy=False), locks))
+        self.out.put((Reply.STATE.value, self.applied, q, None, *self._targets(atts, copy=False), locks))
 
     # -- from the app -------------------------------------------------------------------------
     def serve(self) -> None:
@@ -128,12 +129,12 @@ class Host:
             except (EOFError, OSError):
                 break
             if msg is not None:
-                if msg[1] == "exit":
+                if msg[1] == Command.EXIT:
                     break
                 self.handle(*msg)
             if time.monotonic() >= next_stats:
                 next_stats = time.monotonic() + STATS_EVERY_S
-                self.out.put(("stats", *self.engine.timing()))
+                self.out.put((Reply.STATS.value, *self.engine.timing()))
         self.engine.stop()
         self.out.put(None)
         self._sender.join(1.0)
@@ -144,13 +145,13 @@ class Host:
             COMMANDS[name](self, *args)
         except Exception as exc:
             self.engine.record_error(exc, f"command {name}")
-        if name == "call":
+        if name == Command.CALL:
             return
         self.applied = max(self.applied, seq)
-        if name != "readings":
+        if name != Command.READINGS:
             self._state()
 
-    # the commands (args as sent by engine_remote.ProcessEngine)
+    # the commands (args as sent by remote.ProcessEngine)
     def c_readings(self, items: dict) -> None:
         for key, (reading, dragging) in items.items():
             relay = self.relays.get(key)
@@ -183,7 +184,7 @@ class Host:
         if spec is None:
             self.guard = None
         else:
-            from .safety.guard import SingularityGuard
+            from ..safety.guard import SingularityGuard
             self.guard = SingularityGuard(self.kin, self.solver, **spec)
         self.engine.set_step_guard(self.guard)
 
@@ -202,15 +203,15 @@ class Host:
 
     def c_call(self, call_id: int, what: str) -> None:
         try:
-            if what == "stats":
+            if what == Call.STATS:
                 value = self.engine.timing()
             else:
-                value = lite(self.engine.warmup() if what == "warmup" else self.engine.tick())
+                value = lite(self.engine.warmup() if what == Call.WARMUP else self.engine.tick())
         except Exception as exc:  # the engine's own methods do not raise; say so if one did
             value = exc
-        if what == "warmup":
+        if what == Call.WARMUP:
             settle_gc()
-        self.out.put(("reply", call_id, value))
+        self.out.put((Reply.REPLY.value, call_id, value))
 
 
 def _forward(method: str):
@@ -218,12 +219,11 @@ def _forward(method: str):
 
 
 COMMANDS = {
-    "readings": Host.c_readings, "attach": Host.c_attach, "detach": Host.c_detach,
-    "restore": Host.c_restore, "guard": Host.c_guard, "guard_state": Host.c_guard_state,
-    "option": Host.c_option, "obstacles": Host.c_obstacles, "call": Host.c_call,
-    "step_options": lambda host, options: host.engine.set_step_options(**options),
-    **{m: _forward(m) for m in ("set_target", "rezero", "set_passive", "set_lock", "release_lock",
-                                "set_joint", "set_q", "reset", "reset_stats", "start", "stop")},
+    Command.READINGS: Host.c_readings, Command.ATTACH: Host.c_attach, Command.DETACH: Host.c_detach,
+    Command.RESTORE: Host.c_restore, Command.GUARD: Host.c_guard, Command.GUARD_STATE: Host.c_guard_state,
+    Command.OPTION: Host.c_option, Command.OBSTACLES: Host.c_obstacles, Command.CALL: Host.c_call,
+    Command.STEP_OPTIONS: lambda host, options: host.engine.set_step_options(**options),
+    **{command: _forward(command.value) for command in FORWARDED},
 }
 
 
@@ -235,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     conn = Connection(int(argv[0]))
     # the kernels load (or compile, side by side with the app: kinematics.prepare) while this
     # process waits for its robot; the engine runs them as plain Python until then
-    from .kinematics.prepare import prepare_in_background
+    from ..kinematics.prepare import prepare_in_background
     prepare_in_background()
     try:
         robot, rate = conn.recv()
@@ -244,11 +244,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     except Exception as exc:  # the app reports it and keeps its last q
         try:
-            conn.send([("failed", f"{type(exc).__name__}: {exc}")])
+            conn.send([(Reply.FAILED.value, f"{type(exc).__name__}: {exc}")])
         except OSError:
             pass
         return 1
-    host.out.put(("hello",))
+    host.out.put((Reply.HELLO.value,))
     host.serve()
     return 0
 
