@@ -93,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_driver_arguments(r)  # replay onto a robot: --driver sim|zenoh, --latency, --zenoh-*, --command-rate
     _package_option(r)  # the recorded URDF's package:// meshes
 
-    from .tasks.commands import add_arguments as add_task_arguments
+    from .commands.task import add_arguments as add_task_arguments
     add_task_arguments(sub)  # task check | run | export
 
     pub = sub.add_parser("publish", help="write a recorded session as a static web page")
@@ -131,27 +131,27 @@ def main(argv: list[str] | None = None) -> int:
     if hasattr(args, "package_path"):  # the commands that load robot files
         _set_package_path(args.package_path)
     if args.command == "check":
-        from .urdf.commands import check_main as run
+        from .commands.check import check_main as run
     elif args.command == "import":
-        from .urdf.commands import import_main as run
+        from .commands.convert import import_main as run
     elif args.command == "export" and args.file.lower().endswith(".mcap"):
-        from .record.csv_export import main as run
+        from .commands.convert import export_csv_main as run
     elif args.command == "export":
-        from .urdf.commands import export_main as run
+        from .commands.convert import export_main as run
     elif args.command == "serve":
-        from .scene.serve import main as run
+        from .commands.serve import main as run
     elif args.command == "sensor":
-        from .sensors.monitor import main as run
+        from .commands.sensor import main as run
     elif args.command == "fake-device":
-        from .sensors.fake_device import main as run
+        from .commands.fake_device import main as run
     elif args.command == "robot-sim":
-        from .robot.sim_process import main as run
+        from .commands.robot_sim import main as run
     elif args.command == "replay":
-        from .scene.replay import main as run
+        from .commands.replay import main as run
     elif args.command == "publish":
-        from .record.publish import main as run
+        from .commands.publish import main as run
     elif args.command == "task":
-        from .tasks.commands import main as run
+        from .commands.task import main as run
     else:  # pragma: no cover - argparse refuses unknown commands
         return 2
     return int(run(args) or 0)

@@ -107,25 +107,3 @@ def export_csv(mcap_path: str | os.PathLike, csv_path: str | os.PathLike) -> int
             w.writerow(row)
             rows += 1
     return rows
-
-
-def main(args) -> int:
-    """The CLI entry: `cinegen export FILE.mcap --csv OUT.csv`."""
-    import sys
-
-    from .reader import RecordingError
-
-    if not args.csv:
-        print("cinegen export: a recording exports with --csv OUT.csv", file=sys.stderr)
-        return 2
-    from ..scene.progress import progress, show_in_terminal
-
-    show_in_terminal()
-    try:
-        with progress(None, f"Exporting {args.file}"):  # the terminal shows a long export
-            rows = export_csv(args.file, args.csv)
-    except (RecordingError, ValueError, OSError) as exc:
-        print(f"cinegen export: {exc}", file=sys.stderr)
-        return 2
-    print(f"wrote {rows} rows to {args.csv}")
-    return 0

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from cinegen_app.scene.serve import is_loopback, reserve_port, url_of
+from cinegen_app.commands.serve import is_loopback, reserve_port, url_of
 
 REPO = Path(__file__).resolve().parents[2]
 

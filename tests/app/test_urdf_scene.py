@@ -14,7 +14,7 @@ import viser
 from urdf_helpers import missing_robot_data
 
 from cinegen_app.scene.app import App, Source
-from cinegen_app.scene.serve import file_source
+from cinegen_app.commands.serve import file_source
 
 ARM = """<robot name="arm">
   <link name="base"><visual><geometry><box size="0.2 0.2 0.05"/></geometry>
@@ -132,7 +132,7 @@ def test_library_urdf_robots_are_listed_by_group_and_read_when_chosen(server):
     group order, unread; choosing one reads it and shows it with a gizmo on each end (the A1's four
     feet); a robot without a chain to drag (the iris: four rotors) shows with none, and one without
     any joint (the quadrotor) shows too."""
-    from cinegen_app.scene.serve import library_sources
+    from cinegen_app.commands.serve import library_sources
     from cinegen_app.urdf import library
 
     if not library.installed():

@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from cinegen_app.engine import Engine
-from cinegen_app.raff.check import summary
+from cinegen_app.commands.check import summary
 from cinegen_app.raff.parser import load_raff
 
 from .conftest import ROBOTS

@@ -282,7 +282,7 @@ def test_app_recording_exports_and_publishes(recorded, tmp_path):
     import csv
 
     from cinegen_app.record.csv_export import export_csv
-    from cinegen_app.record.publish import publish
+    from cinegen_app.scene.static_page import publish
     from cinegen_app.record.reader import open_recording
 
     (path,) = recorded["files"]

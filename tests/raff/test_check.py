@@ -7,7 +7,7 @@ variables - (6, 5, 3) per (rigid, revolute, spherical) loop closure.
 import argparse
 
 from cinegen_app.cli import main as cli_main
-from cinegen_app.raff.check import main
+from cinegen_app.commands.check import main
 
 DELTA_LIKE = """RAFF t
 sensor 1 { }

@@ -16,7 +16,7 @@ import pytest
 import truth
 
 from cinegen_app import Frame, Link, parse_raff, write_raff
-from cinegen_app.raff.check import mobility
+from cinegen_app.commands.check import mobility
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "raff.md"
 BLOCKS = re.findall(r"```raff\n(.*?)```", DOC.read_text(), re.S)

@@ -13,7 +13,7 @@ import pytest
 import browser_helpers as B
 
 from cinegen_app.record.demo import record_demo
-from cinegen_app.record.publish import publish, viser_client_build
+from cinegen_app.scene.static_page import publish, viser_client_build
 
 
 @pytest.fixture(scope="module")

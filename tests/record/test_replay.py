@@ -91,7 +91,7 @@ def test_replay_refuses_bad_input(tmp_path, capsys):
     from argparse import Namespace
 
     from cinegen_app.record.recorder import Recorder, RobotSource
-    from cinegen_app.scene.replay import main
+    from cinegen_app.commands.replay import main
 
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"nope")

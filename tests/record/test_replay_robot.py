@@ -230,8 +230,8 @@ def test_scrub_jump_is_shaped_and_stop_brakes(replay, panda_recording):
 
 
 def test_recorded_joint_missing_in_robot_is_a_clear_error(tmp_path, capsys):
-    from cinegen_app.scene.replay import main
-    from cinegen_app.scene.serve import EXIT_BAD_FILE
+    from cinegen_app.commands.replay import main
+    from cinegen_app.commands.serve import EXIT_BAD_FILE
 
     rec = Recorder()
     path = rec.start(tmp_path, {"panda": robot_source_from_file(PANDA)})

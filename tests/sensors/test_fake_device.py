@@ -14,7 +14,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from cinegen_app.sensors import monitor
+from cinegen_app.commands import sensor as sensor_command
 from cinegen_app.sensors.events import Buttons, DeviceError, Motion, Reply, Reset
 from cinegen_app.sensors.fake_device import CYCLE, MagellanEmulator, SpaceballEmulator
 from cinegen_app.sensors.magellan import MagellanDecoder
@@ -120,7 +120,7 @@ def test_monitor_prints_model_events_and_counts(tmp_path, capsys):
     link = tmp_path / "sb"
     p = start_fake("spaceball", link, 1.8)
     try:
-        rc = monitor.main(SimpleNamespace(port=str(link), device="spaceball", baud=None, duration=1.2))
+        rc = sensor_command.main(SimpleNamespace(port=str(link), device="spaceball", baud=None, duration=1.2))
     finally:
         assert p.wait(timeout=5) == 0
     out = capsys.readouterr().out

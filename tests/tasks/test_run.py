@@ -15,7 +15,7 @@ from task_helpers import FIVE, robot, task
 
 from cinegen_app.robot.drivers.sim import SimDriver
 from cinegen_app.robot.link import RobotLink
-from cinegen_app.tasks.commands import write_trajectory
+from cinegen_app.commands.task import write_trajectory
 from cinegen_app.tasks.plan import plan_task
 from cinegen_app.tasks.run import TaskRunner, braking_distance
 from cinegen_app.robot.shaper import braking_speed

@@ -249,7 +249,7 @@ def test_a_recording_replays_its_meshes_through_package_path(ws, tmp_path):
 
 
 def test_serve_loads_the_workspace_robot_with_no_flag_and_the_wrapper_with_one(ws):
-    from cinegen_app.scene.serve import file_source
+    from cinegen_app.commands.serve import file_source
 
     assert_two_pkg_robot(file_source(str(ws["robot"]), {"reach": "0.3"}).load(), ws["mesh"], reach=0.3)
     with pytest.raises(RaffError, match="package 'pkg_a' not found"):

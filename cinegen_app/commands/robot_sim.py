@@ -9,11 +9,11 @@ import time
 
 import numpy as np
 
-from .drivers.sim import DelayLine, SimulatedRobot
-from .drivers.zenoh_driver import ZenohLinkError, command_key, dynamic_state_key, open_session, state_key
-from .limits import joint_limits
-from .messages import MessageError, decode_json, decode_ros2, encode_dynamic, encode_json, encode_ros2, validate
-from .sim_model import gravity_load
+from ..robot.drivers.sim import DelayLine, SimulatedRobot
+from ..robot.drivers.zenoh_driver import ZenohLinkError, command_key, dynamic_state_key, open_session, state_key
+from ..robot.limits import joint_limits
+from ..robot.messages import MessageError, decode_json, decode_ros2, encode_dynamic, encode_json, encode_ros2, validate
+from ..robot.sim_model import gravity_load
 
 
 def main(args) -> int:

@@ -20,12 +20,11 @@ from __future__ import annotations
 import html
 import os
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from .reader import open_recording
+from ..record.reader import open_recording
 
 #: Frames per second of the published animation.
 FPS = 30.0
@@ -51,8 +50,8 @@ def record_scene(rec, fps: float = FPS, max_seconds: float | None = None) -> tup
     """The session as .viser bytes and the (camera position, look-at) that frames it."""
     import viser
 
-    from ..scene.progress import progress
-    from ..scene.replay import build_scene, show_at
+    from .progress import progress
+    from .replay import build_scene, show_at
 
     import contextlib
     import io
@@ -115,19 +114,3 @@ def publish(mcap_path: str | os.PathLike, out_dir: str | os.PathLike, fps: float
     index = out / "index.html"
     index.write_text(page)
     return index
-
-
-def main(args) -> int:
-    """The CLI entry: `cinegen publish FILE.mcap --out DIR`."""
-    from ..scene.progress import show_in_terminal
-    from .reader import RecordingError
-
-    show_in_terminal()
-
-    try:
-        index = publish(args.file, args.out)
-    except (RecordingError, ValueError, OSError) as exc:
-        print(f"cinegen publish: {exc}", file=sys.stderr)
-        return 2
-    print(f"wrote {index.parent}/ (serve it with: python -m http.server -d {index.parent})")
-    return 0

@@ -12,8 +12,8 @@ from __future__ import annotations
 import sys
 import time
 
-from .events import Buttons, DeviceError, Motion, Reply, Reset
-from .serial_port import SerialDeviceSensor
+from ..sensors.events import Buttons, DeviceError, Motion, Reply, Reset
+from ..sensors.serial_port import SerialDeviceSensor
 
 
 def _key(k):

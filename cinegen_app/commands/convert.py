@@ -1,4 +1,5 @@
-"""`cinegen import`, `cinegen export` and `cinegen check` for any robot file (RAFF, URDF, xacro)."""
+"""`cinegen import` and `cinegen export` for any robot file (RAFF, URDF, xacro), and `cinegen export` of a
+recording (.mcap) as CSV."""
 
 from __future__ import annotations
 
@@ -7,11 +8,12 @@ from pathlib import Path
 
 from ..raff.errors import RaffError
 
-__all__ = ["import_main", "export_main", "check_main"]
+__all__ = ["import_main", "export_main", "export_csv_main", "xacro_args"]
 
 
-def _xacro_args(args) -> dict[str, str]:
+def xacro_args(args) -> dict[str, str]:
     from ..loading import parse_xacro_args
+
     return parse_xacro_args(getattr(args, "xacro_arg", None))
 
 
@@ -28,7 +30,7 @@ def import_main(args) -> int:
     from ..raff.writer import write_raff
 
     try:
-        doc = load_robot(args.file, _xacro_args(args))
+        doc = load_robot(args.file, xacro_args(args))
     except (RaffError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
@@ -51,10 +53,10 @@ def export_main(args) -> int:
         print(f"error: {src}: exporting recordings (.mcap) is not available in this version", file=sys.stderr)
         return 2
     from ..loading import load_robot
-    from .export import document_to_urdf
+    from ..urdf.export import document_to_urdf
 
     try:
-        doc = load_robot(src, _xacro_args(args))
+        doc = load_robot(src, xacro_args(args))
         folder = Path(args.output).resolve().parent if args.output else Path.cwd()
         text, warnings = document_to_urdf(doc, getattr(args, "robot", None), folder)
     except (RaffError, ValueError) as e:
@@ -70,14 +72,24 @@ def export_main(args) -> int:
     return 0
 
 
-def check_main(args) -> int:
-    """`cinegen check FILE...` for RAFF, URDF and xacro files (the RAFF summary for each)."""
-    from ..loading import load_robot
-    from ..raff.check import check_files
+def export_csv_main(args) -> int:
+    """The CLI entry: `cinegen export FILE.mcap --csv OUT.csv`."""
+    import sys
 
+    from ..record.csv_export import export_csv
+    from ..record.reader import RecordingError
+
+    if not args.csv:
+        print("cinegen export: a recording exports with --csv OUT.csv", file=sys.stderr)
+        return 2
+    from ..scene.progress import progress, show_in_terminal
+
+    show_in_terminal()
     try:
-        xargs = _xacro_args(args)
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
-    return check_files(args.files, lambda path: load_robot(path, xargs))
+        with progress(None, f"Exporting {args.file}"):  # the terminal shows a long export
+            rows = export_csv(args.file, args.csv)
+    except (RecordingError, ValueError, OSError) as exc:
+        print(f"cinegen export: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {rows} rows to {args.csv}")
+    return 0

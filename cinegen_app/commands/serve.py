@@ -35,7 +35,7 @@ import time
 from pathlib import Path
 
 from ..engine.stats import settle_gc
-from .roles import is_loopback  # one definition: what counts as a local host
+from ..scene.roles import is_loopback  # one definition: what counts as a local host
 
 log = logging.getLogger("cinegen.serve")
 
@@ -87,7 +87,7 @@ def file_source(arg: str, xacro_args: dict[str, str]):
     a URDF library robot name (`panda-urdf`, `ur5-urdf`: loaded with its tool gizmo). Loaded and
     assembled; RaffError / KinematicsError / OSError / KeyError propagate."""
     from ..urdf import library as urdf_library
-    from .reload import Source
+    from ..scene.reload import Source
 
     path = Path(arg)
     name = None if path.exists() or not arg.endswith("-urdf") else urdf_library.library_name(arg)
@@ -111,7 +111,7 @@ def library_sources() -> list:
     from ..kinematics.tree import KinematicsError
     from ..library import library_files
     from ..urdf import library as urdf_library
-    from .reload import Source
+    from ..scene.reload import Source
 
     sources = []
     for src in [Source(label=p.name, path=p) for p in library_files()]:
@@ -160,7 +160,7 @@ def main(args) -> int:
     from ..library import robots_dir
     from ..loading import parse_xacro_args
     from ..kinematics.tree import KinematicsError
-    from .app import App
+    from ..scene.app import App
 
     host = args.host
     port = int(args.port)
@@ -180,7 +180,7 @@ def main(args) -> int:
     # The kernels compile (or load) in the background while the robots are already drawn and
     # dragged; until then they run as plain Python (kinematics.kernels.plain, docs/engine.md).
     from ..kinematics.kernels import plain
-    from .preparing import Preparation
+    from ..scene.preparing import Preparation
     app = None
     preparation = Preparation(rate=lambda: _first_rate(app))
     plain.defer(on_demand={"collision": lambda: preparation.add("collision")})
@@ -223,8 +223,8 @@ def main(args) -> int:
     preparation.start([p for p in APP_ORDER if p != "collision" or wanted])
 
     # roles (docs/sharing.md): a token makes every client without it a viewer
-    from .roles import print_urls, resolve_token
-    from .roles_gui import install as install_roles
+    from ..scene.roles import print_urls, resolve_token
+    from ..scene.roles_gui import install as install_roles
     try:
         token = resolve_token(host, getattr(args, "token", None), bool(getattr(args, "share", False)))
     except ValueError as exc:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .format import Task, TaskError, load_task
+from ..tasks.format import Task, TaskError, load_task
 
 __all__ = ["add_arguments", "main", "load_task_robot", "format_report"]
 
@@ -46,7 +46,7 @@ def load_task_robot(robot_path: str, task: Task, xacro_args=None):
     """(TaskRobot, document obstacles) of the task's robot in `robot_path` (its only or first one
     when the task names none)."""
     from ..loading import load_robot
-    from .robot import TaskRobot
+    from ..tasks.robot import TaskRobot
     doc = load_robot(robot_path, xacro_args)
     if not doc.robots:
         raise TaskError(f"{robot_path}: no robot")
@@ -57,7 +57,7 @@ def load_task_robot(robot_path: str, task: Task, xacro_args=None):
 
 
 def _plan(robot_path: str, task: Task, xacro, q_current=None):
-    from .plan import plan_task
+    from ..tasks.plan import plan_task
     robot, obstacles = load_task_robot(robot_path, task, xacro)
     return plan_task(task, robot, q_current, obstacles)
 
@@ -104,7 +104,7 @@ def format_report(reports: list, labels: list[str]) -> str:
 def check_main(args) -> int:
     from ..loading import parse_xacro_args
     from ..raff.errors import RaffError
-    from .check import check_plan
+    from ..tasks.check import check_plan
     try:
         task = load_task(args.task)
         xacro = parse_xacro_args(args.xacro_arg)
@@ -167,9 +167,9 @@ def run_main(args) -> int:
     from ..loading import parse_xacro_args
     from ..raff.errors import RaffError
     from ..robot.factory import make_link
-    from .check import check_plan
-    from .plan import plan_task
-    from .run import TaskRunner
+    from ..tasks.check import check_plan
+    from ..tasks.plan import plan_task
+    from ..tasks.run import TaskRunner
     try:
         task = load_task(args.task)
         robot, obstacles = load_task_robot(args.robot, task, parse_xacro_args(args.xacro_arg))

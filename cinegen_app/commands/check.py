@@ -12,7 +12,7 @@ from __future__ import annotations
 import sys
 
 from ..model import Document, Robot
-from .errors import RaffError
+from ..raff.errors import RaffError
 
 LOOP_EQUATIONS = {"rigid": 6, "revolute": 5, "spherical": 3}
 
@@ -112,7 +112,7 @@ def _extensions(robot: Robot) -> list[str]:
 
 
 def main(args) -> int:
-    from .parser import load_raff
+    from ..raff.parser import load_raff
 
     return check_files(args.files, load_raff)
 
@@ -134,3 +134,16 @@ def check_files(paths, load) -> int:
         for line in summary(doc):
             print("  " + line)
     return status
+
+
+def check_main(args) -> int:
+    """`cinegen check FILE...` for RAFF, URDF and xacro files (the RAFF summary for each)."""
+    from ..loading import load_robot
+    from .convert import xacro_args
+
+    try:
+        xargs = xacro_args(args)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    return check_files(args.files, lambda path: load_robot(path, xargs))
