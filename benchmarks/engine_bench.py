@@ -58,7 +58,7 @@ def drag(path: Path, node: int, tr: int, rot: int, gap: float, seconds: float, r
         import tempfile
 
         from cinegen_app.record.session import SessionRecorder
-        from cinegen_app.scene.recording_panel import step_listener
+        from cinegen_app.scene.panels.recording_panel import step_listener
         tmp = tempfile.TemporaryDirectory()
         session = SessionRecorder(tmp.name)
         session.add_robot(robot.name, robot, path=path)

@@ -37,8 +37,8 @@ def _nodes(robot):
 
 def _meshes(robot) -> tuple[int, int, int]:
     """(mesh files, display parts, display triangles) of a robot, reading every Visual."""
-    from cinegen_app.scene.robot_view import display_budget
-    from cinegen_app.scene.visuals import node_parts
+    from cinegen_app.scene.drawing.robot_view import display_budget
+    from cinegen_app.geometry.visuals import node_parts
 
     files = sum(v.kind == "mesh" for node in _nodes(robot) for v in node.visuals)
     parts = tris = 0
@@ -50,7 +50,7 @@ def _meshes(robot) -> tuple[int, int, int]:
 
 
 def _cold() -> None:
-    from cinegen_app.scene import visuals
+    from cinegen_app.geometry import visuals
 
     visuals._read_parts.cache_clear()
     visuals._display_parts.cache_clear()
@@ -61,7 +61,7 @@ def _draw(robot) -> float:
     import viser
 
     from cinegen_app import Kinematics
-    from cinegen_app.scene.robot_view import RobotView
+    from cinegen_app.scene.drawing.robot_view import RobotView
 
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
@@ -130,7 +130,7 @@ def library_rows() -> list[str]:
     display meshes (every file read and decimated in this process: the caches cleared before each
     robot), or why it does not load."""
     from cinegen_app import load_robot
-    from cinegen_app.scene.robot_view import display_budget
+    from cinegen_app.scene.drawing.robot_view import display_budget
     from cinegen_app.urdf.library import robots_dir
 
     root = robots_dir()

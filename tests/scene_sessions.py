@@ -62,7 +62,7 @@ def world_points_at_home(v):
     graphics files loaded again with trimesh, generated geometry of nodes without a file, all
     placed by kin.forward(home) and the robot's placement frame."""
     from cinegen_app import Kinematics
-    from cinegen_app.scene import meshes as M
+    from cinegen_app.geometry import meshes as M
     kin = Kinematics(v.robot)
     poses = kin.forward(np.asarray(kin.home(), dtype=float))
     pts = []

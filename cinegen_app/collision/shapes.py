@@ -115,7 +115,7 @@ def _visual_points(visual: Visual) -> np.ndarray:
     if visual.kind == "box":
         sx, sy, sz = (0.5 * float(s) for s in visual.size)
         return np.array([[x, y, z] for x in (-sx, sx) for y in (-sy, sy) for z in (-sz, sz)])
-    from ..scene.meshes import load_mesh  # trimesh loading, our NFF reader
+    from ..geometry.meshes import load_mesh  # trimesh loading, our NFF reader
 
     mesh = load_mesh(visual.filename, 1.0)
     return np.asarray(mesh.vertices, dtype=float) * np.asarray(visual.scale, dtype=float)
@@ -159,7 +159,7 @@ def generated_shapes(robot: Robot, node_id: int, radius: float) -> list[Collisio
 
 def default_radius(robot: Robot) -> float:
     """The generated geometry's capsule radius (about 2.5 % of the robot's size)."""
-    from ..scene.meshes import geometry_radius, robot_extent
+    from ..geometry.meshes import geometry_radius, robot_extent
 
     return geometry_radius(robot_extent(robot))
 
@@ -178,7 +178,7 @@ def node_shapes(robot: Robot, radius: float | None = None) -> dict[int, list[Col
             elif node.visuals:
                 shapes = [shape_from_visual(v) for v in node.visuals]
             elif node.filenames:
-                from ..scene.meshes import load_mesh
+                from ..geometry.meshes import load_mesh
                 pts = np.vstack([np.asarray(load_mesh(f, node.mesh_scale).vertices) for f in node.filenames])
                 shapes = [fit_points(pts)]
             else:

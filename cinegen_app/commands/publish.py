@@ -9,7 +9,7 @@ def main(args) -> int:
     """The CLI entry: `cinegen publish FILE.mcap --out DIR`."""
     from ..record.reader import RecordingError
     from ..scene.progress import show_in_terminal
-    from ..scene.static_page import publish
+    from ..scene.replay.static_page import publish
 
     show_in_terminal()
 

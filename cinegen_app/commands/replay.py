@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..scene.replay import Replay
+from ..scene.replay.player import Replay
 
 
 def main(args) -> int:
@@ -39,7 +39,7 @@ def main(args) -> int:
     stop: list = []
     replay = None
     try:
-        from ..scene.replay_robot import ReplayError
+        from ..scene.replay.robots import ReplayError
         try:
             replay = Replay(server, rec, args)
         except ReplayError as exc:

@@ -35,7 +35,7 @@ import time
 from pathlib import Path
 
 from ..engine.stats import settle_gc
-from ..scene.roles import is_loopback  # one definition: what counts as a local host
+from ..scene.access.roles import is_loopback  # one definition: what counts as a local host
 
 log = logging.getLogger("cinegen.serve")
 
@@ -77,7 +77,7 @@ def url_of(host: str, port: int) -> str:
 
 def _assemble(doc) -> None:
     """Compile and assemble every robot (KinematicsError: e.g. a loop that cannot close)."""
-    from .. import Kinematics
+    from ..kinematics import Kinematics
     for robot in doc.robots.values():
         Kinematics(robot).home()
 
@@ -107,7 +107,7 @@ def library_sources() -> list:
     shown is skipped with a warning on stderr), then the installed URDF robots by group ("panda
     (URDF)"...), listed without loading them: each is read when chosen in the dropdown (the 68
     of example-robot-data take seconds to read; every one is tested to load)."""
-    from .. import RaffError
+    from ..raff.errors import RaffError
     from ..kinematics.tree import KinematicsError
     from ..library import library_files
     from ..urdf import library as urdf_library
@@ -156,7 +156,7 @@ def main(args) -> int:
     started = time.perf_counter()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("websockets").setLevel(logging.WARNING)
-    from .. import RaffError
+    from ..raff.errors import RaffError
     from ..library import robots_dir
     from ..loading import parse_xacro_args
     from ..kinematics.tree import KinematicsError
@@ -223,8 +223,8 @@ def main(args) -> int:
     preparation.start([p for p in APP_ORDER if p != "collision" or wanted])
 
     # roles (docs/sharing.md): a token makes every client without it a viewer
-    from ..scene.roles import print_urls, resolve_token
-    from ..scene.roles_gui import install as install_roles
+    from ..scene.access.roles import print_urls, resolve_token
+    from ..scene.access.roles_gui import install as install_roles
     try:
         token = resolve_token(host, getattr(args, "token", None), bool(getattr(args, "share", False)))
     except ValueError as exc:
@@ -328,7 +328,7 @@ def main(args) -> int:
 
 def make_links(args, doc) -> dict:
     """A started RobotLink per robot of `doc` ({RAFF name: link}); raises ZenohLinkError."""
-    from .. import Kinematics
+    from ..kinematics import Kinematics
     from ..robot import joint_limits, make_link
     links: dict = {}
     try:

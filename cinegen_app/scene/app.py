@@ -35,19 +35,19 @@ import viser
 from ..engine.types import ENGINE_KINDS
 from ..record.recorder import RecordError
 from ..record.session import DEFAULT_DIRECTORY, SessionRecorder
-from .camera import Camera
+from .drawing.camera import Camera
 from .constraints import Constraint
 from .history import History
 from .jog import Jogger
 from .live import LiveRobot
-from .panels import GUI_RATE_HZ, Panels
-from .placement import place
-from .plots_panel import PlotsPanel
+from .panels.core import GUI_RATE_HZ, Panels
+from ..geometry.placement import place
+from .panels.plots_panel import PlotsPanel
 from .progress import progress
-from .publisher import Publisher
-from .recording_panel import RecordingPanel, attach_robot
+from .drawing.publisher import Publisher
+from .panels.recording_panel import RecordingPanel, attach_robot
 from .reload import FileWatcher, Source
-from .robot_view import safe_name
+from .drawing.robot_view import safe_name
 
 __all__ = ["App", "Source", "LiveRobot", "Constraint", "safe_name"]
 
@@ -95,7 +95,7 @@ class App:
         self.camera.setup()
         self.panels = Panels(self)
         self.panels.build()
-        from .drive_panel import DrivePanel
+        from .panels.drive_panel import DrivePanel
         self.panels.drive = self.panels.add(DrivePanel(self))  # jog, gizmo options, undo (Drive tab)
         self.plots_panel = self.panels.add(PlotsPanel(self))  # "Plots", after "Devices"
         self.plots = self.plots_panel.plots
@@ -108,15 +108,15 @@ class App:
         self._record_pending = record_on_start
         self.record_start_error: Exception | None = None
         if self.links:
-            from .robot_panel import RobotPanel
+            from .panels.robot_panel import RobotPanel
             self.panels.robot = self.panels.add(RobotPanel(self, deadman_button))
         self.publisher = Publisher(server, self.changed, self.stop_event, self.build_lock,
                                    lambda: [r.publish for r in self.robots], urgent=self.urgent)
-        from .obstacle_panel import CollisionPanel
-        from .singularity_view import SingularityAheadPanel
+        from .panels.obstacle_panel import CollisionPanel
+        from .panels.singularity_view import SingularityAheadPanel
         self.panels.collision = self.panels.add(CollisionPanel(self))
         self.panels.singularity_ahead = self.panels.add(SingularityAheadPanel(self))
-        from .task_panel import TaskPanel
+        from .panels.task_panel import TaskPanel
         self.panels.task = self.panels.add(TaskPanel(self))  # the "Task" folder (docs/tasks.md)
         self.select(sources[0])
         self._start_threads()
@@ -246,7 +246,7 @@ class App:
         link = self.links.get(r.robot.name)
         if link is None:
             return
-        from .ghost import Ghost
+        from .drawing.ghost import Ghost
         from .teleop import Teleop
         r.teleop = Teleop(self, r, link)
         r.ghost = Ghost(self, r, link)

@@ -21,8 +21,8 @@ import numpy as np
 from ..rotations import matrix_to_quat_wxyz
 from ..sensors.gizmo import GizmoSensor, validate_pose
 from . import goals
-from . import meshes as M
-from .publisher import PoseMemo
+from ..geometry import meshes as M
+from .drawing.publisher import PoseMemo
 from .status import STATUS_COLORS
 
 if TYPE_CHECKING:

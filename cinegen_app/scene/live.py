@@ -16,9 +16,9 @@ import numpy as np
 import viser
 
 from ..engine import Engine
-from . import meshes as M
+from ..geometry import meshes as M
 from .constraints import Constraint, ConstraintSet
-from .robot_view import RobotView, safe_name
+from .drawing.robot_view import RobotView, safe_name
 from .status import Singularity, constraint_level, task_singular_values, warning_color, STATUS_COLORS
 
 log = logging.getLogger(__name__)
@@ -30,7 +30,7 @@ class LiveRobot:
     def __init__(self, server: viser.ViserServer, doc, robot, offset: np.ndarray, label_prefix: str,
                  extent: float, rate: float, changed: threading.Event, notes: list[str],
                  urgent: threading.Event | None = None, engine: str = "thread"):
-        from .. import Kinematics
+        from ..kinematics import Kinematics
 
         self.server = server
         self.doc = doc

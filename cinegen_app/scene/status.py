@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..kinematics.analysis import manipulability
-from . import meshes as M
+from ..geometry import meshes as M
 
 #: Target error above which a dragged link is shown as unreachable, m.
 WARN_ERROR_M = 0.005

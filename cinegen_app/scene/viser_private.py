@@ -376,7 +376,7 @@ def input_uuids(server) -> dict[str, Any]:
     """uuid -> handle of every server GUI input (buttons, sliders, dropdowns ...)."""
     return dict(server.gui._gui_input_handle_from_uuid)
 
-# -- GUI containers (scene/tabs.py) ---------------------------------------------------------
+# -- GUI containers (scene/panels/tabs.py) ---------------------------------------------------------
 # viser 1.1.1 keeps the container new GUI elements go into per thread (`GuiApi._set_container_uuid`,
 # snapshot / restore around a `with` block); a `GuiTabHandle` used as a context refuses to be
 # entered twice at once (two threads building panels), and there is no public way back to the

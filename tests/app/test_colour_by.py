@@ -20,7 +20,7 @@ from cinegen_app.client import Client
 from cinegen_app.kinematics import Kinematics
 from cinegen_app.robot import joint_limits, make_link
 from cinegen_app.robot.sim_model import gravity_load
-from cinegen_app.scene import colour_by as CB
+from cinegen_app.scene.drawing import colour_by as CB
 from cinegen_app.scene.app import App, Source
 
 PANDA = Path(__file__).resolve().parents[2] / "robots" / "panda.raff"

@@ -1,4 +1,4 @@
-"""Display copies of big meshes (scene/decimate.py): welded before decimation, kept only when whole,
+"""Display copies of big meshes (geometry/decimate.py): welded before decimation, kept only when whole,
 with their UVs and vertex colours.
 
 Truths: the sphere's area 4 pi r^2 (closed form); a UV / colour that is a linear function of the
@@ -11,7 +11,7 @@ import numpy as np
 import trimesh
 from PIL import Image
 
-from cinegen_app.scene import decimate as D
+from cinegen_app.geometry import decimate as D
 
 
 def _soup(mesh: trimesh.Trimesh) -> trimesh.Trimesh:

@@ -10,8 +10,8 @@ import numpy as np
 
 import polling
 from cinegen_app.client import Client
-from cinegen_app.scene import gizmo_options as GO
-from cinegen_app.scene.tabs import TAB_ORDER
+from cinegen_app.scene.panels import gizmo_options as GO
+from cinegen_app.scene.panels.tabs import TAB_ORDER
 from cinegen_app.rotations import rotvec_to_matrix
 from scene_sessions import delta, delta_app, wait_until  # noqa: F401 (fixtures)
 

@@ -19,7 +19,7 @@ from cinegen_app import load_robot
 from cinegen_app.cli import main as cli
 from cinegen_app.kinematics.tree import Kinematics
 from cinegen_app.raff.parser import load_raff
-from cinegen_app.scene import gui as G
+from cinegen_app.scene.panels import gui as G
 from urdf_helpers import missing_robot_data
 
 REPO = Path(__file__).resolve().parents[2]
@@ -85,7 +85,7 @@ def test_a_raff_robot_without_names_keeps_its_ids():
 def test_plots_and_the_robot_link_use_the_names(baxter):
     from cinegen_app.engine import Engine
     from cinegen_app.robot.limits import joint_limits
-    from cinegen_app.scene.plots import EngineSource
+    from cinegen_app.scene.panels.plots import EngineSource
 
     _, robot, kin = baxter
     names = [r[0] for r in G.joint_rows(robot, kin.joints, np.zeros(kin.n))]

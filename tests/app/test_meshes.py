@@ -10,7 +10,7 @@ import pytest
 import trimesh
 
 from cinegen_app.model import Frame, Link, Robot
-from cinegen_app.scene import meshes as M
+from cinegen_app.geometry import meshes as M
 
 
 def test_load_mesh_scales_stl(tmp_path):

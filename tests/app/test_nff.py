@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from cinegen_app.scene import meshes as M
+from cinegen_app.geometry import meshes as M
 
 
 HAINES = """\

@@ -143,7 +143,7 @@ def test_motor_slider_locks_exactly_free_and_reset_buttons(delta):
 def test_an_added_panel_is_built_rebuilt_and_refreshed(fb):
     """`Panels.add`: a new panel is built at once, rebuilt with the shown robots and refreshed
     by the GUI thread at its rate; a connected client sees its control."""
-    from cinegen_app.scene.panels import Panel
+    from cinegen_app.scene.panels.core import Panel
     app, v, cl = fb
 
     class Counter(Panel):

@@ -17,7 +17,7 @@ import viser
 import polling
 from cinegen_app import Kinematics, load_raff
 from cinegen_app.client import Client
-from cinegen_app.scene import plates as PL
+from cinegen_app.geometry import plates as PL
 
 REPO = Path(__file__).resolve().parents[2]
 CASES = {

@@ -100,7 +100,7 @@ def test_an_urgent_change_is_published_without_waiting_for_the_display_period(mo
     operator's input) is published long before the period ends."""
     import threading
 
-    from cinegen_app.scene import publisher as P
+    from cinegen_app.scene.drawing import publisher as P
 
     monkeypatch.setattr(P, "DISPLAY_RATE_HZ", 0.5)
 

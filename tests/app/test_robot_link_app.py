@@ -15,7 +15,7 @@ import pytest
 import polling
 from scene_sessions import linked_session
 from cinegen_app.robot.link import LINK_OK
-from cinegen_app.scene import ghost as G
+from cinegen_app.scene.drawing import ghost as G
 
 PANDA = Path(__file__).resolve().parents[2] / "robots" / "panda.raff"
 START = np.radians([20.0, -30.0, 10.0, -120.0, 5.0, 100.0, 40.0])

@@ -50,7 +50,7 @@ def test_warning_colour_tints_a_graphics_file_link(delta):
     the MiniDelta's link 1 is drawn from bras.nff (no generated body), so the file's mesh
     itself takes the warning colour (a halo when the file has its own colours), and its own
     colour again once reachable."""
-    from cinegen_app.scene import meshes as M
+    from cinegen_app.geometry import meshes as M
     app, v = delta
     v.on_link_click(1)
     c = v.constraints[1]
@@ -84,7 +84,7 @@ def test_a_second_translucent_view_follows_its_own_poses(delta):
     """A second RobotView of the same robot (a measured-robot copy) under its own root: the
     documented names below that root, translucent meshes, and its nodes at the poses it is
     given (truth: kin.forward at another q), while the live view keeps the engine's poses."""
-    from cinegen_app.scene.robot_view import RobotView
+    from cinegen_app.scene.drawing.robot_view import RobotView
     app, v = delta
     ghost = RobotView(app.server, v.robot, f"{v.root}/measured", v.view.radius, opacity=0.4)
     try:

@@ -10,7 +10,7 @@ from urllib.parse import parse_qs, urlsplit
 import numpy as np
 import pytest
 
-from cinegen_app.scene import roles as R
+from cinegen_app.scene.access import roles as R
 
 
 class Clock:
@@ -215,7 +215,7 @@ def test_malformed_messages_end_in_a_disconnect():
 
 
 def test_small_value():
-    from cinegen_app.scene.roles_gui import small_value
+    from cinegen_app.scene.access.roles_gui import small_value
     assert small_value(1.5) and small_value(True) and small_value("gizmo") and small_value([1.0, 2.0])
     assert small_value(float("nan"))  # the scene clamps it
     assert not small_value("x" * 5000)
@@ -258,7 +258,7 @@ def test_private_api_still_works():
     import viser
 
     from cinegen_app.client import Client, ClientError
-    from cinegen_app.scene import roles_gui
+    from cinegen_app.scene.access import roles_gui
 
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:

@@ -18,7 +18,7 @@ import viser
 
 from cinegen_app.scene import viser_private as fastpose
 from cinegen_app.scene.app import App, Source
-from cinegen_app.scene.publisher import NodePoses
+from cinegen_app.scene.drawing.publisher import NodePoses
 
 REPO = Path(__file__).resolve().parents[2]
 PACKAGE = REPO / "cinegen_app"

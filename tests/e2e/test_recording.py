@@ -161,7 +161,7 @@ def test_replay_shows_the_app_recording(recorded):
     import viser
 
     from cinegen_app.record.reader import open_recording
-    from cinegen_app.scene.replay import build_scene, sample_index, show_at
+    from cinegen_app.scene.replay.player import build_scene, sample_index, show_at
 
     (path,) = recorded["files"]
     rec = open_recording(path)
@@ -282,7 +282,7 @@ def test_app_recording_exports_and_publishes(recorded, tmp_path):
     import csv
 
     from cinegen_app.record.csv_export import export_csv
-    from cinegen_app.scene.static_page import publish
+    from cinegen_app.scene.replay.static_page import publish
     from cinegen_app.record.reader import open_recording
 
     (path,) = recorded["files"]

@@ -274,7 +274,7 @@ def test_browser_viewer_page_is_view_only(browser, delta_server):
 
 @pytest.mark.browser
 def test_browser_operator_url_drags(browser, delta_server):
-    from cinegen_app.scene.roles import operator_url
+    from cinegen_app.scene.access.roles import operator_url
 
     with Client.connect(delta_server.url) as watcher:
         watcher.wait_for_scene()

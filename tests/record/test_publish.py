@@ -13,7 +13,7 @@ import pytest
 import browser_helpers as B
 
 from cinegen_app.record.demo import record_demo
-from cinegen_app.scene.static_page import publish, viser_client_build
+from cinegen_app.scene.replay.static_page import publish, viser_client_build
 
 
 @pytest.fixture(scope="module")
@@ -46,6 +46,9 @@ def _free_port() -> int:
     return port
 
 
+READY_S = 120.0  # s: readiness bound of the page (server listening, canvas, file loaded)
+
+
 @pytest.mark.browser
 def test_static_page_plays_in_chromium(published):
     B.require_chromium()
@@ -61,16 +64,21 @@ def test_static_page_plays_in_chromium(published):
             page = browser.new_page(viewport={"width": 900, "height": 640})
             logs: list[str] = []
             page.on("console", lambda m: logs.append(m.text))
-            for _ in range(50):  # the static server needs a moment to listen
+            # the static server needs a moment to listen, Chromium to draw: readiness waits, each
+            # ending as soon as it is there, bounded far above what a loaded machine needs
+            deadline = time.monotonic() + READY_S
+            while True:
                 try:
                     page.goto(f"http://127.0.0.1:{port}/index.html")
                     break
                 except Exception:
+                    if time.monotonic() > deadline:
+                        raise
                     time.sleep(0.1)
             frame = page.frame_locator("#viewer")
             canvas = frame.locator("canvas").first
-            canvas.wait_for(timeout=30_000)
-            deadline = time.monotonic() + 30
+            canvas.wait_for(timeout=READY_S * 1000)
+            deadline = time.monotonic() + READY_S
             while not any("File loaded" in m for m in logs) and time.monotonic() < deadline:
                 time.sleep(0.2)
             assert any("File loaded" in m for m in logs), logs

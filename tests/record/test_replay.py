@@ -26,7 +26,7 @@ def demo(tmp_path_factory):
 def test_poses_follow_the_recording(demo):
     import viser
 
-    from cinegen_app.scene.replay import build_scene, sample_index, show_at
+    from cinegen_app.scene.replay.player import build_scene, sample_index, show_at
 
     rec = open_recording(demo)
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
@@ -111,7 +111,7 @@ def test_measured_ghost_follows_the_measured_channel(tmp_path):
 
     from cinegen_app.record.recorder import Recorder, joint_names_and_kinds, robot_source_from_file
     from cinegen_app.raff.parser import load_raff
-    from cinegen_app.scene.replay import build_scene, show_at
+    from cinegen_app.scene.replay.player import build_scene, show_at
 
     from .conftest import MINIDELTA
 

@@ -95,7 +95,7 @@ def _args(**kw):
 def replay(panda_recording):
     import viser
 
-    from cinegen_app.scene.replay import Replay
+    from cinegen_app.scene.replay.player import Replay
 
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     rp = Replay(server, open_recording(panda_recording[0]), _args())

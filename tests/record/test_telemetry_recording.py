@@ -88,7 +88,7 @@ def test_ros2_recording_keeps_the_effort(tmp_path, minidelta_source):
 def test_replay_shows_the_recorded_telemetry_at_the_replay_time(tmp_path, minidelta_source):
     import viser
 
-    from cinegen_app.scene.replay import Replay
+    from cinegen_app.scene.replay.player import Replay
 
     path, truth = _write(tmp_path, minidelta_source)
     rec = open_recording(path)

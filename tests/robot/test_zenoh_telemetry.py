@@ -13,7 +13,7 @@ from test_zenoh_loopback import free_port, robot_sim
 from cinegen_app.robot.drivers.zenoh_driver import ZenohDriver, open_session
 from cinegen_app.robot.link import LINK_OK, RobotLink
 from cinegen_app.robot.sim_model import gravity_load
-from cinegen_app.scene.robot_panel import status_markdown
+from cinegen_app.scene.panels.robot_panel import status_markdown
 
 
 def _link(ep, limits, fmt="json"):

@@ -18,8 +18,8 @@ from lxml import etree
 
 from cinegen_app import load_robot
 from cinegen_app.model import Visual
-from cinegen_app.scene import visuals as V
-from cinegen_app.scene.robot_view import display_budget
+from cinegen_app.geometry import visuals as V
+from cinegen_app.scene.drawing.robot_view import display_budget
 from cinegen_app.urdf.packages import resolve_uri
 
 from .conftest import need_robots

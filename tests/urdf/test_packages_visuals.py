@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 from cinegen_app import load_robot
-from cinegen_app.scene import visuals as V
+from cinegen_app.geometry import visuals as V
 from cinegen_app.urdf.packages import find_package, resolve_uri
 
 from .conftest import DATA, write

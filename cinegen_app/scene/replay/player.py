@@ -19,9 +19,9 @@ import time
 
 import numpy as np
 
-from . import meshes as M
-from .robot_view import display_budget
-from .visuals import node_parts
+from ...geometry import meshes as M
+from ..drawing.robot_view import display_budget
+from ...geometry.visuals import node_parts
 
 log = logging.getLogger(__name__)
 
@@ -40,7 +40,7 @@ class RobotDrawing:
 
     def __init__(self, server, robot, root: str, offset=(0.0, 0.0, 0.0), opacity: float | None = None,
                  kin=None):
-        from ..kinematics.tree import Kinematics
+        from ...kinematics.tree import Kinematics
 
         self.server = server
         self.robot = robot
@@ -138,7 +138,7 @@ def sample_index(t: np.ndarray, time: float) -> int:
 def build_scene(server, rec) -> tuple[list[tuple[str, RobotDrawing, RobotDrawing | None]], tuple]:
     """Draw every recorded robot (commanded, and measured as a ghost); return the drawings and
     the (camera position, look-at) that frames them."""
-    from ..record.channels import topic_part
+    from ...record.channels import topic_part
 
     server.scene.set_up_direction("+z")
     drawings = []
@@ -172,7 +172,7 @@ def build_scene(server, rec) -> tuple[list[tuple[str, RobotDrawing, RobotDrawing
 def show_at(rec, drawings, time_s: float, targets: dict | None = None) -> None:
     """Put every drawing in its recorded pose at `time_s` (seconds on the recording's clock);
     with `targets` (a dict kept by the caller), also the recorded targets as small spheres."""
-    from ..record.channels import pose_matrix
+    from ...record.channels import pose_matrix
 
     for name, cmd, ghost in drawings:
         if targets is not None:
@@ -246,7 +246,7 @@ class Replay:
 
     def _robot_links(self, args) -> None:
         """A robot link per recorded robot and the Robot panel (raises ReplayError on a joint mismatch)."""
-        from .replay_robot import ReplayRobot, ReplayRobotPanel
+        from .robots import ReplayRobot, ReplayRobotPanel
 
         def on_event(robot, kind, detail):
             if self.panel is not None:
@@ -274,7 +274,7 @@ class Replay:
         show_at(self.rec, self.drawings, self.now, self.target_handles)
         for r in self.robots:
             r.follow(self.now)
-        from .replay_telemetry import telemetry_markdown
+        from .telemetry import telemetry_markdown
         text = telemetry_markdown(self.rec, [name for name, _, _ in self.drawings], self.now)
         if text != self.telemetry_md.content:
             self.telemetry_md.content = text

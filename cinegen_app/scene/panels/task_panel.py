@@ -25,8 +25,8 @@ import time
 
 import numpy as np
 
-from ..tasks.format import Task, TaskError, Waypoint, load_task, save_task
-from .panels import Panel
+from ...tasks.format import Task, TaskError, Waypoint, load_task, save_task
+from .core import Panel
 
 log = logging.getLogger(__name__)
 
@@ -146,7 +146,7 @@ class TaskPanel(Panel):
         return robots[0]
 
     def task_robot(self):
-        from ..tasks.robot import TaskRobot
+        from ...tasks.robot import TaskRobot
         r = self.live()
         cached = getattr(r, "_task_robot", None)
         if cached is None:
@@ -237,8 +237,8 @@ class TaskPanel(Panel):
     # ------------------------------------------------------------------ check, preview, execute
     def check(self, q_start=None):
         """Plan from the commanded robot (or q_start) and run the simulation check; the report."""
-        from ..tasks.check import check_plan
-        from ..tasks.plan import plan_task
+        from ...tasks.check import check_plan
+        from ...tasks.plan import plan_task
         if not self.task.waypoints:
             raise ValueError("add a waypoint first")
         r, tr = self.task_robot()
@@ -308,7 +308,7 @@ class TaskPanel(Panel):
     def _draw_objects(self, r, plan, t: float, q) -> None:
         """The task's objects (boxes, spheres, capsules) where they are at task time t: a grasped
         one moves with the tool."""
-        from ..rotations import matrix_to_quat_wxyz as matrix_to_quat
+        from ...rotations import matrix_to_quat_wxyz as matrix_to_quat
         for name, spec in plan.task.objects.items():
             T = plan.object_pose(name, t, q)
             h = self._object_handles.get(name)
@@ -327,7 +327,7 @@ class TaskPanel(Panel):
             h.wxyz = tuple(matrix_to_quat(T[:3, :3]))
 
     def execute(self):
-        from ..tasks.run import TaskRunner
+        from ...tasks.run import TaskRunner
         r = self.live()
         teleop = getattr(r, "teleop", None)
         if teleop is None:
@@ -351,7 +351,7 @@ class TaskPanel(Panel):
                 rec.task(r.robot.name, kind, detail=detail)
         runner = TaskRunner(self.plan, link, on_event=on_event)
         if rec is not None:
-            from ..tasks.format import task_to_dict
+            from ...tasks.format import task_to_dict
             rec.task(r.robot.name, "task", task=task_to_dict(self.task))
         self.runner = runner
         runner.start()

@@ -14,11 +14,11 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 from . import gui as G
-from .panels import Panel
+from .core import Panel
 from .plots import EngineSource, Plots
 
 if TYPE_CHECKING:
-    from .live import LiveRobot
+    from ..live import LiveRobot
 
 log = logging.getLogger(__name__)
 

@@ -25,12 +25,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..rotations import matrix_to_rotvec, rotvec_to_matrix
-from .panels import _remove_all
+from ...rotations import matrix_to_rotvec, rotvec_to_matrix
+from .core import _remove_all
 
 if TYPE_CHECKING:
-    from .constraints import Constraint
-    from .live import LiveRobot
+    from ..constraints import Constraint
+    from ..live import LiveRobot
 
 #: The "Gizmo frame" choices.
 GIZMO_FRAMES = ("link", "world")

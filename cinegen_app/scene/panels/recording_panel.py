@@ -19,13 +19,13 @@ from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
-from ..record.recorder import RecordError
-from ..record.session import SessionRecorder
-from .panels import Panel
+from ...record.recorder import RecordError
+from ...record.session import SessionRecorder
+from .core import Panel
 
 if TYPE_CHECKING:
-    from .app import App
-    from .live import LiveRobot
+    from ..app import App
+    from ..live import LiveRobot
 
 log = logging.getLogger(__name__)
 
@@ -52,7 +52,7 @@ def robot_text_source(doc) -> dict:
     path = Path(str(getattr(doc, "source", "") or ""))
     if path.suffix and path.is_file():
         return {"path": path}
-    from ..raff.writer import write_raff
+    from ...raff.writer import write_raff
     return {"text": write_raff(doc), "filename": f"{getattr(doc, 'name', 'robot') or 'robot'}.raff"}
 
 
@@ -63,7 +63,7 @@ def register_robot(rec: SessionRecorder, live: "LiveRobot") -> None:
         rec.add_robot(name, live.robot, **robot_text_source(doc))
     except Exception as exc:  # e.g. the file changed on disk since: keep its parsed form
         log.warning("recording: %s from its file: %s; keeping its RAFF text", name, exc)
-        from ..raff.writer import write_raff
+        from ...raff.writer import write_raff
         rec.add_robot(name, live.robot, text=write_raff(doc), filename=f"{name}.raff")
 
 

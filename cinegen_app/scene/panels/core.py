@@ -28,14 +28,14 @@ import threading
 import time
 from typing import TYPE_CHECKING, Any
 
-from . import goals
+from .. import goals
 from . import gui as G
 from .plots import diagnostics_folder
 
 if TYPE_CHECKING:
-    from .app import App
-    from .constraints import Constraint
-    from .live import LiveRobot
+    from ..app import App
+    from ..constraints import Constraint
+    from ..live import LiveRobot
 
 log = logging.getLogger(__name__)
 
@@ -173,7 +173,7 @@ class SingularityPanel(Panel):
             smin, manip, node = r.singularity()
             if smin is not None:
                 val, col = G.singularity_level(smin, r.sing.sigma_now)
-                ahead = getattr(r, "singularity_ahead", None)  # scene/singularity_view.py
+                ahead = getattr(r, "singularity_ahead", None)  # scene/panels/singularity_view.py
                 if ahead is not None and ahead.warn and col == "green":
                     col = "orange"  # amber ahead of time: predicted within its warning time
                 if not texts or val < bar_val:

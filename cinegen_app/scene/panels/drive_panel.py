@@ -20,12 +20,12 @@ from __future__ import annotations
 import logging
 from typing import TYPE_CHECKING, Any
 
-from . import jog as J
+from .. import jog as J
 from .gizmo_options import GizmoOptions
-from .panels import Panel, _remove_all
+from .core import Panel, _remove_all
 
 if TYPE_CHECKING:
-    from .live import LiveRobot
+    from ..live import LiveRobot
 
 log = logging.getLogger(__name__)
 

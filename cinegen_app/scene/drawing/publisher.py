@@ -18,8 +18,8 @@ from typing import Any, Callable
 import numpy as np
 import viser
 
-from ..rotations import matrix_to_quat_wxyz, quats_wxyz
-from . import viser_private as fastpose
+from ...rotations import matrix_to_quat_wxyz, quats_wxyz
+from .. import viser_private as fastpose
 
 log = logging.getLogger(__name__)
 

@@ -23,12 +23,12 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from ..kinematics import Solver
-from ..rotations import matrix_to_quat_wxyz
-from ..safety import MODES, DragVelocity, SingularityGuard, manipulability_ellipsoid, predict_singularity
-from ..safety.guard import HARD, task_jacobian_base
-from .collision_view import remove_quietly
-from .panels import Panel
+from ...kinematics import Solver
+from ...rotations import matrix_to_quat_wxyz
+from ...safety import MODES, DragVelocity, SingularityGuard, manipulability_ellipsoid, predict_singularity
+from ...safety.guard import HARD, task_jacobian_base
+from ..drawing.collision_view import remove_quietly
+from .core import Panel
 
 log = logging.getLogger(__name__)
 

@@ -25,13 +25,13 @@ from typing import Any, Callable
 import numpy as np
 import viser
 
-from ..rotations import matrix_to_quat_wxyz
-from . import meshes as M
-from . import plates as PL
-from . import viser_private as fastpose
-from .progress import progress
+from ...rotations import matrix_to_quat_wxyz
+from ...geometry import meshes as M
+from ...geometry import plates as PL
+from .. import viser_private as fastpose
+from ..progress import progress
 from .publisher import NodePoses
-from .visuals import DISPLAY_TRIANGLES, visual_parts
+from ...geometry.visuals import DISPLAY_TRIANGLES, visual_parts
 
 log = logging.getLogger(__name__)
 

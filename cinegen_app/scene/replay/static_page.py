@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..record.reader import open_recording
+from ...record.reader import open_recording
 
 #: Frames per second of the published animation.
 FPS = 30.0
@@ -33,7 +33,7 @@ TEMPLATE_FILES = ("index.html", "style.css", "logo.svg")
 
 def template_dir() -> Path:
     """The page template folder (`publish/` of the shipped web assets)."""
-    from ..library import static_dir
+    from ...library import static_dir
     return static_dir() / "publish"
 
 
@@ -50,8 +50,8 @@ def record_scene(rec, fps: float = FPS, max_seconds: float | None = None) -> tup
     """The session as .viser bytes and the (camera position, look-at) that frames it."""
     import viser
 
-    from .progress import progress
-    from .replay import build_scene, show_at
+    from ..progress import progress
+    from .player import build_scene, show_at
 
     import contextlib
     import io

@@ -27,10 +27,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .panels import Panel, _remove_all
+from .core import Panel, _remove_all
 
 if TYPE_CHECKING:
-    from .live import LiveRobot
+    from ..live import LiveRobot
 
 log = logging.getLogger(__name__)
 
@@ -147,7 +147,7 @@ class RobotRow:
     def predict(self, on: bool) -> None:
         """Show or hide the predicted robot (built the first time)."""
         if on and self.prediction is None:
-            from .prediction_view import Prediction
+            from ..drawing.prediction_view import Prediction
             with self.panel_app.build_lock, self.robot.server.atomic():
                 self.prediction = Prediction(self.panel_app, self.robot, self.link)
                 self.prediction.build()
@@ -186,7 +186,7 @@ class RobotPanel(Panel):
         except (AttributeError, TypeError, ValueError):
             order = None
         self.folder = self.gui.add_folder("Robot link", order=order)
-        from .colour_by import ColourBy
+        from ..drawing.colour_by import ColourBy
         with self.folder:  # below the rows (they are rebuilt, this stays)
             self.colour_by = ColourBy(self.app, order=1e6)
 

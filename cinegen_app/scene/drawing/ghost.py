@@ -21,13 +21,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import meshes as M
+from ...geometry import meshes as M
 from .robot_view import RobotView
 
 if TYPE_CHECKING:
-    from ..robot.link import RobotLink
-    from .app import App
-    from .live import LiveRobot
+    from ...robot.link import RobotLink
+    from ..app import App
+    from ..live import LiveRobot
 
 log = logging.getLogger(__name__)
 

@@ -13,9 +13,9 @@ from typing import Callable, Iterable
 import numpy as np
 import viser
 
-from ..rotations import look_at
-from ..sensors.gizmo import validate_pose
-from . import meshes as M
+from ...rotations import look_at
+from ...sensors.gizmo import validate_pose
+from ...geometry import meshes as M
 
 log = logging.getLogger(__name__)
 

@@ -38,10 +38,10 @@ class ReplayRobot:
     """One recorded robot streamed onto a robot link; the link's measured q drawn as a ghost."""
 
     def __init__(self, server, name: str, drawing, series, args, on_event=None):
-        from ..robot.factory import make_link
-        from ..robot.limits import joint_limits
-        from ..record.channels import topic_part
-        from .replay import RobotDrawing
+        from ...robot.factory import make_link
+        from ...robot.limits import joint_limits
+        from ...record.channels import topic_part
+        from .player import RobotDrawing
 
         self.name = name
         self.drawing = drawing
@@ -63,7 +63,7 @@ class ReplayRobot:
     def target_at(self, time_s: float) -> np.ndarray | None:
         """The recorded commanded q at `time_s` in the robot's joint order; joints without a
         finite recorded value keep the measured value (else home): they are never driven home."""
-        from .replay import sample_index
+        from .player import sample_index
 
         s = self.series
         if s is None or not len(s):

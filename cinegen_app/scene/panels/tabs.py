@@ -22,7 +22,7 @@ import threading
 from contextlib import contextmanager
 from typing import Iterator
 
-from . import viser_private as vp
+from .. import viser_private as vp
 
 #: The tabs, in this order.
 TAB_ORDER = ("Drive", "Robot link", "Task", "Safety", "Record", "Plots", "Info")

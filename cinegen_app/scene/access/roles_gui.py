@@ -15,7 +15,7 @@ import threading
 import time
 from typing import Any
 
-from . import viser_private as P
+from .. import viser_private as P
 from .roles import OPERATOR, RELEASE_LABEL, TAKE_LABEL, VIEWER, Roles
 
 log = logging.getLogger("cinegen.roles")

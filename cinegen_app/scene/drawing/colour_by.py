@@ -107,7 +107,7 @@ def available(states, clearance: bool = False) -> list[str]:
 def link_clearance(kin, model, q) -> dict[int, float]:
     """{node: the smallest distance (m) of its collision shapes to an obstacle or another link's
     shapes} over the model's checked pairs at q (numpy: `collision.rows.distances_reference`)."""
-    from ..collision.rows import distances_reference
+    from ...collision.rows import distances_reference
     arrays = model.arrays
     if arrays.n_pairs == 0:
         return {}
@@ -175,7 +175,7 @@ class Painter:
 
     def collision_model(self):
         """The robot's collision model when it has checked pairs (shapes or obstacles), else None."""
-        from ..collision.avoid import wants_avoidance
+        from ...collision.avoid import wants_avoidance
         solver = self.robot.engine.solver
         try:
             if getattr(solver, "_collision", None) is None and not wants_avoidance(self.robot.kin):

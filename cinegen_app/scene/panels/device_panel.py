@@ -6,7 +6,7 @@ import math
 from typing import Any
 
 from . import gui as G
-from .panels import DEVICE_RATE_HZ, Panel, _remove_all
+from .core import DEVICE_RATE_HZ, Panel, _remove_all
 
 #: Motion frames of a serial device: robot base, the link, the browser view.
 FRAMES = ["world", "link", "camera"]

@@ -22,8 +22,8 @@ import logging
 import numpy as np
 import trimesh
 
-from ..rotations import matrix_to_quat_wxyz
-from . import meshes as M
+from ...rotations import matrix_to_quat_wxyz
+from ...geometry import meshes as M
 from .publisher import NodePoses
 
 log = logging.getLogger(__name__)

@@ -21,7 +21,7 @@ class Placement:
 def place(robots: list) -> list[Placement]:
     """Placements of `robots` in a row along y with a gap of 0.2 extents. Assembles each
     robot's kinematics: raises (KinematicsError) when one cannot be assembled."""
-    from .. import Kinematics
+    from ..kinematics import Kinematics
 
     out: list[Placement] = []
     y = 0.0

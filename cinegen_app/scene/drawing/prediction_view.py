@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import meshes as M
+from ...geometry import meshes as M
 from .ghost import Ghost
 from .robot_view import RobotView
 

@@ -21,10 +21,10 @@ import threading
 import numpy as np
 import trimesh
 
-from ..model import Obstacle
-from ..rotations import matrix_to_rpy, quat_wxyz_to_matrix, rpy_to_matrix, matrix_to_quat_wxyz
-from .collision_view import CollisionView, remove_quietly
-from .panels import Panel
+from ...model import Obstacle
+from ...rotations import matrix_to_rpy, quat_wxyz_to_matrix, rpy_to_matrix, matrix_to_quat_wxyz
+from ..drawing.collision_view import CollisionView, remove_quietly
+from .core import Panel
 
 log = logging.getLogger(__name__)
 
@@ -159,7 +159,7 @@ class CollisionPanel(Panel):
     def _wanted(self, r) -> bool:
         """A robot's collision model is built when it is used: the robot declares shapes or has
         obstacles, the list has some, or the shapes are shown."""
-        from ..collision.avoid import wants_avoidance
+        from ...collision.avoid import wants_avoidance
         return bool(self.obstacles) or bool(self.shapes.value) or wants_avoidance(r.kin)
 
     def ensure_views(self) -> None:

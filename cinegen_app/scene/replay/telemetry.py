@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..record.channels import topic_part
+from ...record.channels import topic_part
 
 UNITS = {"effort": "N·m / N", "temperature": "°C"}
 

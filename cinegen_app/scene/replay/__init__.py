@@ -1,0 +1,3 @@
+"""A recorded session shown again: the player with its timeline (`player`), the recorded robots
+sent again to a robot link (`robots`), the recorded telemetry (`telemetry`) and the static web
+page written from a recording (`static_page`)."""
