@@ -21,8 +21,7 @@ import tempfile
 import numpy as np
 
 from cinegen_app import Kinematics, Solver, load_robot
-from cinegen_app.record.reader import open_recording
-from cinegen_app.record.session import SessionRecorder
+from cinegen_app.record import SessionRecorder, open_recording
 
 ROBOT_FILE, PLATFORM, RATE_HZ, TICKS, RADIUS_M = "robots/minidelta.raff", 30, 50.0, 100, 0.03
 

@@ -17,10 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from cinegen_app.tasks import load_task
-from cinegen_app.tasks.check import check_plan
-from cinegen_app.tasks.commands import load_task_robot
-from cinegen_app.tasks.plan import plan_task
+from cinegen_app.tasks import check_plan, load_task, load_task_robot, plan_task
 
 ROBOT_FILE = "robots/panda-table.raff"
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..tasks.format import Task, TaskError, load_task
 
-__all__ = ["add_arguments", "main", "load_task_robot", "format_report"]
+__all__ = ["add_arguments", "main", "format_report"]
 
 
 def add_arguments(sub) -> None:
@@ -42,22 +42,10 @@ def add_arguments(sub) -> None:
         p.add_argument("--package-path", action="append", default=[], metavar="DIR")
 
 
-def load_task_robot(robot_path: str, task: Task, xacro_args=None):
-    """(TaskRobot, document obstacles) of the task's robot in `robot_path` (its only or first one
-    when the task names none)."""
-    from ..loading import load_robot
-    from ..tasks.robot import TaskRobot
-    doc = load_robot(robot_path, xacro_args)
-    if not doc.robots:
-        raise TaskError(f"{robot_path}: no robot")
-    name = task.robot if task.robot in doc.robots else next(iter(doc.robots))
-    if task.robot is not None and task.robot not in doc.robots and len(doc.robots) > 1:
-        raise TaskError(f"{task.source}: robot {task.robot!r} is not in {robot_path} ({', '.join(doc.robots)})")
-    return TaskRobot(doc.robots[name]), list(doc.obstacles)
-
-
 def _plan(robot_path: str, task: Task, xacro, q_current=None):
     from ..tasks.plan import plan_task
+    from ..tasks.robot import load_task_robot
+
     robot, obstacles = load_task_robot(robot_path, task, xacro)
     return plan_task(task, robot, q_current, obstacles)
 
@@ -172,6 +160,8 @@ def run_main(args) -> int:
     from ..tasks.run import TaskRunner
     try:
         task = load_task(args.task)
+        from ..tasks.robot import load_task_robot
+
         robot, obstacles = load_task_robot(args.robot, task, parse_xacro_args(args.xacro_arg))
     except (TaskError, RaffError, OSError) as exc:
         print(f"cinegen task run: {exc}", file=sys.stderr)

@@ -10,7 +10,7 @@ from ..kinematics import Kinematics, Solver, Target
 from ..model import Obstacle
 from ..robot.limits import JointLimits, joint_limits
 from ..rotations import rpy_to_matrix
-from .format import TaskError
+from .format import Task, TaskError
 
 __all__ = ["TaskRobot", "pose_matrix"]
 
@@ -109,3 +109,17 @@ class TaskRobot:
 
     def obstacles(self) -> list[Obstacle]:
         return list(self.robot.obstacles)
+
+
+def load_task_robot(robot_path: str, task: Task, xacro_args=None):
+    """(TaskRobot, document obstacles) of the task's robot in `robot_path` (its only or first one
+    when the task names none)."""
+    from ..loading import load_robot
+
+    doc = load_robot(robot_path, xacro_args)
+    if not doc.robots:
+        raise TaskError(f"{robot_path}: no robot")
+    name = task.robot if task.robot in doc.robots else next(iter(doc.robots))
+    if task.robot is not None and task.robot not in doc.robots and len(doc.robots) > 1:
+        raise TaskError(f"{task.source}: robot {task.robot!r} is not in {robot_path} ({', '.join(doc.robots)})")
+    return TaskRobot(doc.robots[name]), list(doc.obstacles)
