@@ -44,7 +44,7 @@ class Listener(ev.Listener):
             stack[-1][2] += d
 ev.register("numba:compile", Listener())
 t0 = time.perf_counter()
-from cinegen_app.kinematics.prepare import prepare
+from cinegen_app.engine.prepare import prepare
 ends = {}
 prepare(phases=tuple(sys.argv[1].split(",")), finished=lambda name: ends.setdefault(name, time.perf_counter() - t0))
 print(json.dumps({"seconds": time.perf_counter() - t0, "kernels": excl, "ends": ends}))
@@ -65,7 +65,7 @@ def _result(proc: subprocess.Popen) -> dict:
 
 
 def run(quick: bool = False) -> str:
-    from cinegen_app.kinematics.prepare import APP_ORDER, ENGINE_ORDER, PHASES
+    from cinegen_app.engine.prepare import APP_ORDER, ENGINE_ORDER, PHASES
     out = ["cold compilation of the kernels (a new interpreter and an empty kernel cache each), s"]
     if not quick:
         for name, (label, _) in PHASES.items():

@@ -23,7 +23,8 @@ sys.path.insert(0, str(REPO))
 
 from cinegen_app import load_raff  # noqa: E402
 from cinegen_app.engine import Engine  # noqa: E402
-from cinegen_app.kinematics import Kinematics, Solver, warmup  # noqa: E402
+from cinegen_app.engine.prepare import warmup  # noqa: E402
+from cinegen_app.kinematics import Kinematics, Solver  # noqa: E402
 from cinegen_app.rotations import matrix_to_quat_wxyz  # noqa: E402
 from cinegen_app.sensors.gizmo import GizmoSensor  # noqa: E402
 

@@ -23,7 +23,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from cinegen_app import load_raff  # noqa: E402
-from cinegen_app.kinematics import Kinematics, Solver, prepare  # noqa: E402
+from cinegen_app.engine.prepare import prepare  # noqa: E402
+from cinegen_app.kinematics import Kinematics, Solver  # noqa: E402
 from cinegen_app.kinematics.analysis import mobility  # noqa: E402
 from cinegen_app.kinematics.transforms import so3_log  # noqa: E402
 from cinegen_app.model import Link, Robot  # noqa: E402

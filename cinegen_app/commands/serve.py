@@ -217,7 +217,7 @@ def main(args) -> int:
             sources.insert(0, sources.pop(i))
             break
     # the collision kernels only for robots with collision shapes or obstacles (else on demand)
-    from ..kinematics.prepare import APP_ORDER
+    from ..engine.prepare import APP_ORDER
     first = sources[0].doc  # None for a library URDF robot listed without loading
     wanted = first is not None and _wants_collision(first)
     preparation.start([p for p in APP_ORDER if p != "collision" or wanted])

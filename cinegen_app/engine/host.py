@@ -235,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     conn = Connection(int(argv[0]))
     # the kernels load (or compile, side by side with the app: kinematics.prepare) while this
     # process waits for its robot; the engine runs them as plain Python until then
-    from ..kinematics.prepare import prepare_in_background
+    from .prepare import prepare_in_background
     prepare_in_background()
     try:
         robot, rate = conn.recv()

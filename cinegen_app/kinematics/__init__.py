@@ -1,20 +1,17 @@
 """Kinematics: Kleinfinger transforms, tree FK and Jacobians, constraints, SVD solver. No viser here.
 
     from cinegen_app.kinematics import Kinematics, KinematicsError, Solver, SolverOptions, Target
-    prepare(progress)   # compile / load the numba kernels (kernels/) before the first drag
+
+The numba kernels (kernels/) are compiled or loaded before the first drag by
+`cinegen_app.engine.prepare` (with the collision kernels).
 """
 
 from .analysis import TaskAnalysis, analyse, analyse_task, mobility
 from .constraints import LoopClosure, LockedJoint, Target, TargetTask
-from .prepare import prepare  # the function (the submodule name would otherwise shadow it)
 from .solver import SolveResult, Solver, SolverOptions
 from .tree import Kinematics, KinematicsError
 
 __all__ = ["Kinematics", "KinematicsError", "Solver", "SolverOptions", "SolveResult", "Target",
            "LoopClosure", "TargetTask", "LockedJoint", "TaskAnalysis", "analyse", "analyse_task",
-           "mobility", "prepare", "warmup"]
+           "mobility"]
 
-
-def warmup() -> None:
-    """`prepare()` without progress reports."""
-    prepare()

@@ -40,7 +40,7 @@ class Preparation:
         self._t0 = time.perf_counter()
 
     def start(self, phases: Sequence[str] | None = None) -> "Preparation":
-        from ..kinematics.prepare import APP_ORDER
+        from ..engine.prepare import APP_ORDER
         self._phases = [p for p in (APP_ORDER if phases is None else phases)]
         self._t0 = time.perf_counter()
         self._thread = threading.Thread(target=self._run, name="cinegen-prepare", daemon=True)
@@ -67,7 +67,7 @@ class Preparation:
         self._show()
 
     def _run(self) -> None:
-        from ..kinematics import prepare
+        from ..engine.prepare import prepare
         prepared: list[str] = []
         while True:
             with self._lock:

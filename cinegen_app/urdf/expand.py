@@ -22,7 +22,7 @@ import re
 import threading
 from pathlib import Path
 
-from ..raff.errors import RaffError
+from ..errors import RaffError
 from .packages import PackageNotFound, find_package
 
 __all__ = ["expand_xacro", "expand_xacro_files", "locate_text"]

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..model import Robot
-from ..raff.errors import RaffError
+from ..errors import RaffError
 from .converting import node_names, robot_from_urdf
 from .reading import read_urdf
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from lxml import etree
 
-from ..raff.errors import RaffError
+from ..errors import RaffError
 from .expand import expand_xacro, expand_xacro_files  # expand_xacro re-exported: it is public here
 
 __all__ = ["UrdfModel", "UrdfLink", "UrdfJoint", "UrdfGeometry", "Mimic", "parse_urdf", "read_urdf",

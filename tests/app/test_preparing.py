@@ -6,11 +6,12 @@ and the GUI a headless client receives from a real viser server."""
 from __future__ import annotations
 
 import io
+import re
 
 import viser
 
 from cinegen_app.client import Client
-from cinegen_app.kinematics import prepare
+from cinegen_app.engine.prepare import prepare
 from cinegen_app.scene.preparing import Preparation
 
 
@@ -32,8 +33,13 @@ def test_progress_goes_to_the_stream_and_the_page_and_is_removed_when_ready():
                        what="the preparation line removed")
         assert seconds is not None and seconds >= 0 and prep.error is None
         text = stream.getvalue()
-        for done, total, label in phases[:-1]:
-            assert f"preparing solver… {done}/{total} {label}" in text
+        # every phase is announced with its count; the order may differ from the first run's
+        # (a phase another process holds, e.g. a parallel test's server, comes after the others)
+        total = phases[-1][1]
+        shown = re.findall(rf"preparing solver… (\d+)/{total} (.+)", text)
+        # (a phase found taken is announced again when it is waited for)
+        assert {label for _, label in shown} == {label for _, _, label in phases[:-1]}
+        assert {int(k) for k, _ in shown} == set(range(total))
         assert "solver ready" in text
     finally:
         server.stop()

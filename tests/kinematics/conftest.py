@@ -6,7 +6,8 @@ from __future__ import annotations
 import kinfixtures  # tests/kinematics is on sys.path (pyproject.toml: pythonpath)
 import pytest
 
-from cinegen_app.kinematics import Kinematics, warmup
+from cinegen_app.engine.prepare import warmup
+from cinegen_app.kinematics import Kinematics
 
 
 @pytest.fixture(scope="session", autouse=True)

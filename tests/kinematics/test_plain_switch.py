@@ -16,7 +16,7 @@ import kinfixtures as fx
 from cinegen_app.kinematics import Kinematics, Solver
 from cinegen_app.kinematics.kernels import plain
 
-prepare_module = importlib.import_module("cinegen_app.kinematics.prepare")  # the module, not the function
+prepare_module = importlib.import_module("cinegen_app.engine.prepare")  # the module, not the function
 
 
 @pytest.fixture

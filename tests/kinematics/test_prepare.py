@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from cinegen_app.kinematics import prepare
+from cinegen_app.engine.prepare import prepare
 from cinegen_app.kinematics.kernels import _cache
 
 

@@ -42,14 +42,14 @@ def _tiny_robot():
 
 
 def _run_phase(name: str) -> None:
-    from .solver import Solver
-    from .tree import Kinematics
+    from ..kinematics.solver import Solver
+    from ..kinematics.tree import Kinematics
     kin = Kinematics(_tiny_robot())
     q = kin.clip(kin.q_file)
     if name == "forward":
         kin.forward(q)
     elif name == "analysis":
-        from .analysis import task_state
+        from ..kinematics.analysis import task_state
         kin.jacobian(q, 5)
         task_state(kin, q, 5, 3)  # the singularity guard's and look-ahead's
     elif name == "step":
@@ -70,7 +70,7 @@ def _run_phase(name: str) -> None:
 def _phase_lock(name: str, blocking: bool):
     """An exclusive lock file per phase in the kernels' cache directory (yields False when taken
     and not blocking). No cache directory: nothing is shared, nothing to lock."""
-    from .kernels import CACHE_DIR
+    from ..kinematics.kernels import CACHE_DIR
     if CACHE_DIR is None:
         yield True
         return
@@ -97,7 +97,7 @@ def prepare(progress: Progress | None = None, *, phases: Sequence[str] = APP_ORD
     `progress(done, total, label)` is called before each phase and once at the end (done ==
     total), `finished(name)` after each phase ran here. Each kernel group (`kernels.plain.GROUPS`) is marked ready in this process once all of
     its phases here are done. Returns the seconds spent."""
-    from .kernels import plain
+    from ..kinematics.kernels import plain
     t0 = time.perf_counter()
     pending = list(phases)
     unknown = [p for p in pending if p not in PHASES]
@@ -136,7 +136,7 @@ def prepare_in_background(phases: Sequence[str] = ENGINE_ORDER[:4]) -> "threadin
     import logging
     import threading
 
-    from .kernels import plain
+    from ..kinematics.kernels import plain
 
     def run(which: Sequence[str]) -> None:
         try:
@@ -159,7 +159,7 @@ def main() -> int:
     """`make kernels`: compile (or load) every kernel, with a progress line per phase."""
     import sys
 
-    from .kernels import CACHE_DIR
+    from ..kinematics.kernels import CACHE_DIR
 
     def show(done: int, total: int, label: str) -> None:
         print(f"compiling the kernels… {done}/{total} {label}" if done < total else
@@ -168,3 +168,7 @@ def main() -> int:
     print(f"({seconds:.1f} s)", file=sys.stderr)
     return 0
 
+
+def warmup() -> None:
+    """`prepare()` without progress reports."""
+    prepare()
