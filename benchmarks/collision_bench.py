@@ -19,6 +19,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from cinegen_app.collision import allowed_collision_matrix, node_shapes, pack  # noqa: E402
+from cinegen_app.collision.limit import collision_model, solver_for  # noqa: E402
 from cinegen_app.collision.distance import point_box, segment_box, segment_segment  # noqa: E402
 from cinegen_app.collision.projection import project_step  # noqa: E402
 from cinegen_app.collision.rows import collision_rows  # noqa: E402
@@ -131,8 +132,8 @@ def run(quick: bool = False) -> str:
     collision_rows(*a, np.inf, A, b, dist, wit, active)
     project_step(A, b, m_all, dq, Bn, 0, free, lo, hi, o)
     t_proj = _median(lambda i: project_step(A, b, m_all, dq, Bn, 0, free, lo, hi, o), n_step)
-    avoiding = Solver(kin)  # the integrated path: Solver.step(..., avoid=True), cutoff 100 mm
-    avoiding.collision_model().set_obstacles(OBSTACLES)
+    avoiding = solver_for(kin)  # the integrated path: Solver.step(..., avoid=True), cutoff 100 mm
+    collision_model(avoiding).set_obstacles(OBSTACLES)
     # two drags side by side, each step from its previous q (the check's rows serve the next
     # step), interleaved step by step so that the machine's load weighs on both alike
     n_drag = 1000 if quick else 5000

@@ -1,6 +1,7 @@
 """Collision avoidance: shapes, compiled distances, allowed-collision matrix, inequality rows, step projection.
 
     from cinegen_app.collision import node_shapes, allowed_collision_matrix, pack, evaluate, project_step
+    from cinegen_app.collision import solver_for, collision_model, CollisionLimit  # the solver's limit
 """
 
 from ..kinematics.kernels import layout as _layout  # noqa: F401  (numba's cache is set before a kernel here is decorated)
@@ -11,7 +12,19 @@ from .rows import RowsResult, collision_rows, evaluate
 from .shapes import fit_points, node_shapes
 
 __all__ = ["node_shapes", "fit_points", "CollisionMatrix", "allowed_collision_matrix", "format_matrix",
-           "CollisionArrays", "pack", "collision_rows", "evaluate", "RowsResult", "project_step", "warmup"]
+           "CollisionArrays", "pack", "collision_rows", "evaluate", "RowsResult", "project_step", "warmup",
+           "CollisionLimit", "CollisionOptions", "solver_for", "collision_limit", "collision_model"]
+
+_LIMIT = {"CollisionLimit", "CollisionOptions", "solver_for", "collision_limit", "collision_model"}
+
+
+def __getattr__(name: str):
+    """The solver's collision limit (`limit.py`), imported on first use (it loads the avoiding
+    step's kernel module and the solver)."""
+    if name in _LIMIT:
+        from . import limit
+        return getattr(limit, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def warmup() -> None:

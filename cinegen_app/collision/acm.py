@@ -15,8 +15,8 @@ exclude, in this order,
   and show it at the margin at rest;
 - "always in contact": touching in every random sample (fraction configurable);
 - "never in contact": touching in no random sample (N configurations drawn uniformly within the
-  joint limits; with closed loops each sample is first closed by the solver, unclosable ones
-  are dropped).
+  joint limits; with closed loops each sample is first closed by the caller's `close_loops`,
+  unclosable ones are dropped).
 
 Everything else is checked. "Touching" is a surface distance <= `contact_tolerance`, by default
 the default safety margin (a pair closer than the margin at home would start the solver in
@@ -26,6 +26,7 @@ violation).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -95,7 +96,11 @@ def _min_distance(Pa, shapes_a, Pb, shapes_b):
     return best
 
 
-def _samples(kin, count: int, rng) -> np.ndarray:
+#: q -> q with the loops closed, or None when they do not close (e.g. `avoid.loop_closer(kin)`).
+LoopCloser = Callable[[np.ndarray], "np.ndarray | None"]
+
+
+def _samples(kin, count: int, rng, close_loops: LoopCloser | None) -> np.ndarray:
     lo, hi = kin.limits[:, 0].copy(), kin.limits[:, 1].copy()
     home = kin.home()
     unl = ~np.isfinite(lo) | ~np.isfinite(hi)
@@ -104,22 +109,24 @@ def _samples(kin, count: int, rng) -> np.ndarray:
     Q = rng.uniform(lo, hi, size=(count, kin.n))
     if not kin.loops:
         return Q
-    from ..kinematics import Solver
-
-    solver = Solver(kin)
+    if close_loops is None:
+        raise ValueError(f"robot {kin.name!r} has closed loops: its samples need close_loops "
+                         f"(q -> closed q or None, e.g. collision.avoid.loop_closer(kin))")
     closed = []
     for q in Q:
-        res = solver.solve(q, {}, max_iterations=50, avoid=False)
-        if res.status == "converged":
-            closed.append(res.q)
+        qc = close_loops(q)
+        if qc is not None:
+            closed.append(qc)
     return np.array(closed).reshape(-1, kin.n)
 
 
 def allowed_collision_matrix(kin, shapes: dict, samples: int = 1000, seed: int = 0,
                              contact_tolerance: float = DEFAULT_SAFETY,
                              home_tolerance: float | None = None,
-                             always_fraction: float = 1.0) -> CollisionMatrix:
-    """The checked and excluded node pairs of `kin.robot` with `shapes` ({node: shapes})."""
+                             always_fraction: float = 1.0,
+                             close_loops: LoopCloser | None = None) -> CollisionMatrix:
+    """The checked and excluded node pairs of `kin.robot` with `shapes` ({node: shapes});
+    close_loops closes the random samples of a closed-loop robot (required with loops)."""
     robot = kin.robot
     body = rigid_bodies(robot)
     moving = {nid for nid in kin.nodes if kin.path(nid)}
@@ -158,7 +165,8 @@ def allowed_collision_matrix(kin, shapes: dict, samples: int = 1000, seed: int =
                 out.excluded.append((a, b, "in contact at home"))
             else:
                 left.append((a, b))
-        Q = _samples(kin, samples, np.random.default_rng(seed)) if samples > 0 else np.zeros((0, kin.n))
+        Q = (_samples(kin, samples, np.random.default_rng(seed), close_loops) if samples > 0
+             else np.zeros((0, kin.n)))
         out.samples = len(Q)
         if len(Q):
             F = kin.forward_batch(Q)
@@ -194,8 +202,9 @@ def format_matrix(matrix: CollisionMatrix, robot=None) -> list[str]:
     return lines
 
 
-def summary_lines(robot, samples: int = 1000) -> list[str]:
-    """`format_matrix` of a robot's automatic shapes and matrix, or one line saying why not."""
+def summary_lines(robot, samples: int = 1000, closer: Callable[..., LoopCloser] | None = None) -> list[str]:
+    """`format_matrix` of a robot's automatic shapes and matrix, or one line saying why not;
+    closer(kin) gives the loop closer of a closed-loop robot (e.g. `avoid.loop_closer`)."""
     from ..kinematics import Kinematics, KinematicsError
     from .shapes import ShapeError, node_shapes
 
@@ -203,6 +212,8 @@ def summary_lines(robot, samples: int = 1000) -> list[str]:
         shapes = node_shapes(robot)
         if not shapes:
             return ["self-collision: no collision shapes"]
-        return format_matrix(allowed_collision_matrix(Kinematics(robot), shapes, samples), robot)
+        kin = Kinematics(robot)
+        close = closer(kin) if (closer is not None and kin.loops) else None
+        return format_matrix(allowed_collision_matrix(kin, shapes, samples, close_loops=close), robot)
     except (KinematicsError, ShapeError) as e:
         return [f"self-collision: ? ({e})"]

@@ -2,9 +2,9 @@
 
     model = CollisionModel(kin)                 # shapes and matrix: once per robot build
     model.set_obstacles(doc.obstacles)          # document / GUI obstacles (repacks the arrays)
-    q_new, report = model.avoid(solver, q0, free, locked, dq)
+    q_new, report = model.avoid(solver, q0, free, locked, q_step, key, max_halvings)
 
-`Solver.step(..., avoid=True)` runs its plain compiled step, then `avoid`: the collision rows at
+The solver's `limit.CollisionLimit` runs `avoid` on each plain compiled step: the collision rows at
 q0 (compiled `rows.collision_rows`), the least-change projection of the step onto them inside
 the loop null space with the joint limits as bounds (compiled `projection.project_step`), the
 second-order check (the step is halved while a pair would end closer than both its margin and
@@ -32,7 +32,7 @@ from .shapes import node_shapes
 from .step import loop_row_basis
 
 __all__ = ["CollisionModel", "CollisionReport", "ACM_SAMPLES", "ACM_SAMPLES_LOOPS", "declares_shapes",
-           "wants_avoidance"]
+           "wants_avoidance", "loop_closer"]
 
 #: Random samples of the allowed-collision matrix (serial and tree robots).
 ACM_SAMPLES = 1000
@@ -44,12 +44,26 @@ _building = threading.local()  # set while a model is built (its matrix samples 
 
 
 def wants_avoidance(kin) -> bool:
-    """Default of `Solver.step(avoid=None)` before any model exists: the robot declares shapes
-    or has obstacles of its own (never while a model is being built)."""
+    """Default of the collision limit (`Solver.step(avoid=None)`) before any model exists: the
+    robot declares shapes or has obstacles of its own (never while a model is being built)."""
     if getattr(_building, "active", False):
         return False
     robot = kin.robot
     return declares_shapes(robot) or bool(robot.obstacles)
+
+
+def loop_closer(kin, max_iterations: int = 50):
+    """q -> q with the loops closed by a plain solver (no limits), None when they do not close:
+    what the allowed-collision matrix closes its random samples of a closed-loop robot with."""
+    from ..kinematics.solver import Solver
+
+    solver = Solver(kin)
+
+    def close(q):
+        res = solver.solve(q, {}, max_iterations=max_iterations)
+        return res.q if res.status == "converged" else None
+
+    return close
 
 
 def declares_shapes(robot) -> bool:
@@ -127,7 +141,8 @@ class CollisionModel:
         _building.active = True
         try:
             self.shapes = node_shapes(robot)
-            self.matrix: CollisionMatrix = allowed_collision_matrix(kin, self.shapes, samples, seed)
+            self.matrix: CollisionMatrix = allowed_collision_matrix(
+                kin, self.shapes, samples, seed, close_loops=loop_closer(kin) if kin.loops else None)
         finally:
             _building.active = nested
         self._lock = threading.Lock()  # serialises repacking; steps read `self._cur` once
@@ -135,7 +150,6 @@ class CollisionModel:
         self._cur: _Rows | None = None
         self._entries: dict = {}
         self._lo, self._hi = kin.arrays.lo, kin.arrays.hi
-        self._key = None  # (options, version, row key) of the latest step
         self._mimic = bool(kin.mimic)
         self.set_obstacles(obstacles)
 
@@ -233,22 +247,16 @@ class CollisionModel:
         return np.minimum(np.maximum(q, self._lo), self._hi)
 
     # -- the avoiding step --------------------------------------------------------------------
-    def avoid(self, solver, q0: np.ndarray, free: np.ndarray, locked, q_step: np.ndarray
-              ) -> tuple[np.ndarray, CollisionReport]:
+    def avoid(self, solver, q0: np.ndarray, free: np.ndarray, locked, q_step: np.ndarray, key: tuple,
+              max_halvings: int) -> tuple[np.ndarray, CollisionReport]:
         """(q after the projected step from q0, the report at that q). free: 1.0 / 0.0 per
-        joint (locked and mimic joints 0); q_step: the plain step's result (dq = q_step - q0)."""
-        kin, o = self.kin, solver.options
-        cached = self._key
-        if cached is not None and cached[0] is o and cached[1] == o._version:
-            key = cached[2]
-        else:  # the options changed (or another solver's): the key once per change
-            key = (float(o.collision_influence_m), float(o.collision_margin_m), float(o.collision_xi_m),
-                   max(float(o.collision_cutoff_m), float(o.collision_influence_m)))
-            check_parameters(key[0], key[1], key[2])
-            self._key = (o, o._version, key)
+        joint (locked and mimic joints 0); q_step: the plain step's result (dq = q_step - q0);
+        key: (d_influence, d_safety, xi, cutoff), checked (`rows.check_parameters`); solver:
+        re-closes the loops."""
+        kin = self.kin
         cur = self._cur  # one arrays bundle for the whole step (set_obstacles may swap it)
         if not kin.loops and not self._mimic:
-            return self._avoid_compiled(cur, q0, free, q_step, key, int(o.max_halvings))
+            return self._avoid_compiled(cur, q0, free, q_step, key, max_halvings)
         dq = np.ascontiguousarray((q_step - q0) * free)
         R = self.rows_at(q0, *key, R=cur)
         key = R.key
@@ -266,7 +274,6 @@ class CollisionModel:
         old = R.dist.copy()  # each pair may not end closer than both its margin and this
         ds = key[1] - 1e-4
         halvings = 0
-        max_halvings = int(o.max_halvings)
         while True:
             q_new = self._clip(q0 + out)
             R = self.rows_at(q_new, *key, R=cur)

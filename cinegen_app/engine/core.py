@@ -62,8 +62,8 @@ class Engine:
             raise ValueError(f"rate must be a positive number of Hz, got {rate!r}")
         self.kin = kin
         if solver is None:
-            from ..kinematics.solver import Solver
-            solver = Solver(kin)
+            from ..collision.limit import solver_for
+            solver = solver_for(kin)  # with the collision limit (active for shapes / obstacles)
         self.solver = solver
         self.rate = float(rate)
         self.period = 1.0 / self.rate

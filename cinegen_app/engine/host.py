@@ -33,7 +33,8 @@ from multiprocessing.connection import Connection
 from .core import Engine
 from .protocol import FORWARDED, Call, Command, Reply
 from .stats import settle_gc
-from ..kinematics.solver import Solver  # imported before the robot comes: a spare host is ready sooner
+from ..collision.limit import collision_model, solver_for  # imported before the robot comes: a spare
+# host is ready sooner
 from ..kinematics.tree import Kinematics
 from ..sensors.base import Sensor
 
@@ -71,7 +72,7 @@ class Host:
     def __init__(self, conn: Connection, robot, rate: float):
         self.conn = conn
         self.kin = Kinematics(robot)
-        self.solver = Solver(self.kin)
+        self.solver = solver_for(self.kin)  # the collision limit, as the app's solver
         self.engine = Engine(self.kin, self.solver, rate=rate)
         self.engine.on_step = self._on_step
         self.relays: dict[int, Relay] = {}
@@ -198,7 +199,7 @@ class Host:
         self.engine.set_step_options()  # the next tick steps with it
 
     def c_obstacles(self, obstacles: list) -> None:
-        self.solver.collision_model().set_obstacles(obstacles)
+        collision_model(self.solver).set_obstacles(obstacles)
         self.engine.wake()
 
     def c_call(self, call_id: int, what: str) -> None:

@@ -15,8 +15,10 @@ process of its own (`python -m cinegen_app.engine.host`), over a socket pair:
   recorder) are called here, on the receiving thread, as the engine thread calls them.
 - Sensors stay here. `wake()` (a gizmo's new pose) and a poller every POLL_S (serial devices)
   read them and send the readings; the process pushes them into stand-in sensors.
-- `solver` is a local `Solver` for what the app reads (options, the collision model's shapes);
-  setting an option or the obstacles through it reaches the process too. A step guard given to
+- `solver` is a local `Solver` (with the collision limit: `collision.limit.solver_for`) for what
+  the app reads (options, the collision model's shapes); setting an option (the solver's or a
+  limit's) or the obstacles through it (`solver.limit(name).model.set_obstacles`) reaches the
+  process too. A step guard given to
   `set_step_guard` is rebuilt in the process and its GUI state (`update`) copied there.
 - If the process ends unexpectedly, the error is counted, the robot holds (no new q), and a new
   process is started with the state kept here (q, attachments and targets, locks, options,
@@ -133,16 +135,17 @@ def close_spares() -> None:
 
 
 class SolverRelay:
-    """The app's solver: reads go to a local `Solver`; `options.X = v` and the collision model's
-    `set_obstacles` also reach the engine process."""
+    """The app's solver: reads go to a local `Solver`; `options.X = v`, a limit's options and its
+    model's `set_obstacles` (the collision limit's) also reach the engine process."""
 
     def __init__(self, local, engine: "ProcessEngine"):
         self._local = local
         self._engine = engine
         self.options = _OptionsRelay(local.options, engine)
 
-    def collision_model(self):
-        return _ModelRelay(self._local.collision_model(), self._engine)
+    def limit(self, name: str):
+        limit = self._local.limit(name)
+        return None if limit is None else _LimitRelay(limit, self._engine)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._local, name)
@@ -159,6 +162,23 @@ class _OptionsRelay:
     def __setattr__(self, name: str, value: Any) -> None:
         setattr(self._options, name, value)
         self._engine._set_option(name, value)
+
+
+class _LimitRelay:
+    def __init__(self, limit, engine: "ProcessEngine"):
+        self._limit = limit
+        self._engine = engine
+
+    @property
+    def options(self):
+        return _OptionsRelay(self._limit.options, self._engine)  # the host routes the name alike
+
+    @property
+    def model(self):
+        return _ModelRelay(self._limit.model, self._engine)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._limit, name)
 
 
 class _ModelRelay:
@@ -180,8 +200,8 @@ class ProcessEngine(Engine):
     an engine process (see the module). `kin` is the app's own kinematics of the same robot."""
 
     def __init__(self, kin, robot, rate: float = 500.0, solver=None):
-        from ..kinematics.solver import Solver
-        super().__init__(kin, solver if solver is not None else Solver(kin), rate)
+        from ..collision.limit import solver_for
+        super().__init__(kin, solver if solver is not None else solver_for(kin), rate)
         self.solver = SolverRelay(self.solver, self)
         self._robot = robot
         self._send_lock = threading.RLock()  # seq order == send order; a restart's replay is whole

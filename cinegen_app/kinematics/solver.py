@@ -3,6 +3,7 @@
     solver = Solver(kin)
     res = solver.solve(q0, targets={7: pose_4x4, 9: (x, y, z), 5: Target(pose, 3, 0)}, locked={11: 0.3})
     res = solver.step(q, targets, locked)   # one real-time tick: bounded motion, never worse
+    solver = Solver(kin, limits=[limit])    # inequalities kept on every step (`limits.Limit`)
 
 Each step stacks rows by priority:
 1. loop closures (a mechanism never comes apart),
@@ -22,6 +23,10 @@ a few Newton corrections.
 default) takes the same damped least squares on the normal equations instead of an SVD per
 iteration (`kernels/lean.py`, `solve_normal_equations`), with Levenberg-Marquardt damping on the
 error (`solve_error_damping`).
+
+Limits (`limits.Limit`: collision avoidance is one, `collision.limit.CollisionLimit`) are given
+to the solver, never built by it: `step` and `solve` with `avoid` hand each plain step to them
+(`_limited_step`); with no limit the solver is the plain one.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ import functools
 import math
 import threading
 from dataclasses import dataclass, field, fields, replace
+from typing import Iterable
 
 import numpy as np
 
@@ -38,6 +44,7 @@ from .constraints import (_EYE4, TARGET_CLIP_M, Target, check_priority, pack_loo
                           raise_bad_target, target_entry)
 from .kernels import layout as L
 from .kernels.layout import TargetArrays
+from .limits import Limit, option_names
 from .tree import Kinematics
 
 __all__ = ["Solver", "SolverOptions", "SolveResult"]
@@ -79,16 +86,32 @@ class SolverOptions:
     solve_normal_equations: bool = True  # `solve` with one priority level, no loops, no secondary:
     # the damped least squares by Cholesky of the normal equations, lambda^2 = solve_max_damping^2
     # + solve_error_damping |e|^2 on every direction (kernels/lean.py); False: the SVD step
-    # collision avoidance (`avoid=`; cinegen_app.collision, docs/collision.md)
-    avoid_collisions: bool = True  # avoid=None: on when the robot declares shapes or has obstacles
-    collision_margin_m: float = 0.01  # m: safety margin d_s no pair may come closer than
-    collision_influence_m: float = 0.05  # m: influence distance d_i where the damper starts
-    collision_xi_m: float = 0.02  # m per step: largest approach per step at d_i (<= d_i - d_s)
-    collision_cutoff_m: float = 0.1  # m: rows for pairs closer than this (>= d_i; farther culled)
+    # (the options of the solver's limits are read and set here by name too: `_route`)
 
     def __setattr__(self, name, value):
-        object.__setattr__(self, name, value)
-        object.__setattr__(self, "_version", self.__dict__.get("_version", 0) + 1)
+        d = self.__dict__
+        owner = None if name in _OWN else d.get("_routes", _NO_ROUTES).get(name)
+        if owner is not None:
+            setattr(owner, name, value)
+        else:
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "_version", d.get("_version", 0) + 1)
+
+    def __getattr__(self, name):
+        """A limit's option (`Solver.add_limit` routes its options' names here)."""
+        owner = self.__dict__.get("_routes", _NO_ROUTES).get(name)
+        if owner is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        return getattr(owner, name)
+
+    def _route(self, options) -> None:
+        """Read and set the fields of a limit's options object through these options by name."""
+        routes = dict(self.__dict__.get("_routes", _NO_ROUTES))
+        for name in option_names(options):
+            if name in _OWN or name in routes:
+                raise ValueError(f"limit option {name!r} is already a solver option")
+            routes[name] = options
+        object.__setattr__(self, "_routes", routes)
 
     def vector(self, for_solve: bool = False) -> np.ndarray:
         o = np.zeros(L.N_OPTS)
@@ -117,6 +140,10 @@ class SolverOptions:
         return o
 
 
+_OWN = frozenset(f.name for f in fields(SolverOptions))  # the solver's own option names
+_NO_ROUTES: dict = {}
+
+
 @dataclass(slots=True)
 class SolveResult:
     """What `Solver.step` / `Solver.solve` return.
@@ -131,6 +158,9 @@ class SolveResult:
     singular_values: of the target Jacobian (declared dof, locked joints removed) projected on
     the loop constraints' null space, largest first.
     limited_joints: ids of joints clamped at a limit (during the step / any step of the solve).
+    reports: {name: report} of every limit of the solver (`limits.Limit`), None for a limit not
+    applied to the step; a report is also read as an attribute by its limit's name
+    (`res.collision`).
     """
 
     q: np.ndarray
@@ -146,7 +176,18 @@ class SolveResult:
     limited_joints: list[int] = field(default_factory=list)
     worst_loop: object = None  # the LoopConstraint furthest from closing (None without loops)
     restarts: int = 0
-    collision: object = None  # a collision.avoid.CollisionReport when the step avoided collisions
+    reports: dict = field(default_factory=dict)  # {limit name: its report, or None}
+
+    def __getattr__(self, name):
+        """A limit's report by the limit's name (only names of the solver's limits)."""
+        if not name.startswith("_"):
+            try:
+                reports = object.__getattribute__(self, "reports")
+            except AttributeError:  # not set yet (unpickling)
+                reports = None
+            if reports and name in reports:
+                return reports[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     @property
     def converged(self) -> bool:
@@ -169,13 +210,21 @@ class SolveResult:
 class Solver:
     """Inverse kinematics for one `Kinematics` (serial, tree or closed-loop)."""
 
-    def __init__(self, kin: Kinematics, options: SolverOptions | None = None, **overrides):
+    def __init__(self, kin: Kinematics, options: SolverOptions | None = None, limits: Iterable[Limit] = (),
+                 **overrides):
+        """overrides: options by name, the solver's own (`SolverOptions`) or its limits'."""
         self.kin = kin
-        names = {f.name for f in fields(SolverOptions)}
-        for k in overrides:
-            if k not in names:
-                raise TypeError(f"unknown solver option {k!r}")
-        self.options = replace(options or SolverOptions(), **overrides)
+        self.options = replace(options or SolverOptions(), **{k: v for k, v in overrides.items() if k in _OWN})
+        self._limits: tuple = ()
+        self._report_names: tuple[str, ...] = ()
+        for limit in limits:
+            self.add_limit(limit)
+        routed = self.options.__dict__.get("_routes", _NO_ROUTES)
+        for k, v in overrides.items():
+            if k not in _OWN:
+                if k not in routed:
+                    raise TypeError(f"unknown solver option {k!r}")
+                setattr(self.options, k, v)
         self.loops = pack_loops(kin)
         self._opts_cache: dict = {}
         self._home = None
@@ -189,9 +238,50 @@ class Solver:
         self._pack_key: tuple | None = None
         self._pack: tuple[TargetArrays, L.Workspace] | None = None
         self._last_step: tuple | None = None  # (q, targets, locked) of the latest step, for rehearse()
-        self._collision = None  # the CollisionModel, built on first use (collision_model())
-        self._collision_lock = threading.Lock()
-        self._wants: bool | None = None  # avoid=None before a model exists (collision.avoid.wants_avoidance)
+        self._mimic = bool(kin.mimic)
+
+    # ------------------------------------------------------------------ limits
+    @property
+    def limits(self) -> tuple:
+        """The limits given to the solver, in the order they project a step."""
+        return self._limits
+
+    def add_limit(self, limit: Limit) -> Limit:
+        """Keep `limit` on the steps from now on (after the others); its options are read and set
+        through `options` by name. Returns it."""
+        name = limit.name
+        if not isinstance(name, str) or not name.isidentifier():
+            raise ValueError(f"a limit's name must be an identifier, not {name!r}")
+        if self.limit(name) is not None:
+            raise ValueError(f"the solver already has a limit named {name!r}")
+        if hasattr(SolveResult, name):
+            raise ValueError(f"limit name {name!r} is already a SolveResult attribute")
+        self.options._route(limit.options)
+        self._limits = (*self._limits, limit)
+        self._report_names = (*self._report_names, name)
+        return limit
+
+    def limit(self, name: str):
+        """The limit of that name, None when the solver has none."""
+        for limit in self._limits:
+            if limit.name == name:
+                return limit
+        return None
+
+    def _applied(self, avoid) -> tuple:
+        """The limits a step applies: avoid None those active by default, True all, False none."""
+        limits = self._limits
+        if not limits:
+            return limits
+        if avoid is None:
+            return tuple(limit for limit in limits if limit.active(self))
+        return limits if avoid else ()
+
+    def _clip(self, q: np.ndarray) -> np.ndarray:
+        """q within the joint limits (mimic joints from their masters): `Kinematics.clip`, cheaper."""
+        if self._mimic:
+            return np.ascontiguousarray(self.kin.clip(q))
+        return np.minimum(np.maximum(q, self.kin.arrays.lo), self.kin.arrays.hi)
 
     # ------------------------------------------------------------------ helpers
     def _options(self, for_solve: bool) -> np.ndarray:
@@ -304,6 +394,7 @@ class Solver:
             max(inf[L.I_TERR_M], inf[L.I_TERR_RAD]), sv[:int(inf[L.I_NSV])].copy(), int(inf[L.I_ITER]),
             inf[L.I_TERR_M], inf[L.I_TERR_RAD], inf[L.I_LOOP_ERR_M], inf[L.I_LOOP_ERR_RAD],
             limited, kin.loops[worst] if 0 <= worst < len(kin.loops) else None, restarts,
+            dict.fromkeys(self._report_names),
         )
 
     def _run(self, kernel, q, free, tg, ws, opts, use_null, targets, rb=None):
@@ -315,49 +406,31 @@ class Solver:
             _raise_bad_input(info, targets)
         return ws.q_out.copy(), info.copy(), ws.sv, ws.hit.copy()
 
-    # ------------------------------------------------------------------ collision avoidance
-    def collision_model(self):
-        """The robot's `collision.avoid.CollisionModel` (shapes, allowed-collision matrix,
-        obstacles), built once on first use; `set_obstacles` on it adds document / GUI ones."""
-        if self._collision is None:
-            with self._collision_lock:  # one build when several threads ask at once
-                if self._collision is None:
-                    from ..collision.avoid import CollisionModel
-                    self._collision = CollisionModel(self.kin)
-        return self._collision
-
-    def _avoiding(self, avoid) -> bool:
-        if avoid is None:
-            if not self.options.avoid_collisions:
-                return False
-            if self._collision is None:
-                if self._wants is None:  # once: no model is built for nothing
-                    from ..collision.avoid import wants_avoidance
-                    self._wants = wants_avoidance(self.kin)
-                if not self._wants:
-                    return False
-            return self.collision_model().active_by_default
-        return bool(avoid)
-
     # ------------------------------------------------------------------ public
     def step(self, q, targets=None, locked=None, *, avoid: bool | None = None) -> SolveResult:
-        """One real-time tick from q (`_plain_step`); with avoid, no checked pair of collision
-        shapes or shape and obstacle comes closer than options.collision_margin_m (the step is
-        projected onto the collision rows: `collision.avoid`). avoid None: on when
-        options.avoid_collisions and the robot declares collision shapes or has obstacles.
-        The result's `collision` reports the closest pair."""
-        if not self._avoiding(avoid):
+        """One real-time tick from q (`_plain_step`), kept within the solver's limits
+        (`_limited_step`): avoid None those active by default (`Limit.active`: collision
+        avoidance when the robot declares shapes or has obstacles), True every limit, False none.
+        The result's `reports` hold each limit's report (`res.collision`)."""
+        limits = self._applied(avoid)
+        if not limits:
             return self._plain_step(q, targets, locked)
-        model = self.collision_model()
+        return self._limited_step(limits, q, targets, locked)
+
+    def _limited_step(self, limits: tuple, q, targets, locked) -> SolveResult:
+        """The plain step from q (within the joint limits), then each limit's projection of it in
+        turn (`Limit.project`); a step a limit changed is never "converged" (held off its target)."""
         q0, free = self._prepare_q(q, locked)
-        q0 = model.clip(q0)
+        q0 = self._clip(q0)
         res = self._plain_step(q0, targets, locked)
-        q_new, report = model.avoid(self, q0, self._free_f if free is self._free_all else free.astype(float),
-                                    locked, res.q)
+        f = self._free_f if free is self._free_all else free.astype(float)
+        q_new, reports, changed = res.q, res.reports, False
+        for limit in limits:
+            q_new, reports[limit.name], moved = limit.project(self, q0, f, locked, q_new)
+            changed = changed or moved
         res.q = q_new
-        res.collision = report
-        if report.changed and res.status == "converged":
-            res.status = "max_iterations"  # held off by a collision row: not at the target
+        if changed and res.status == "converged":
+            res.status = "max_iterations"
         return res
 
     def _plain_step(self, q, targets=None, locked=None) -> SolveResult:
@@ -411,17 +484,19 @@ class Solver:
               avoid: bool | None = None) -> SolveResult:
         """Iterate steps from q0 until converged or stuck.
 
-        avoid (None: as `step`): the iterations are avoiding `step`s from q0 (the whole path
-        keeps every pair outside its margin), until converged, stuck or max_iterations; restarts
-        then start from random seeds outside every margin (`_avoid_solve`).
+        avoid (None: as `step`): with limits applied, the iterations are limited `step`s from q0
+        (the whole path keeps the limits: every pair outside its margin), until converged, stuck
+        or max_iterations; restarts then start from random seeds every limit admits
+        (`_limited_solve`).
 
         restarts: when a solve is not converged, retry this many times, keeping the best result:
         first from the solution found without revolute limits wrapped by 2 pi into the limits,
         then from random configurations (uniform in the central 70 % of finite limits, home +- pi
         / 0.1 m otherwise). secondary: use the null-space objective (default options.solve_secondary).
         """
-        if self._avoiding(avoid):
-            return self._avoid_solve(q0, targets, locked, max_iterations, restarts, seed)
+        limits = self._applied(avoid)
+        if limits:
+            return self._limited_solve(limits, q0, targets, locked, max_iterations, restarts, seed)
         q, free = self._prepare_q(q0, locked)
         # the step's packed targets and workspace when no step runs (the kernel validates the
         # targets), else arrays of its own: solves may run in several threads
@@ -485,15 +560,15 @@ class Solver:
         half = np.where(np.isfinite(ra.hi - ra.lo), 0.35 * (ra.hi - ra.lo), np.where(ra.revolute, np.pi, 0.1))
         return mid - half, mid + half
 
-    def _avoid_solve(self, q0, targets, locked, max_iterations, restarts=0, seed=None) -> SolveResult:
-        """`solve` with avoid: avoiding steps until converged or stuck; when not converged, up to
-        `restarts` more descents from random seeds (`_seed_box`) that keep every checked pair
-        outside the margin (a seed in collision is drawn again, up to 20 draws a restart), the
-        best result kept (converged, else the smallest target error)."""
-        best = self._avoid_descent(q0, targets, locked, max_iterations)
+    def _limited_solve(self, limits: tuple, q0, targets, locked, max_iterations, restarts=0, seed=None
+                       ) -> SolveResult:
+        """`solve` with limits: limited steps until converged or stuck; when not converged, up to
+        `restarts` more descents from random seeds (`_seed_box`) every limit admits (a seed in
+        collision is drawn again, up to 20 draws a restart), the best result kept (converged,
+        else the smallest target error)."""
+        best = self._limited_descent(limits, q0, targets, locked, max_iterations)
         if not restarts or best.status == "converged":
             return best
-        model, o = self.collision_model(), self.options
         q_start, free = self._prepare_q(q0, locked)
         rng = np.random.default_rng(seed)
         lo, hi = self._seed_box()
@@ -501,13 +576,11 @@ class Solver:
         for _ in range(20 * int(restarts)):
             qr = rng.uniform(lo, hi)
             qr[~free] = q_start[~free]
-            qr = model.clip(qr)
-            rows = model.rows_at(qr, o.collision_influence_m, o.collision_margin_m, o.collision_xi_m,
-                                 o.collision_cutoff_m)
-            if rows.dist.size and float(rows.dist.min()) < o.collision_margin_m:
-                continue  # the seed itself is in collision: draw another
+            qr = self._clip(qr)
+            if not all(limit.admits(self, qr) for limit in limits):
+                continue  # the seed itself breaks a limit (in collision): draw another
             tries += 1
-            out = self._avoid_descent(qr, targets, locked, max_iterations)
+            out = self._limited_descent(limits, qr, targets, locked, max_iterations)
             total += out.iterations
             if out.status == "converged" or (best.status != "converged" and out.target_error < best.target_error):
                 best = out
@@ -516,12 +589,12 @@ class Solver:
         best.iterations, best.restarts = total, tries
         return best
 
-    def _avoid_descent(self, q0, targets, locked, max_iterations) -> SolveResult:
-        """Avoiding steps from q0 until converged or no joint moves."""
+    def _limited_descent(self, limits: tuple, q0, targets, locked, max_iterations) -> SolveResult:
+        """Limited steps from q0 until converged or no joint moves."""
         q = np.array(q0, dtype=float)
         res = None
         for it in range(int(max_iterations or self.options.max_iterations)):
-            res = self.step(q, targets, locked, avoid=True)
+            res = self._limited_step(limits, q, targets, locked)
             moved = float(np.max(np.abs(res.q - q))) if q.size else 0.0
             q = res.q
             if res.status == "converged" or moved < 1e-12:

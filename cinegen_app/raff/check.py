@@ -79,9 +79,9 @@ def _self_collision(robot: Robot) -> list[str]:
     """The allowed-collision matrix lines (docs/collision.md); closed-loop robots use fewer
     random samples (each one is first closed by the solver)."""
     from ..collision.acm import summary_lines
-    from ..collision.avoid import ACM_SAMPLES, ACM_SAMPLES_LOOPS
+    from ..collision.avoid import ACM_SAMPLES, ACM_SAMPLES_LOOPS, loop_closer
 
-    return summary_lines(robot, ACM_SAMPLES_LOOPS if robot.loops else ACM_SAMPLES)
+    return summary_lines(robot, ACM_SAMPLES_LOOPS if robot.loops else ACM_SAMPLES, closer=loop_closer)
 
 
 def _extensions(robot: Robot) -> list[str]:

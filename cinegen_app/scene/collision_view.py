@@ -73,7 +73,8 @@ class CollisionView:
         self.r = robot  # the LiveRobot
         self.server = robot.server
         self.root = f"{robot.root}/collision"
-        self.model = robot.engine.solver.collision_model()
+        from ..collision.limit import collision_model
+        self.model = collision_model(robot.engine.solver)
         self.show_shapes = False
         self.influence = float(robot.engine.solver.options.collision_influence_m)
         self.margin = float(robot.engine.solver.options.collision_margin_m)

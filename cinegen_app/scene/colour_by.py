@@ -176,11 +176,12 @@ class Painter:
     def collision_model(self):
         """The robot's collision model when it has checked pairs (shapes or obstacles), else None."""
         from ..collision.avoid import wants_avoidance
-        solver = self.robot.engine.solver
+        from ..collision.limit import collision_limit
         try:
-            if getattr(solver, "_collision", None) is None and not wants_avoidance(self.robot.kin):
+            limit = collision_limit(self.robot.engine.solver)
+            if not limit.built and not wants_avoidance(self.robot.kin):
                 return None
-            model = solver.collision_model()
+            model = limit.model
             return model if model.arrays.n_pairs else None
         except Exception:
             log.debug("collision model of %s", self.robot.name, exc_info=True)

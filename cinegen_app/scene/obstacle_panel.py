@@ -54,6 +54,12 @@ def size_from_mm(kind: str, mm) -> tuple[float, ...]:
     return tuple(v[:need])
 
 
+
+def _model(r):
+    """The collision model of a live robot's solver (`collision.limit.collision_model`)."""
+    from ..collision.limit import collision_model
+    return collision_model(r.engine.solver)
+
 class CollisionPanel(Panel):
     """The "Collision" folder and every robot's collision view and obstacle nodes."""
 
@@ -177,7 +183,7 @@ class CollisionPanel(Panel):
             if self.app.stop_event.is_set() or gen != self._gen or r.name in self.views:
                 return
             try:
-                model = r.engine.solver.collision_model()  # built here once (then cached)
+                model = _model(r)  # built here once (then cached)
             except Exception as exc:  # no collision model: the robot works without
                 log.warning("collision model of %s: %s", r.name, exc)
                 continue
@@ -205,7 +211,7 @@ class CollisionPanel(Panel):
         for r in list(self.app.robots):
             if r.name not in self.views:
                 continue
-            r.engine.solver.collision_model().set_obstacles(list(self.obstacles.values()))
+            _model(r).set_obstacles(list(self.obstacles.values()))
             for ob in self.obstacles.values():
                 if (r.name, ob.id) not in self.nodes:
                     self._draw(r, ob, gizmo=True)
@@ -276,7 +282,7 @@ class CollisionPanel(Panel):
             self.obstacles[oid] = dataclasses.replace(ob, xyz=tuple(xyz), rpy=tuple(rpy))
             for r in list(self.app.robots):
                 if r.name in self.views:
-                    r.engine.solver.collision_model().set_obstacles(list(self.obstacles.values()))
+                    _model(r).set_obstacles(list(self.obstacles.values()))
                     r.engine.wake()
             self.app.changed.set()
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..collision.limit import collision_model
 from ..kinematics.analysis import task_state
 from ..model import Obstacle
 from ..rotations import matrix_to_rpy
@@ -178,7 +179,7 @@ def check_plan(plan: Plan, rate: float = CHECK_RATE, collisions: bool = True) ->
 def _check_collisions(plan, t, Q, seg_idx, reports, add, own, obstacles) -> None:
     robot = plan.robot
     kin = robot.kin
-    shapes_model = robot.solver.collision_model()
+    shapes_model = collision_model(robot.solver)
     if shapes_model.arrays.n_pairs == 0 and not obstacles:
         return
     names = {}

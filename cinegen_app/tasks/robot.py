@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from ..collision.limit import solver_for
 from ..kinematics import Kinematics, Solver, Target
 from ..model import Obstacle
 from ..robot.limits import JointLimits, joint_limits
@@ -40,7 +41,7 @@ class TaskRobot:
         self.name = robot.name
         self.kin = kin if kin is not None else Kinematics(robot)
         kin = self.kin
-        self.solver = solver if solver is not None else Solver(kin)
+        self.solver = solver if solver is not None else solver_for(kin)
         self.loops = bool(kin.loops)
         ids = list(kin.actuated) if (self.loops and kin.actuated) else list(kin.joints)
         self.limits: JointLimits = joint_limits(robot, kin, ids if self.loops and kin.actuated else None)

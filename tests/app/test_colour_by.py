@@ -216,6 +216,7 @@ def test_clearance_colours_each_link_by_its_distance_to_the_table(tmp_path):
     shapes' smallest distance over the checked pairs. Truth: the compiled collision rows
     (`collision.rows.evaluate` with every pair, `Kinematics.forward_array`), not the numpy
     reference the panel uses; the closest link gets the threshold's colour or the map's bad end."""
+    from cinegen_app.collision.limit import collision_model
     from cinegen_app.collision.rows import evaluate
     doc = load_raff(TABLE)
     robot = doc.robots["panda"]
@@ -232,7 +233,7 @@ def test_clearance_colours_each_link_by_its_distance_to_the_table(tmp_path):
                                "clearance offered")
             c.set_value("Colour by", "clearance")
             r = app.robots[0]
-            model = r.engine.solver.collision_model()
+            model = collision_model(r.engine.solver)
             q = np.asarray(r.engine.q, dtype=float)
             res = evaluate(r.kin, model.arrays, q, 0.05, 0.01, 0.02, np.inf)
             a = model.arrays

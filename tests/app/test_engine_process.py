@@ -18,9 +18,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cinegen_app.collision.limit import collision_model, solver_for
 from cinegen_app.engine import Engine
 from cinegen_app.engine.remote import ProcessEngine
-from cinegen_app.kinematics import Kinematics, Solver
+from cinegen_app.kinematics import Kinematics
 from cinegen_app.model import Obstacle
 from cinegen_app.raff.parser import load_raff
 from cinegen_app.sensors.base import Reading, Sensor
@@ -46,7 +47,7 @@ def pair(delta):
     robot, kin = delta
     node = robot.sensor_constraints[0].node
     remote = ProcessEngine(kin, robot)
-    local = Engine(kin, Solver(kin))
+    local = Engine(kin, solver_for(kin))
     try:
         remote.warmup()
         local.warmup()
@@ -223,13 +224,13 @@ def test_options_obstacles_and_avoidance_reach_the_process():
     kin = Kinematics(robot)
     remote = ProcessEngine(kin, robot)
     try:
-        local = Engine(kin, Solver(kin))
+        local = Engine(kin, solver_for(kin))
         for eng in (remote, local):
             eng.warmup()
             o = eng.solver.options
             o.collision_margin_m, o.collision_influence_m, o.collision_xi_m = 0.01, 0.05, 0.02
             o.max_step_rad = 0.05
-            eng.solver.collision_model().set_obstacles([BOX])
+            collision_model(eng.solver).set_obstacles([BOX])
             eng.set_step_options(avoid=True)
         sensors = (Sensor(1), Sensor(1))
         for eng, s in zip((remote, local), sensors):

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cinegen_app.collision import pack
+from cinegen_app.collision.limit import collision_model, solver_for
 from cinegen_app.collision.rows import distances_reference
 from cinegen_app.collision.step import avoid_step
 from cinegen_app.kinematics import Kinematics, Solver
@@ -21,16 +22,16 @@ MARGIN, INFLUENCE, XI, CUTOFF = 0.01, 0.05, 0.02, 0.1
 
 
 def _solver(kin, obstacles=(BOX,)):
-    solver = Solver(kin, collision_margin_m=MARGIN, collision_influence_m=INFLUENCE, collision_xi_m=XI,
-                    collision_cutoff_m=CUTOFF)
-    solver.collision_model().set_obstacles(list(obstacles))
+    solver = solver_for(kin, collision_margin_m=MARGIN, collision_influence_m=INFLUENCE, collision_xi_m=XI,
+                        collision_cutoff_m=CUTOFF)
+    collision_model(solver).set_obstacles(list(obstacles))
     return solver
 
 
 def test_solver_step_matches_the_reference_along_a_drag_into_a_box(panda):
     _, kin, shapes, acm, _ = panda
     solver = _solver(kin)
-    model = solver.collision_model()
+    model = collision_model(solver)
     assert set(map(tuple, model.matrix.checked)) == set(map(tuple, acm.checked)) or model.matrix.samples != 500
     arrays = pack(kin, model.shapes, [BOX], model.matrix.checked)
     ref = Solver(kin)
@@ -58,13 +59,13 @@ def test_solver_step_matches_the_reference_along_a_drag_into_a_box(panda):
 
 def test_avoidance_is_on_by_default_only_with_declared_shapes_or_obstacles(panda):
     _, kin, *_ = panda
-    solver = Solver(kin)
+    solver = solver_for(kin)
     q = kin.home()
     target = {9: kin.forward(q)[9][:3, 3] + [0.0, 0.0, -0.01]}
     assert solver.step(q, target).collision is None  # generated shapes only, no obstacle
-    solver.collision_model()  # built (the app builds it with the robot): still off without obstacles
+    collision_model(solver)  # built (the app builds it with the robot): still off without obstacles
     assert solver.step(q, target).collision is None
-    solver.collision_model().set_obstacles([BOX])
+    collision_model(solver).set_obstacles([BOX])
     assert solver.step(q, target).collision is not None
     solver.options.avoid_collisions = False
     assert solver.step(q, target).collision is None
@@ -74,7 +75,7 @@ def test_avoidance_is_on_by_default_only_with_declared_shapes_or_obstacles(panda
 def test_solve_with_avoid_stops_outside_the_box_without_it_goes_in(panda):
     _, kin, *_ = panda
     solver = _solver(kin)
-    arrays = solver.collision_model().arrays
+    arrays = collision_model(solver).arrays
     inside = {9: np.array([0.45, 0.0, 0.2])}
     free_res = solver.solve(kin.home(), inside, avoid=False)
     assert free_res.converged
@@ -94,7 +95,7 @@ def test_loops_stay_closed_and_limits_hard_with_an_obstacle_under_the_delta():
     p = poses[node][:3, 3]
     ball = Obstacle(1, "sphere", (0.02,), tuple(p - [0.0, 0.0, 0.1]))
     solver = _solver(kin, [ball])
-    arrays = solver.collision_model().arrays
+    arrays = collision_model(solver).arrays
     assert distances_reference(kin, q, arrays)[0].min() > MARGIN  # starts outside every margin
     plain = Solver(kin)
     goal = {node: p - np.array([0.0, 0.0, 0.12])}  # into the ball
@@ -116,7 +117,7 @@ def test_random_drags_through_the_solver_never_penetrate(panda, seed):
     every pair stays outside its margin (numpy reference distances, every pair)."""
     _, kin, *_ = panda
     solver = _solver(kin)
-    arrays = solver.collision_model().arrays
+    arrays = collision_model(solver).arrays
     rng = np.random.default_rng(seed)
     q = kin.home()
     start = distances_reference(kin, q, arrays)[0]
@@ -137,7 +138,7 @@ def test_avoiding_solve_restarts_from_collision_free_seeds(panda):
     limits and keeps every checked pair outside the margin."""
     _, kin, _, _, _ = panda
     solver = _solver(kin)
-    model = solver.collision_model()
+    model = collision_model(solver)
     arrays = pack(kin, model.shapes, [BOX], model.matrix.checked)
     rng = np.random.default_rng(7)
     lo, hi = kin.limits[:, 0], kin.limits[:, 1]
