@@ -239,6 +239,7 @@ class Solver:
         self._pack: tuple[TargetArrays, L.Workspace] | None = None
         self._last_step: tuple | None = None  # (q, targets, locked) of the latest step, for rehearse()
         self._mimic = bool(kin.mimic)
+        self._lo, self._hi = kin.arrays.lo, kin.arrays.hi
 
     # ------------------------------------------------------------------ limits
     @property
@@ -281,7 +282,7 @@ class Solver:
         """q within the joint limits (mimic joints from their masters): `Kinematics.clip`, cheaper."""
         if self._mimic:
             return np.ascontiguousarray(self.kin.clip(q))
-        return np.minimum(np.maximum(q, self.kin.arrays.lo), self.kin.arrays.hi)
+        return np.minimum(np.maximum(q, self._lo), self._hi)
 
     # ------------------------------------------------------------------ helpers
     def _options(self, for_solve: bool) -> np.ndarray:
