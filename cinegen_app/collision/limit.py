@@ -87,7 +87,7 @@ class CollisionLimit:
     def key(self) -> tuple[float, float, float, float]:
         """(d_influence, d_safety, xi, cutoff) of the rows, checked once per options change."""
         o = self.options
-        version = o.__dict__.get("_version", 0)
+        version = o._version  # (set by the dataclass's __init__ already)
         cached = self._key
         if cached is not None and cached[0] is o and cached[1] == version:
             return cached[2]
@@ -99,8 +99,11 @@ class CollisionLimit:
 
     def project(self, solver, q0: np.ndarray, free: np.ndarray, locked, q_step: np.ndarray
                 ) -> tuple[np.ndarray, CollisionReport, bool]:
-        q_new, report = self.model.avoid(solver, q0, free, locked, q_step, self.key(),
-                                         int(solver.options.max_halvings))
+        # (every step of a drag comes here: the model and the key without a call when they exist)
+        model = self._model if self._model is not None else self.model
+        o, cached = self.options, self._key
+        key = cached[2] if cached is not None and cached[0] is o and cached[1] == o._version else self.key()
+        q_new, report = model.avoid(solver, q0, free, locked, q_step, key, int(solver.options.max_halvings))
         return q_new, report, report.changed
 
     def admits(self, solver, q: np.ndarray) -> bool:

@@ -216,7 +216,7 @@ class Solver:
         self.kin = kin
         self.options = replace(options or SolverOptions(), **{k: v for k, v in overrides.items() if k in _OWN})
         self._limits: tuple = ()
-        self._report_names: tuple[str, ...] = ()
+        self._no_reports: dict = {}  # {limit name: None}: a result's reports before any limit applies
         for limit in limits:
             self.add_limit(limit)
         routed = self.options.__dict__.get("_routes", _NO_ROUTES)
@@ -259,7 +259,7 @@ class Solver:
             raise ValueError(f"limit name {name!r} is already a SolveResult attribute")
         self.options._route(limit.options)
         self._limits = (*self._limits, limit)
-        self._report_names = (*self._report_names, name)
+        self._no_reports = {**self._no_reports, name: None}
         return limit
 
     def limit(self, name: str):
@@ -275,6 +275,8 @@ class Solver:
         if not limits:
             return limits
         if avoid is None:
+            if len(limits) == 1:  # the app's solvers (the collision limit): no generator per step
+                return limits if limits[0].active(self) else ()
             return tuple(limit for limit in limits if limit.active(self))
         return limits if avoid else ()
 
@@ -395,7 +397,7 @@ class Solver:
             max(inf[L.I_TERR_M], inf[L.I_TERR_RAD]), sv[:int(inf[L.I_NSV])].copy(), int(inf[L.I_ITER]),
             inf[L.I_TERR_M], inf[L.I_TERR_RAD], inf[L.I_LOOP_ERR_M], inf[L.I_LOOP_ERR_RAD],
             limited, kin.loops[worst] if 0 <= worst < len(kin.loops) else None, restarts,
-            dict.fromkeys(self._report_names),
+            {**self._no_reports} if self._no_reports else {},
         )
 
     def _run(self, kernel, q, free, tg, ws, opts, use_null, targets, rb=None):
