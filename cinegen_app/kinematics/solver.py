@@ -109,7 +109,7 @@ class SolverOptions:
         routes = dict(self.__dict__.get("_routes", _NO_ROUTES))
         for name in option_names(options):
             if name in _OWN or name in routes:
-                raise ValueError(f"limit option {name!r} is already a solver option")
+                raise ValueError(f"limit option {name!r} is already a solver option or another limit's")
             routes[name] = options
         object.__setattr__(self, "_routes", routes)
 
