@@ -20,7 +20,7 @@ REFRESH_S = 1.0
 
 
 class Preparation:
-    """`kinematics.prepare(progress, phases=...)` in a thread started by `start()`; `show_in(server)`
+    """`engine.prepare.prepare(progress, phases=...)` in a thread started by `start()`; `show_in(server)`
     puts "preparing solver…" with a progress bar into the page until the kernels are ready, then
     takes it down (`rate()`, when given, is the engine rate shown beside it). `add("collision")`
     prepares another phase after the first ones (once). A failure is logged, never raised: the

@@ -1,6 +1,6 @@
 """The server's solver preparation: progress on the stream and in the page, taken down when ready.
 
-Truths: the phases `kinematics.prepare` reports (its own progress calls, recorded independently),
+Truths: the phases `engine.prepare` reports (its own progress calls, recorded independently),
 and the GUI a headless client receives from a real viser server."""
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 A cold start compiles the kernels for one to two minutes on two cores. Meanwhile the app already
 draws and drags the robot: a Python caller runs a kernel through `run` / `bind.call_bound`, which
 take the kernel's plain-Python twin (`plain`) until `mark_ready(group)` says the compiled code is
-loaded here (`kinematics.prepare` calls it), and the compiled entry point from then on. The two
+loaded here (`engine.prepare` calls it), and the compiled entry point from then on. The two
 are the same code (numba compiles `py_func`), so the switch changes the speed, not the result.
 
 A twin is `py_func` with globals in which every numba dispatcher is replaced by its own twin:
@@ -97,7 +97,7 @@ def plain(kernel):
 
 @contextlib.contextmanager
 def compiling():
-    """In this thread, every kernel runs compiled (compiling it on first use): `kinematics.prepare`."""
+    """In this thread, every kernel runs compiled (compiling it on first use): `engine.prepare`."""
     before = getattr(_local, "compiling", False)
     _local.compiling = True
     try:
