@@ -7,8 +7,8 @@ can hold (`stats.adapt_rate`), rehearses the latest step on idle ticks of a live
 (`solver.rehearse`), sleeps on an Event between deadlines (`wake()` ends the wait) and never
 dies: a tick's exception is counted and the last good q kept. Every public method is
 thread-safe; the solver runs outside the state lock, and a `reset()` / `set_joint()` during a
-step wins. Kinematics and solver are injected (`types` protocols): no viser, no device
-driver here. The whole story, with the reasons: docs/engine.md.
+step wins. Kinematics, solver and clock are injected (`types` protocols, `Engine(clock=...)`):
+no viser, no device driver here. The whole story, with the reasons: docs/engine.md.
 """
 
 from __future__ import annotations
@@ -50,14 +50,39 @@ ADAPT_EVERY_S = 0.5
 SWITCH_INTERVAL_S = 0.00025
 
 
+class RealClock:
+    """The default clock: `now()` time.monotonic, durations by `perf()` time.perf_counter, the
+    thread's waits on a threading.Event from `event()` (another clock's event counts its own s)."""
+
+    now = staticmethod(time.monotonic)
+    perf = staticmethod(time.perf_counter)
+    event = threading.Event
+
+
+def clock_parts(clock: Any) -> tuple[Any, Any, Any]:
+    """(now, perf, event factory) of `Engine(clock=...)`: None: `RealClock`; a callable (monotonic
+    s): now and perf, real waits; an object: its now(), perf() (default now), event() (default
+    threading.Event)."""
+    if clock is None:
+        return RealClock.now, RealClock.perf, RealClock.event
+    now = getattr(clock, "now", None)
+    if now is None:
+        if not callable(clock):
+            raise TypeError(f"clock must be a callable or have now(), got {clock!r}")
+        return clock, clock, threading.Event
+    return now, getattr(clock, "perf", now), getattr(clock, "event", threading.Event)
+
+
 class Engine:
     """The live state (q, targets, locks) and the fixed-rate thread that moves it.
 
     `on_step` (a `StepListener` or None) is called on the engine thread after every solver
     step whose q was stored (a recorder); it must only enqueue. An exception in it is
-    counted like a step error and the engine goes on."""
+    counted like a step error and the engine goes on. `clock` (`clock_parts`; None: `RealClock`)
+    gives every time the engine reads and what its thread waits on."""
 
-    def __init__(self, kin: KinematicsModel, solver: StepSolver | None = None, rate: float = 500.0):
+    def __init__(self, kin: KinematicsModel, solver: StepSolver | None = None, rate: float = 500.0,
+                 clock: Any = None):
         if not (np.isfinite(rate) and rate > 0):
             raise ValueError(f"rate must be a positive number of Hz, got {rate!r}")
         self.kin = kin
@@ -65,6 +90,8 @@ class Engine:
             from ..kinematics.solver import Solver
             solver = Solver(kin)
         self.solver = solver
+        self.clock = RealClock if clock is None else clock
+        self._now, self._perf, new_event = clock_parts(clock)
         self.rate = float(rate)
         self.period = 1.0 / self.rate
         self.rate_now = self.rate  # the adaptive rate (see ADAPT_*)
@@ -91,7 +118,7 @@ class Engine:
 
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
-        self._wake = threading.Event()  # set by wake(): tick now instead of at the deadline
+        self._wake = new_event()  # set by wake(): tick now instead of at the deadline
         self._listeners: list[tuple[threading.Event, threading.Event | None]] = []
         self.on_step: StepListener | None = None
         self._q_sinks: list = []  # callables given every new q (a robot link's set_target)
@@ -163,7 +190,7 @@ class Engine:
             self._stop.clear()
             if sys.getswitchinterval() > SWITCH_INTERVAL_S:
                 sys.setswitchinterval(SWITCH_INTERVAL_S)
-            self._grace_until = time.monotonic() + STARTUP_GRACE_S
+            self._grace_until = self._now() + STARTUP_GRACE_S
             self._thread = threading.Thread(target=self._run, name="cinegen-engine", daemon=True)
             self._thread.start()
 
@@ -203,17 +230,18 @@ class Engine:
             self.rate_now = rate
 
     def _run(self) -> None:
-        deadline = time.monotonic()
+        clock = self._now
+        deadline = clock()
         wake = self._wake
         adapt_at, counted, missed = deadline + STARTUP_GRACE_S + ADAPT_EVERY_S, 0, 0
         while not self._stop.is_set():
             wake.clear()  # a wake() from here on is seen by the wait below
-            start = time.monotonic()
+            start = clock()
             if self.tick() is None:
                 self._rehearse()
             period = 1.0 / self.rate_now
             deadline += period
-            now = time.monotonic()
+            now = clock()
             if now >= self._grace_until:
                 late = now > deadline
                 slow = now - start > ADAPT_SLOW_TICK * period  # the tick's own work was long
@@ -234,12 +262,12 @@ class Engine:
             delay = deadline - now
             if wake.wait(delay):
                 # woken early (new reading): tick now, the next deadline a period after it
-                deadline = time.monotonic()
+                deadline = clock()
 
     def _rehearse(self) -> None:
         """A tick without a solver step during a live drag: rehearse the latest step (outside the
         lock, not in the statistics; a solver without `rehearse` is left alone)."""
-        if time.monotonic() - self._last_reading_at > REHEARSE_WINDOW_S:
+        if self._now() - self._last_reading_at > REHEARSE_WINDOW_S:
             return
         rehearse = getattr(self.solver, "rehearse", None)
         if rehearse is None:
@@ -462,7 +490,8 @@ class Engine:
         with self._lock:
             self._record.compiled = bool(getattr(self.solver, "compiled", True))
             record, result = self._record.copy(), self._last_result
-        return record.summary(rate=self.rate, rate_now=self.rate_now, result=result, running=self.running)
+        return record.summary(rate=self.rate, rate_now=self.rate_now, result=result, running=self.running,
+                              now=self._now())
 
     def timing(self) -> tuple[TickRecord, float, bool]:
         """(a copy of the timing record, the adaptive rate, running): what `stats` summarises, for
@@ -477,15 +506,16 @@ class Engine:
 
         Returns the solver result (None when the step was skipped or failed)."""
         with self._tick_lock:
-            t0 = time.perf_counter()
+            perf = self._perf
+            t0 = perf()
             result = None
             try:
                 result = self._tick_inner()
             except Exception as exc:  # the thread must never die
                 self._record_error(exc)
-            dt = time.perf_counter() - t0
+            dt = perf() - t0
             with self._lock:
-                self._record.tick(dt)
+                self._record.tick(dt, self._now())
             return result
 
     def _tick_inner(self) -> StepResult | None:
@@ -512,10 +542,11 @@ class Engine:
                     continue
                 if "reset" in rd.events:
                     do_reset = True
-                if apply_reading(att, rd, lambda node: self._poses_locked()[node]):
+                now = self._now()
+                if apply_reading(att, rd, lambda node: self._poses_locked()[node], now):
                     self._dirty = True
                     fresh = True
-                    self._last_reading_at = time.monotonic()
+                    self._last_reading_at = now
             if do_reset:
                 self.reset()
             if not self._dirty and getattr(self._last_result, "status", None) == "converged":
@@ -530,9 +561,10 @@ class Engine:
         guard, kwargs = self._guard, self._step_kwargs
         if guard is not None and targets:
             targets = guard.filter(q0, targets)
-        t_solve = time.perf_counter()
+        perf = self._perf
+        t_solve = perf()
         result = self.solver.step(q0, targets, locked, **kwargs) if kwargs else self.solver.step(q0, targets, locked)
-        t_solve = time.perf_counter() - t_solve
+        t_solve = perf() - t_solve
         q_new = np.asarray(result.q, dtype=float).reshape(-1)
         if q_new.shape != q0.shape or not np.all(np.isfinite(q_new)):
             raise FloatingPointError(f"solver returned a non-finite or mis-shaped q ({result.status})")
@@ -541,7 +573,7 @@ class Engine:
 
         # 4. store
         with self._lock:
-            self._record.solve(t_solve)
+            self._record.solve(t_solve, self._now())
             self._last_result = result
             if self._version != version:
                 return result  # reset / set_joint during the step: theirs wins
@@ -571,7 +603,7 @@ class Engine:
         reading moved them within DRAG_WINDOW_S; when none is, the most recently moved one
         (released, it still yields to the pins). Empty when no reading ever moved one."""
         with self._lock:
-            return self._dragged_locked(time.monotonic())
+            return self._dragged_locked(self._now())
 
     def _dragged_locked(self, now: float) -> set[int]:  # caller holds self._lock
         return dragged_targets(self._attachments.values(), now, DRAG_WINDOW_S)
@@ -579,7 +611,7 @@ class Engine:
     def _targets_locked(self) -> dict:  # caller holds self._lock
         """The solver's targets (`targets.solver_targets`: pins and the dragged level)."""
         targets, self._dragged = solver_targets(self._attachments, self._dragged,
-                                                lambda: self._dragged_locked(time.monotonic()), self._poses_locked)
+                                                lambda: self._dragged_locked(self._now()), self._poses_locked)
         return targets
 
     def record_error(self, exc: BaseException, where: str) -> None:
@@ -588,7 +620,7 @@ class Engine:
 
     def _record_error(self, exc: BaseException, where: str = "step") -> None:
         msg = f"{where}: {type(exc).__name__}: {exc}"
-        now = time.monotonic()
+        now = self._now()
         with self._lock:
             self._record.error(msg)
             self._dirty = True

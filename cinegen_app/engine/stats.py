@@ -92,17 +92,18 @@ class TickRecord:
         self.last_step_at: float | None = None  # monotonic time of the latest solver step
         self.compiled = True  # the solver runs compiled (False: plain Python while it compiles)
 
-    def tick(self, dt: float) -> None:
-        """A tick took `dt` s (whole tick, solved or not)."""
+    def tick(self, dt: float, at: float | None = None) -> None:
+        """A tick took `dt` s (whole tick, solved or not) and ended at `at` (the engine's clock;
+        None: time.monotonic())."""
         self.ticks += 1
         self.step_times.append(dt)
-        self.tick_stamps.append(time.monotonic())
+        self.tick_stamps.append(time.monotonic() if at is None else at)
 
-    def solve(self, dt: float) -> None:
-        """A solver step took `dt` s."""
+    def solve(self, dt: float, at: float | None = None) -> None:
+        """A solver step took `dt` s and ended at `at` (as in `tick`)."""
         self.steps += 1
         self.solve_times.append(dt)
-        self.last_step_at = time.monotonic()
+        self.last_step_at = time.monotonic() if at is None else at
 
     def deadline(self, missed: bool, woke_late: bool = False) -> None:
         """A thread tick was checked against its deadline (outside the start-up grace); `woke_late`:
@@ -133,12 +134,16 @@ class TickRecord:
             setattr(out, k, list(getattr(self, k)))
         return out
 
-    def summary(self, *, rate: float, rate_now: float, result: Any, running: bool) -> EngineStats:
-        """The statistics of this record (a `copy()`; medians and percentiles cost time)."""
+    def summary(self, *, rate: float, rate_now: float, result: Any, running: bool,
+                now: float | None = None) -> EngineStats:
+        """The statistics of this record (a `copy()`; medians and percentiles cost time) at `now`
+        (the clock the record was stamped by; None: time.monotonic())."""
         times = np.array(self.step_times) if self.step_times else np.zeros(0)
         solves = np.array(self.solve_times) if self.solve_times else np.zeros(0)
         stamps, flags, late = self.tick_stamps, self.missed_flags, self.late_flags
-        idle = self.last_step_at is None or time.monotonic() - self.last_step_at > IDLE_AFTER_S
+        if now is None:
+            now = time.monotonic()
+        idle = self.last_step_at is None or now - self.last_step_at > IDLE_AFTER_S
         measured = 0.0
         if len(stamps) >= 2 and stamps[-1] > stamps[0]:
             measured = (len(stamps) - 1) / (stamps[-1] - stamps[0])

@@ -41,12 +41,13 @@ def apply_delta(base_T_target: np.ndarray, delta: np.ndarray, frame: str,
     return out
 
 
-def apply_reading(att: Attachment, rd: Reading, pose_of: Callable[[int], np.ndarray]) -> bool:
+def apply_reading(att: Attachment, rd: Reading, pose_of: Callable[[int], np.ndarray],
+                  now: float | None = None) -> bool:
     """Apply one sensor reading to its attachment's target: an absolute pose replaces it, an
     increment moves it (`apply_delta`), the event "rezero" snaps it to the node's pose
     (`pose_of(node)`, base_T_node, asked only when needed). A reading that moves the target
-    stamps `moved_at` (a drag; a rezero is not one). Returns whether the target was set
-    (the attachment is then active again)."""
+    stamps `moved_at` with `now` (the engine's clock; None: time.monotonic()): a drag, a rezero is
+    not one. Returns whether the target was set (the attachment is then active again)."""
     changed = False
     before = att.target
     if rd.pose is not None:
@@ -72,7 +73,7 @@ def apply_reading(att: Attachment, rd: Reading, pose_of: Callable[[int], np.ndar
             att.target = apply_delta(base, d, rd.frame, rd.camera_R)
             changed = True
     if changed and not np.array_equal(att.target, before):  # moved: a drag (a rezero is not)
-        att.moved_at = time.monotonic()
+        att.moved_at = time.monotonic() if now is None else now
     if "rezero" in rd.events:
         att.target = np.array(pose_of(att.node), dtype=float)
         changed = True
