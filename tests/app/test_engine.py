@@ -1,11 +1,15 @@
 """Engine tests with an injected kinematics (a planar 3R arm in closed form) and simple solvers.
 
 Truths: rigid-transform algebra (scipy's Rotation for the rotation vectors), the closed-form
-planar forward kinematics, and the wall clock / process CPU clock for the thread's pacing.
+planar forward kinematics, and the clock for the thread's pacing: a fake clock (tests/fake_clock.py)
+that the engine thread runs against, so windows, deadlines and the adaptive rate are driven, not
+slept through; the tests of real threads (concurrency, the interpreter's switch interval, a reader
+holding no lock) keep the wall clock.
 """
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from types import SimpleNamespace
@@ -15,7 +19,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from cinegen_app.engine import Engine, apply_delta
+from cinegen_app.engine import core as engine_mod
 from cinegen_app.sensors.base import Reading, Sensor
+from fake_clock import FakeClock, FakeEvent
 
 L = (0.4, 0.3, 0.2)
 
@@ -90,6 +96,19 @@ class GNSolver:
         return SimpleNamespace(q=q, status="converged" if err_total < 1e-9 else "max_iterations",
                                loop_error=0.0, target_error=err_total, singular_values=np.ones(3),
                                iterations=1)
+
+
+@contextlib.contextmanager
+def running(eng: Engine, clock: FakeClock):
+    """The engine thread started and waiting on `clock` (it has joined the simulation); at the
+    end the clock runs free (a thread inside a step's `clock.sleep` ends it) and the thread stops."""
+    eng.start()
+    try:
+        clock.await_sleepers(1)
+        yield eng
+    finally:
+        clock.close()
+        eng.stop()
 
 
 def test_attach_initialises_target_at_current_pose_and_detach_frees():
@@ -226,13 +245,11 @@ def test_exception_in_a_step_is_counted_and_the_thread_survives():
     """Truth: the thread is alive after errors; q is the last good q (finite, advanced only by
     the successful steps: 0.001 each); the error is reported in stats."""
     kin = PlanarKin()
-    eng = Engine(kin, FlakySolver(), rate=200)
-    eng.start()
-    try:
-        time.sleep(0.3)
+    clock = FakeClock()
+    eng = Engine(kin, FlakySolver(), rate=200, clock=clock)
+    with running(eng, clock):
+        clock.advance(0.3)
         assert eng.running
-    finally:
-        eng.stop()
     assert not eng.running
     st = eng.stats
     calls = len(eng.solver.calls)
@@ -308,21 +325,27 @@ def test_apply_delta_rejects_unknown_frame():
 
 
 class SlowFirstSolver(StillSolver):
-    """The first step takes 50 ms (like the first solver call compiling its kernels)."""
+    """The first step takes 50 ms of `clock` (like the first solver call compiling its kernels;
+    ticked by hand, so the step itself moves the clock on)."""
+
+    def __init__(self, clock):
+        super().__init__()
+        self.clock = clock
 
     def step(self, q, targets, locked):
         if not self.calls:
-            time.sleep(0.05)
+            self.clock.advance(0.05)
         return super().step(q, targets, locked)
 
 
 def test_warmup_step_is_left_out_of_the_statistics():
-    """Truth: the solver's own call count: after warmup() (one step, sleeping 50 ms) the
+    """Truth: the solver's own call count: after warmup() (one step, taking 50 ms) the
     statistics hold no step (the GUI says "idle"), and the later step is the only one counted."""
     from cinegen_app.scene.gui import stats_markdown
     kin = PlanarKin()
-    solver = SlowFirstSolver()
-    eng = Engine(kin, solver, rate=100)
+    clock = FakeClock()
+    solver = SlowFirstSolver(clock)
+    eng = Engine(kin, solver, rate=100, clock=clock)
     eng.warmup()
     st = eng.stats
     assert len(solver.calls) == 1 and st.steps == 1
@@ -339,37 +362,39 @@ def test_warmup_step_is_left_out_of_the_statistics():
 
 
 class StallOnceSolver(BusySolver):
-    """Every step runs; the first one after `arm()` stalls for 0.2 s (a start-up hiccup)."""
+    """Every step runs; the step numbered `stall_at` stalls for 0.2 s of `clock` (a start-up hiccup)."""
 
     stall_at = None
 
+    def __init__(self, clock):
+        super().__init__()
+        self.clock = clock
+
     def step(self, q, targets, locked):
         if self.stall_at is not None and len(self.calls) == self.stall_at:
-            time.sleep(0.2)
+            self.clock.sleep(0.2)
         return super().step(q, targets, locked)
 
 
 def test_missed_deadlines_are_not_counted_in_the_first_second():
-    """Truth: the wall clock. A 0.2 s stall in the first 0.3 s after start is a start-up
+    """Truth: the clock. A 0.2 s stall in the first 0.3 s after start is a start-up
     hiccup (grace period STARTUP_GRACE_S = 1 s): no missed deadline; the same stall 1.2 s
     after start is counted."""
     from cinegen_app.engine import STARTUP_GRACE_S
     assert STARTUP_GRACE_S == 1.0
     kin = PlanarKin()
-    solver = StallOnceSolver()
+    clock = FakeClock()
+    solver = StallOnceSolver(clock)
     solver.stall_at = 3
-    eng = Engine(kin, solver, rate=200)
-    eng.start()
-    try:
-        time.sleep(0.6)
+    eng = Engine(kin, solver, rate=200, clock=clock)
+    with running(eng, clock):
+        clock.advance(0.6)
         assert len(solver.calls) > 5
         assert eng.stats.missed == 0
-        time.sleep(0.6)  # now past the grace period
+        clock.advance(0.6)  # now past the grace period
         solver.stall_at = len(solver.calls) + 2
-        time.sleep(0.5)
+        clock.advance(0.5)
         assert eng.stats.missed >= 1
-    finally:
-        eng.stop()
 
 
 class RehearsingSolver(StillSolver):
@@ -386,72 +411,66 @@ class RehearsingSolver(StillSolver):
 
 
 def test_idle_ticks_rehearse_only_while_a_drag_is_live_and_stay_out_of_the_stats():
-    """Truth: the wall clock and the solver's own call counts. After one reading the engine
+    """Truth: the clock and the solver's own call counts. After one reading the engine
     steps once, then rehearses on its idle ticks for REHEARSE_WINDOW_S, then stops; the solve
     statistics count the real steps only."""
     from cinegen_app.engine import REHEARSE_WINDOW_S
     from cinegen_app.sensors.gizmo import GizmoSensor
     kin = PlanarKin()
+    clock = FakeClock()
     solver = RehearsingSolver()
-    eng = Engine(kin, solver, rate=200)
+    eng = Engine(kin, solver, rate=200, clock=clock)
     g = GizmoSensor(1, 3, 0)
     eng.attach(3, g, 3, 0)
-    eng.start()
-    try:
-        time.sleep(0.3)
+    with running(eng, clock):
+        clock.advance(0.3)
         assert solver.rehearsed == 0  # no reading yet: nothing is rehearsed
         p = planar_pose(kin.home(), 3)[:3, 3] + (0.0, 0.01, 0.0)
         g.push_pose(p, np.array([1.0, 0.0, 0.0, 0.0]))
         eng.wake()
-        time.sleep(REHEARSE_WINDOW_S + 0.25)
+        clock.advance(REHEARSE_WINDOW_S + 0.25)
         steps = len(solver.calls)
         n = solver.rehearsed
-        # ~REHEARSE_WINDOW_S * 200 Hz idle ticks rehearsed (a loaded machine ticks slower)
+        # ~REHEARSE_WINDOW_S * 200 Hz idle ticks rehearsed
         assert 5 <= n <= REHEARSE_WINDOW_S * 200 + 5
         st = eng.stats
         assert st.rehearsals == n and st.solve_count == steps and st.steps == steps
         assert steps <= 3  # the attach, the reading: rehearsals are not steps
-        time.sleep(0.2)
+        clock.advance(0.2)
         assert solver.rehearsed == n  # the drag is over: no more rehearsals
-    finally:
-        eng.stop()
 
 
-def run_for(eng: Engine, seconds: float):
-    """Run the engine thread for `seconds`; its statistics at the end."""
-    eng.start()
-    try:
-        time.sleep(seconds)
+def run_for(eng: Engine, clock: FakeClock, seconds: float):
+    """Run the engine thread for `seconds` of `clock` after its start-up grace (STARTUP_GRACE_S,
+    in which no deadline is counted); its statistics at the end."""
+    with running(eng, clock):
+        clock.advance(engine_mod.STARTUP_GRACE_S + seconds)
         return eng.stats
-    finally:
-        eng.stop()
 
 
 class SlowSolver(BusySolver):
-    """Every step runs and takes `delay` s."""
+    """Every step runs and takes `delay` s of `clock`."""
 
     delay = 0.0
 
+    def __init__(self, clock):
+        super().__init__()
+        self.clock = clock
+
     def step(self, q, targets, locked):
-        time.sleep(self.delay)
+        self.clock.sleep(self.delay)
         return super().step(q, targets, locked)
 
 
-def test_missed_rate_is_missed_over_counted_ticks(monkeypatch):
-    """Truth: the wall clock. A solver that takes two periods on every step misses every
+def test_missed_rate_is_missed_over_counted_ticks():
+    """Truth: the clock. A solver that takes two periods on every step misses every
     deadline: the rate (over the last ticks) is 1; the GUI line shows it in percent."""
-    import cinegen_app.engine.core as engine_mod
-    from cinegen_app.engine.stats import ADAPT_UP
     from cinegen_app.scene.gui import stats_markdown
-    monkeypatch.setattr(engine_mod, "STARTUP_GRACE_S", 0.0)
-    solver = SlowSolver()
+    clock = FakeClock()
+    solver = SlowSolver(clock)
     solver.delay = 0.02
-    eng = Engine(PlanarKin(), solver, rate=100)
-    eng.start()
-    try:
-        time.sleep(0.5)
-    finally:
-        eng.stop()
+    eng = Engine(PlanarKin(), solver, rate=100, clock=clock)
+    run_for(eng, clock, 0.5)
     st = eng.stats
     assert st.missed >= 5 and st.missed_rate == pytest.approx(1.0)
     # every tick's own work (20 ms) is over half its period: none of them woke late
@@ -460,25 +479,25 @@ def test_missed_rate_is_missed_over_counted_ticks(monkeypatch):
     assert "0.00 % by short ticks that woke late" in stats_markdown(st)
 
 
-def test_an_engine_that_cannot_hold_its_rate_lowers_it_and_says_so(monkeypatch):
-    """Truth: the wall clock. Steps of 8 ms cannot hold 500 Hz (2 ms): the engine lowers its rate
+def test_an_engine_that_cannot_hold_its_rate_lowers_it_and_says_so():
+    """Truth: the clock. Steps of 8 ms cannot hold 500 Hz (2 ms): the engine lowers its rate
     to at most 1 / 8 ms = 125 Hz and the GUI line says so; at a slow requested rate (40 Hz) a
-    cheap solver holds, an engine started low climbs back to the requested rate."""
-    import cinegen_app.engine.core as engine_mod
+    cheap solver holds, an engine started low climbs back to the requested rate. (20 and 30
+    rate checks, every ADAPT_EVERY_S.)"""
     from cinegen_app.engine.stats import ADAPT_UP
     from cinegen_app.scene.gui import stats_markdown
-    monkeypatch.setattr(engine_mod, "STARTUP_GRACE_S", 0.0)
-    monkeypatch.setattr(engine_mod, "ADAPT_EVERY_S", 0.1)
-    solver = SlowSolver()
+    clock = FakeClock()
+    solver = SlowSolver(clock)
     solver.delay = 0.008
-    eng = Engine(PlanarKin(), solver, rate=500)
-    st = run_for(eng, 2.0)
+    eng = Engine(PlanarKin(), solver, rate=500, clock=clock)
+    st = run_for(eng, clock, 20 * engine_mod.ADAPT_EVERY_S)
     # at most one climb step (ADAPT_UP) above what 8 ms steps can hold: the rate settles there
     assert engine_mod.MIN_RATE_HZ <= st.rate_now_hz <= 125.0 * ADAPT_UP
     assert "cannot hold 500 Hz" in stats_markdown(st)
-    eng = Engine(PlanarKin(), SlowSolver(), rate=40)
+    clock = FakeClock()
+    eng = Engine(PlanarKin(), SlowSolver(clock), rate=40, clock=clock)
     eng.rate_now = 10.0
-    st = run_for(eng, 3.0)
+    st = run_for(eng, clock, 30 * engine_mod.ADAPT_EVERY_S)
     assert st.rate_now_hz > 20.0  # climbed back (to 40 Hz unless the machine is very busy)
     assert st.rate_now_hz < 40.0 or "cannot hold" not in stats_markdown(st)
 
@@ -566,30 +585,28 @@ def test_a_reader_computing_poses_does_not_hold_the_state_lock():
     np.testing.assert_allclose(eng.poses()[3], planar_pose(q1, len(kin.joints)), atol=1e-12)
 
 
-class LateWake(threading.Event):
-    """The engine's wake-up event, waking `late` s after each timed wait (a busy machine)."""
+class LateWake(FakeEvent):
+    """The engine's wake-up event, waking `late` s of its clock after each timed wait (a busy machine)."""
 
     late = 0.008
 
     def wait(self, timeout=None):
         woken = super().wait(timeout)
         if timeout is not None and not woken:
-            time.sleep(self.late)
+            self._clock.sleep(self.late)
         return woken
 
 
-def test_misses_of_short_ticks_that_woke_late_do_not_lower_the_rate(monkeypatch):
-    """Truth: the wall clock. A cheap tick that wakes 8 ms late at 200 Hz (5 ms) misses its deadline
+def test_misses_of_short_ticks_that_woke_late_do_not_lower_the_rate():
+    """Truth: the clock. A cheap tick that wakes 8 ms late at 200 Hz (5 ms) misses its deadline
     whatever the rate: every miss is shown, the rate holds (a lower one would not help); the same
     engine with 8 ms steps at 500 Hz still lowers it (the other test above). At 200 Hz a tick's own
     work would have to take 2.5 ms (ADAPT_SLOW_TICK of the period) to count against the rate,
-    which a loaded machine's hiccups do not reach (at 500 Hz, 1 ms, they did)."""
-    import cinegen_app.engine.core as engine_mod
-    monkeypatch.setattr(engine_mod, "STARTUP_GRACE_S", 0.0)
-    monkeypatch.setattr(engine_mod, "ADAPT_EVERY_S", 0.25)
-    eng = Engine(PlanarKin(), BusySolver(), rate=200)
-    eng._wake = LateWake()
-    st = run_for(eng, 2.0)
+    which a loaded machine's hiccups do not reach (at 500 Hz, 1 ms, they did). (8 rate checks.)"""
+    clock = FakeClock()
+    eng = Engine(PlanarKin(), BusySolver(), rate=200, clock=clock)
+    eng._wake = LateWake(clock)
+    st = run_for(eng, clock, 8 * engine_mod.ADAPT_EVERY_S)
     assert st.missed_rate > 0.2  # the late wakes miss, and are counted
     assert st.rate_now_hz == 200.0
     # and they are told apart from heavy ticks: (nearly) every miss was a short tick that woke late

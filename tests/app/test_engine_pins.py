@@ -17,6 +17,7 @@ from cinegen_app.engine import Engine
 from cinegen_app.kinematics import Kinematics
 from cinegen_app.kinematics.constraints import Target
 from cinegen_app.sensors.base import Reading, Sensor
+from fake_clock import FakeClock
 from kinfixtures import library_robots
 
 ELBOW = 4  # the Panda's link 4 (its frame on the elbow joint)
@@ -68,12 +69,13 @@ def test_dragging_the_elbow_with_the_hand_held_leaves_the_hand(panda):
         assert np.linalg.norm(T1[ELBOW][:3, 3] - T0[ELBOW][:3, 3]) >= min_move
 
 
-def test_the_dragged_target_gets_the_lower_level_and_a_released_one_becomes_a_pin(panda, monkeypatch):
+def test_the_dragged_target_gets_the_lower_level_and_a_released_one_becomes_a_pin(panda):
     """One target: plain (no level). Two: the moved one at level 1, the other a pin at level 0;
     when another target is moved and the first one's window is over, the first is pinned where
     its node is (not at its last, possibly unreachable, goal)."""
     solver = RecordingSolver()
-    eng = Engine(panda, solver, rate=500)
+    clock = FakeClock()
+    eng = Engine(panda, solver, rate=500, clock=clock)
     hand = panda.nodes[-1]
     T0 = eng.poses()
     s_hand, s_elbow = Sensor(1), Sensor(2, rotation=0)
@@ -92,7 +94,7 @@ def test_the_dragged_target_gets_the_lower_level_and_a_released_one_becomes_a_pi
     np.testing.assert_allclose(call[ELBOW].pose, far[:3, 3])
     eng.tick()  # released (no reading): still the most recently moved, still level 1
     assert level(solver.calls[-1][ELBOW]) == 1
-    monkeypatch.setattr(engine_mod, "DRAG_WINDOW_S", 0.0)
+    clock.advance(engine_mod.DRAG_WINDOW_S + 0.001)  # the elbow's window is over
     moved = T0[hand].copy()
     moved[:3, 3] += [0.0, 0.0, 0.01]
     s_hand.push(Reading(pose=moved))
