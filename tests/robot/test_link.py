@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from fake_clock import FakeClock
 from robot_helpers import check_stream, panda
 
 from cinegen_app.robot.drivers.sim import SimDriver
@@ -19,8 +20,8 @@ class Rig:
     def __init__(self, initial=None, latency=LAT, **kw):
         _, kin, self.limits = panda()
         self.q0 = kin.home() if initial is None else initial
-        self.t = 1000.0
-        self.driver = SimDriver(self.limits, latency=latency, initial=self.q0, clock=lambda: self.t, thread=False)
+        self.clock = FakeClock(1000.0)
+        self.driver = SimDriver(self.limits, latency=latency, initial=self.q0, clock=self.clock, thread=False)
         self.sent = []
         orig = self.driver.send
 
@@ -31,13 +32,17 @@ class Rig:
         self.driver.send = record
         self.events = []
         self.connected = []
-        self.link = RobotLink(self.driver, self.limits, command_rate=100, clock=lambda: self.t,
+        self.link = RobotLink(self.driver, self.limits, command_rate=100, clock=self.clock,
                               on_event=lambda k, d: self.events.append(k), on_connect=self.connected.append, **kw)
         self.driver.start()
 
+    @property
+    def t(self):
+        return self.clock.t
+
     def run(self, seconds):
         for _ in range(int(round(seconds / DT))):
-            self.t += DT
+            self.clock.advance(DT)
             self.driver.advance(self.t)
             self.link.tick(self.t)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from fake_clock import FakeClock
 from robot_helpers import check_stream, panda
 
 from cinegen_app.robot.drivers.sim import SimDriver
@@ -18,8 +19,8 @@ class Rig:
     def __init__(self, latency=0.1, jitter=0.0, loss=0.0, seed=5):
         _, kin, self.limits = panda()
         self.q0 = kin.home()
-        self.t = 1000.0
-        self.driver = SimDriver(self.limits, latency=latency, initial=self.q0, clock=lambda: self.t, thread=False,
+        self.clock = FakeClock(1000.0)
+        self.driver = SimDriver(self.limits, latency=latency, initial=self.q0, clock=self.clock, thread=False,
                                 jitter=jitter, loss=loss, seed=seed)
         self.sent = []
         orig = self.driver.send
@@ -30,13 +31,17 @@ class Rig:
 
         self.driver.send = record
         self.events = []
-        self.link = RobotLink(self.driver, self.limits, command_rate=100, clock=lambda: self.t,
+        self.link = RobotLink(self.driver, self.limits, command_rate=100, clock=self.clock,
                               on_event=lambda k, d: self.events.append((self.t, k)))
         self.driver.start()
 
+    @property
+    def t(self):
+        return self.clock.t
+
     def run(self, seconds):
         for _ in range(int(round(seconds / DT))):
-            self.t += DT
+            self.clock.advance(DT)
             self.driver.advance(self.t)
             self.link.tick(self.t)
 
