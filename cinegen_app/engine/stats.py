@@ -89,21 +89,20 @@ class TickRecord:
         self.rehearsals = 0
         self.errors = 0
         self.last_error: str | None = None
-        self.last_step_at: float | None = None  # monotonic time of the latest solver step
+        self.last_step_at: float | None = None  # the engine clock's time of the latest solver step
         self.compiled = True  # the solver runs compiled (False: plain Python while it compiles)
 
-    def tick(self, dt: float, at: float | None = None) -> None:
-        """A tick took `dt` s (whole tick, solved or not) and ended at `at` (the engine's clock;
-        None: time.monotonic())."""
+    def tick(self, dt: float, at: float) -> None:
+        """A tick took `dt` s (whole tick, solved or not) and ended at `at` (the engine's clock)."""
         self.ticks += 1
         self.step_times.append(dt)
-        self.tick_stamps.append(time.monotonic() if at is None else at)
+        self.tick_stamps.append(at)
 
-    def solve(self, dt: float, at: float | None = None) -> None:
-        """A solver step took `dt` s and ended at `at` (as in `tick`)."""
+    def solve(self, dt: float, at: float) -> None:
+        """A solver step took `dt` s and ended at `at` (the engine's clock)."""
         self.steps += 1
         self.solve_times.append(dt)
-        self.last_step_at = time.monotonic() if at is None else at
+        self.last_step_at = at
 
     def deadline(self, missed: bool, woke_late: bool = False) -> None:
         """A thread tick was checked against its deadline (outside the start-up grace); `woke_late`:
