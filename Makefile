@@ -60,6 +60,7 @@ demo-task: $(STAMP)
 kernels: $(STAMP)
 	$(PY) -c 'import sys; from cinegen_app.kinematics.prepare import main; sys.exit(main())'
 
+# First the layer contracts of pyproject.toml ([tool.importlinter], docs/architecture.md), then the suite.
 # Includes tests/test_install.py: a wheel built from this checkout, installed into a fresh
 # virtual environment, runs `cinegen check` and `cinegen serve` from another directory.
 # Two workers, one test file each at a time (a file's module fixtures and its tests' order stay
@@ -67,6 +68,7 @@ kernels: $(STAMP)
 # TEST_WORKERS=0 runs everything in one process.
 TEST_WORKERS ?= 2
 test: $(STAMP) kernels
+	$(VENV)/bin/lint-imports
 	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder --durations=15
 
 test-install: $(STAMP)

@@ -15,7 +15,7 @@ app as a browser would: drag gizmos, press buttons, move sliders.
         ...
 
 See docs/client.md for the whole API. Pure Python + numpy + websockets +
-msgpack + zstandard; usable from scripts, demos and tests.
+msgspec + zstandard (all of them viser's own dependencies); usable from scripts, demos and tests.
 """
 
 from __future__ import annotations

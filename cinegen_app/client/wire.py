@@ -13,7 +13,7 @@ import re
 from typing import Any
 from urllib.parse import unquote, urlsplit, urlunsplit
 
-import msgpack
+import msgspec  # viser's own msgpack codec: the client needs nothing viser does not bring
 import numpy as np
 import zstandard
 
@@ -58,7 +58,7 @@ def ws_url(url: str, token: str | None = None) -> str:
 
 def encode_message(message: dict) -> bytes:
     """One client -> server frame: the message dict as msgpack (no compression, no envelope)."""
-    return msgpack.packb(message, use_bin_type=True)
+    return msgspec.msgpack.encode(message)
 
 
 def _resolve_binary(obj: Any, buffers: list[memoryview]) -> Any:
@@ -83,7 +83,7 @@ def decode_frame(data: bytes) -> tuple[list[dict], float | None]:
     raw_len = int.from_bytes(data[0:8], "little")
     comp_len = int.from_bytes(data[8:16], "little")
     inner = zstandard.ZstdDecompressor().decompress(data[16 : 16 + comp_len], max_output_size=raw_len)
-    payload = msgpack.unpackb(inner, raw=False, strict_map_key=False)
+    payload = msgspec.msgpack.decode(inner)
     lengths = payload.get("binaryBufferLengths") or ()
     messages = payload.get("messages") or []
     if lengths:
