@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from .clock import RealClock, clock_parts  # noqa: F401  (RealClock: re-exported)
 from .stats import (  # noqa: F401  (re-exported: the engine's public names)
     ADAPT_DOWN, ADAPT_HIGH, ADAPT_LOW, ADAPT_SLOW_TICK, ADAPT_UP, IDLE_AFTER_S, MIN_RATE_HZ, STATS_WINDOW,
     EngineStats, TickRecord, adapt_rate)
@@ -48,29 +49,6 @@ ADAPT_EVERY_S = 0.5
 #: an engine thread waking for its 2 ms tick could wait that long for the GIL held by viser's
 #: event loop decoding messages, and miss two deadlines). `start` lowers it to this, never raises it.
 SWITCH_INTERVAL_S = 0.00025
-
-
-class RealClock:
-    """The default clock: `now()` time.monotonic, durations by `perf()` time.perf_counter, the
-    thread's waits on a threading.Event from `event()` (another clock's event counts its own s)."""
-
-    now = staticmethod(time.monotonic)
-    perf = staticmethod(time.perf_counter)
-    event = threading.Event
-
-
-def clock_parts(clock: Any) -> tuple[Any, Any, Any]:
-    """(now, perf, event factory) of `Engine(clock=...)`: None: `RealClock`; a callable (monotonic
-    s): now and perf, real waits; an object: its now(), perf() (default now), event() (default
-    threading.Event)."""
-    if clock is None:
-        return RealClock.now, RealClock.perf, RealClock.event
-    now = getattr(clock, "now", None)
-    if now is None:
-        if not callable(clock):
-            raise TypeError(f"clock must be a callable or have now(), got {clock!r}")
-        return clock, clock, threading.Event
-    return now, getattr(clock, "perf", now), getattr(clock, "event", threading.Event)
 
 
 class Engine:
