@@ -1,2 +1,4 @@
-"""The GUI panels of the sidebar, one module each, on the tabs of `tabs`; `core` holds the panel
-base, the Joints / Constraints panels and the set of panels an app shows."""
+"""The GUI panels of the sidebar, one module each, on the tabs of `tabs`.
+
+`core` holds the panel base, the Joints / Constraints panels and the set of panels an app shows.
+"""
