@@ -19,7 +19,7 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 
 #: Benchmark modules (in benchmarks/), run in this order.
-BENCHES = ["machine_bench", "compile_bench", "startup_bench", "kinematics_bench", "engine_bench", "process_bench", "roundtrip_bench", "record_bench", "urdf_bench",
+BENCHES = ["machine_bench", "compile_bench", "startup_bench", "kinematics_bench", "engine_bench", "process_bench", "roundtrip_bench", "roundtrip_stages", "record_bench", "urdf_bench",
            "robot_bench", "collision_bench"]
 
 

@@ -1,0 +1,143 @@
+"""Where a gizmo update's round trip goes: the stages inside the server, timed on its own clock.
+
+Serves the robot with probes on each stage (this module run as the server: `--serve`, the app's
+functions wrapped, nothing of the app changed), drives it like `roundtrip_bench` (updates back to
+back, then at the browser's cadence), and prints, per stage, the median and p95 time from the
+gizmo callback receiving the update (`GizmoSensor.push_pose`) to the first time that stage is
+reached after it:
+
+- readings sent:   `ProcessEngine` sends the reading to the engine process;
+- step applied:    the engine process's step is back in the app (`ProcessEngine._apply`);
+- publish start:   the publisher thread starts its batch;
+- sources done:    every source (links, gizmos, ghosts...) has queued its poses;
+- flushed:         `server.flush()` returned (viser's event loop sends from here);
+
+beside the client's own round trip (update sent → first pose received). The rest of the client's
+figure is outside these stages: the websocket, viser's event loop and thread pool, both ways.
+Output, not an assertion.
+
+    .venv/bin/python benchmarks/roundtrip_stages.py [robots/panda.raff] [--n 100]
+"""
+
+from __future__ import annotations
+
+import argparse
+import atexit
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+STAGES = ("readings sent", "step applied", "publish start", "sources done", "flushed")
+
+
+def _probe_and_serve(argv: list[str], out: str) -> int:
+    """The server side: wrap the stage functions, then `cinegen serve`; the marks go to `out` at exit."""
+    marks: list[tuple[str, float]] = []
+
+    def wrap(cls, name, stage, when=None):
+        original = getattr(cls, name)
+
+        def probed(self, *args, **kwargs):
+            if when is None or when(args):
+                marks.append((stage, time.perf_counter()))
+            return original(self, *args, **kwargs)
+        setattr(cls, name, probed)
+
+    from cinegen_app.engine.protocol import Command
+    from cinegen_app.engine.remote import ProcessEngine
+    from cinegen_app.scene.drawing import publisher
+    from cinegen_app.sensors.gizmo import GizmoSensor
+
+    wrap(GizmoSensor, "push_pose", "push")
+    wrap(ProcessEngine, "_send", "readings sent", when=lambda a: a and a[0] == Command.READINGS)
+    wrap(ProcessEngine, "_apply", "step applied")
+
+    def publish_once(self):
+        marks.append(("publish start", time.perf_counter()))
+        n = 0
+        with self.lock:
+            sources = list(self.sources()) + list(self.extra)
+            with self.server.atomic():
+                for src in sources:
+                    n += src()
+        marks.append(("sources done", time.perf_counter()))
+        if n:
+            self.server.flush()
+            self.batches += 1
+            marks.append(("flushed", time.perf_counter()))
+        return n
+    publisher.Publisher.publish_once = publish_once  # the same steps as the original, with marks
+
+    atexit.register(lambda: Path(out).write_text(json.dumps(marks)))
+    from cinegen_app.cli import main
+    return int(main(argv) or 0)
+
+
+def stage_times(marks: list[tuple[str, float]], horizon_s: float = 0.05) -> dict[str, list[float]]:
+    """Per stage, ms from each push to the first mark of that stage after it (within `horizon_s`)."""
+    by_stage: dict[str, list[float]] = {s: [] for s in STAGES}
+    marks = sorted(marks, key=lambda m: m[1])
+    pushes = [t for s, t in marks if s == "push"]
+    for stage in STAGES:
+        times = [t for s, t in marks if s == stage]
+        j = 0
+        for tp in pushes:
+            while j < len(times) and times[j] < tp:
+                j += 1
+            if j < len(times) and times[j] - tp < horizon_s:
+                by_stage[stage].append((times[j] - tp) * 1e3)
+    return by_stage
+
+
+def measure(robot: str, n: int) -> str:
+    import numpy as np
+
+    import roundtrip_bench
+    from cinegen_app.testing import ServerProcess
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "marks.json")
+        program = [sys.executable, str(Path(__file__).resolve()), "--serve", out]
+        with ServerProcess([robot], cwd=REPO, program=program) as srv:
+            client = [roundtrip_bench.measure(srv.url, count, gap=gap) for gap, count in ((0.005, n), (0.050, max(20, n // 2)))]
+        deadline = time.monotonic() + 60
+        while not os.path.exists(out) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        marks = json.loads(Path(out).read_text()) if os.path.exists(out) else []
+    lines = [f"round trip stages ({Path(robot).stem}, engine process, {len(marks)} marks): ms after the gizmo callback"]
+    for stage, values in stage_times(marks).items():
+        if values:
+            lines.append(f"  {stage:<14} median {np.median(values):6.2f}  p95 {np.percentile(values, 95):6.2f}  (n={len(values)})")
+    for res in client:
+        lines.append(f"  client round trip, updates ~{res['gap_ms']:.0f} ms apart: median {res['first_median_ms']:.2f}, "
+                     f"p95 {res['first_p95_ms']:.2f}")
+    return "\n".join(lines)
+
+
+def run(quick: bool = False) -> str:
+    """`make bench` entry: the Panda and the MiniDelta."""
+    n = 40 if quick else 100
+    return "\n".join(measure(str(REPO / "robots" / r), n) for r in ("panda.raff", "minidelta.raff"))
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--serve"]:
+        return _probe_and_serve(argv[2:], argv[1])
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("robot", nargs="?", default=str(REPO / "robots" / "panda.raff"))
+    ap.add_argument("--n", type=int, default=100)
+    args = ap.parse_args(argv)
+    print(measure(args.robot, args.n))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
