@@ -4,55 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fake_clock import FakeClock
-from robot_helpers import check_stream, panda
+from robot_helpers import RIG_DT as DT, LinkRig, check_stream
 
-from cinegen_app.robot.drivers.sim import SimDriver
-from cinegen_app.robot.link import LINK_LOST, LINK_OK, RobotLink
+from cinegen_app.robot.link import LINK_LOST, LINK_OK
 
-DT = 0.01
 LAT = 0.1
-
-
-class Rig:
-    """A link and a sim driver sharing a fake clock; `run(seconds)` advances both at 100 Hz."""
-
-    def __init__(self, initial=None, latency=LAT, **kw):
-        _, kin, self.limits = panda()
-        self.q0 = kin.home() if initial is None else initial
-        self.clock = FakeClock(1000.0)
-        self.driver = SimDriver(self.limits, latency=latency, initial=self.q0, clock=self.clock, thread=False)
-        self.sent = []
-        orig = self.driver.send
-
-        def record(stamp, names, position, velocity):
-            self.sent.append((stamp, np.array(position), np.array(velocity)))
-            orig(stamp, names, position, velocity)
-
-        self.driver.send = record
-        self.events = []
-        self.connected = []
-        self.link = RobotLink(self.driver, self.limits, command_rate=100, clock=self.clock,
-                              on_event=lambda k, d: self.events.append(k), on_connect=self.connected.append, **kw)
-        self.driver.start()
-
-    @property
-    def t(self):
-        return self.clock.t
-
-    def run(self, seconds):
-        for _ in range(int(round(seconds / DT))):
-            self.clock.advance(DT)
-            self.driver.advance(self.t)
-            self.link.tick(self.t)
-
-    def measured(self):
-        return self.driver.measured().position
 
 
 def test_sim_latency_measured_equals_configured():
     for lat in (0.05, 0.1, 0.3):
-        rig = Rig(latency=lat)
+        rig = LinkRig(latency=lat)
         rig.run(0.5)
         m = rig.driver.measured()
         assert lat - 1e-6 <= m.received - m.stamp <= lat + DT  # state path (the sim ticks at 100 Hz)
@@ -69,10 +30,10 @@ def test_sim_latency_measured_equals_configured():
 
 def test_connect_starts_from_measured_and_disabled_holds():
     q0 = np.radians([10, -30, 5, -120, 0, 80, 20])
-    rig = Rig(initial=q0)
+    rig = LinkRig(initial=q0)
     assert rig.link.initial_q() is None and not rig.link.enable()  # refused before the robot is heard
     rig.run(0.3)
-    assert rig.link.link == LINK_OK and "connected" in rig.events
+    assert rig.link.link == LINK_OK and "connected" in rig.kinds()
     np.testing.assert_allclose(rig.connected[0], q0)
     np.testing.assert_allclose(rig.link.initial_q(), q0)
     rig.link.set_target(q0 + 0.3)  # the user poses the commanded robot: preview only
@@ -84,7 +45,7 @@ def test_connect_starts_from_measured_and_disabled_holds():
 
 
 def test_enable_reaches_target_within_limits_and_stop_latches():
-    rig = Rig()
+    rig = LinkRig()
     rig.run(0.3)
     target = rig.q0 + np.radians([20, -10, 15, 10, -20, 10, 30])
     rig.link.set_target(target)
@@ -97,7 +58,7 @@ def test_enable_reaches_target_within_limits_and_stop_latches():
     rig.run(0.3)
     n = len(rig.sent)
     rig.link.stop()
-    assert not rig.link.enabled and rig.link.stopped and "stopped" in rig.events
+    assert not rig.link.enabled and rig.link.stopped and "stopped" in rig.kinds()
     rig.run(2.0)
     tail = rig.sent[n - 1:]
     check_stream(tail, rig.limits)
@@ -112,7 +73,7 @@ def test_enable_reaches_target_within_limits_and_stop_latches():
 
 
 def test_disable_mid_motion_brakes_then_holds():
-    rig = Rig()
+    rig = LinkRig()
     rig.run(0.3)
     rig.link.set_target(rig.q0 + 0.5)
     rig.link.enable()
@@ -132,7 +93,7 @@ def test_stop_with_late_commands_holds_where_braking_ends():
     moment before the rest arrives. The link must not take that pause for the robot having settled:
     the command stays where braking ended (no jump back), and the robot ends there too, without
     ever reversing."""
-    rig = Rig()
+    rig = LinkRig()
     rig.run(0.3)
     rig.link.set_target(rig.q0 + 0.6)
     rig.link.enable()
@@ -170,7 +131,7 @@ def test_stop_with_late_commands_holds_where_braking_ends():
 
 
 def test_link_lost_then_back_at_another_pose_resyncs_without_jump():
-    rig = Rig()
+    rig = LinkRig()
     rig.run(0.3)
     rig.link.set_target(rig.q0 + 0.2)
     rig.link.enable()
@@ -179,29 +140,29 @@ def test_link_lost_then_back_at_another_pose_resyncs_without_jump():
     rig.run(0.45)
     assert rig.link.link == LINK_OK
     rig.run(0.3)
-    assert rig.link.link == LINK_LOST and "link lost" in rig.events and not rig.link.enabled
+    assert rig.link.link == LINK_LOST and "link lost" in rig.kinds() and not rig.link.enabled
     n = len(rig.sent)
     rig.run(1.0)
     assert len(rig.sent) == n  # nothing streamed while lost
     q_other = rig.q0 - 0.3
     rig.driver.restart(q_other)  # restarted elsewhere
     rig.run(0.5)
-    assert rig.link.link == LINK_OK and "link back" in rig.events
+    assert rig.link.link == LINK_OK and "link back" in rig.kinds()
     first = rig.sent[n][1]
     assert np.all(np.abs(first - q_other) <= rig.limits.amax * DT * DT + 1e-12)
     check_stream(rig.sent[n:], rig.limits)
 
 
 def test_tracking_and_limit_events():
-    rig = Rig()
+    rig = LinkRig()
     rig.run(0.3)
     target = rig.q0.copy()
     target[0] = 10.0  # beyond joint 1's limit: clipped and reported
     rig.link.set_target(target)
     rig.link.enable()
     rig.run(1.0)
-    assert "limit" in rig.events and rig.link.status().limit_joints == ["joint1"]
-    assert "tracking error" in rig.events  # latency x speed is more than 2 deg
+    assert "limit" in rig.kinds() and rig.link.status().limit_joints == ["joint1"]
+    assert "tracking error" in rig.kinds()  # latency x speed is more than 2 deg
     st = rig.link.status()
     assert st.worst_tracking_error > np.radians(2) and st.driver == "sim" and st.enabled
     assert st.command_rate == pytest.approx(100.0, rel=0.01)
@@ -215,7 +176,7 @@ def test_a_new_target_is_commanded_at_once_but_never_faster_than_the_rate_cap():
 
     from cinegen_app.robot.link import EARLY_FRACTION
 
-    rig = Rig()
+    rig = LinkRig()
     link = rig.link
     link.period = 0.4  # a slow stream: the bounds below are far apart
     far = time.monotonic() + 3600.0  # the next fixed tick: never reached in this test

@@ -4,54 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fake_clock import FakeClock
-from robot_helpers import check_stream, panda
+from robot_helpers import RIG_DT as DT, LinkRig, check_stream
 
-from cinegen_app.robot.drivers.sim import SimDriver
-from cinegen_app.robot.link import LINK_OK, RobotLink
-
-DT = 0.01
-
-
-class Rig:
-    """A link and a sim driver (latency, jitter, loss) sharing a fake clock, stepped at 100 Hz."""
-
-    def __init__(self, latency=0.1, jitter=0.0, loss=0.0, seed=5):
-        _, kin, self.limits = panda()
-        self.q0 = kin.home()
-        self.clock = FakeClock(1000.0)
-        self.driver = SimDriver(self.limits, latency=latency, initial=self.q0, clock=self.clock, thread=False,
-                                jitter=jitter, loss=loss, seed=seed)
-        self.sent = []
-        orig = self.driver.send
-
-        def record(stamp, names, position, velocity):
-            self.sent.append((stamp, np.array(position), np.array(velocity)))
-            orig(stamp, names, position, velocity)
-
-        self.driver.send = record
-        self.events = []
-        self.link = RobotLink(self.driver, self.limits, command_rate=100, clock=self.clock,
-                              on_event=lambda k, d: self.events.append((self.t, k)))
-        self.driver.start()
-
-    @property
-    def t(self):
-        return self.clock.t
-
-    def run(self, seconds):
-        for _ in range(int(round(seconds / DT))):
-            self.clock.advance(DT)
-            self.driver.advance(self.t)
-            self.link.tick(self.t)
-
-    def kinds(self):
-        return [k for _, k in self.events]
+from cinegen_app.robot.link import LINK_OK
 
 
 @pytest.mark.parametrize("latency", [0.05, 0.1, 0.15, 0.3, 0.5, 1.0])  # one way: round trips 0.1 to 2 s
 def test_latency_reads_the_round_trip(latency):
-    rig = Rig(latency)
+    rig = LinkRig(latency)
     assert rig.link.status().latency is None  # nothing acknowledged yet: "latency unknown"
     rig.run(3 * latency + 1.0)  # first state after one latency, then round trips
     lat = rig.link.status().latency
@@ -61,7 +21,7 @@ def test_latency_reads_the_round_trip(latency):
 
 
 def test_latency_under_jitter_median_and_p95():
-    rig = Rig(0.3, jitter=0.1, loss=0.05)
+    rig = LinkRig(0.3, jitter=0.1, loss=0.05)
     rig.run(4.0)
     lat = rig.link.status().latency
     assert lat["median"] == pytest.approx(0.6, rel=0.2)
@@ -69,7 +29,7 @@ def test_latency_under_jitter_median_and_p95():
 
 
 def test_states_without_ack_leave_the_latency_unknown():
-    rig = Rig(0.1)
+    rig = LinkRig(0.1)
     rig.driver.robot.command = lambda st, f=rig.driver.robot.command: (f(st), setattr(rig.driver.robot, "ack", None))
     rig.run(1.0)
     assert rig.link.link == LINK_OK and rig.link.status().latency is None
@@ -79,7 +39,7 @@ def test_states_without_ack_leave_the_latency_unknown():
 def test_safety_under_jitter_and_loss(seed):
     """--jitter 0.1 --loss 0.05: the stream obeys the limits and never jumps, Stop latches, a
     silent robot is detected within the watchdog time, the link comes back without a jump."""
-    rig = Rig(0.1, jitter=0.1, loss=0.05, seed=seed)
+    rig = LinkRig(0.1, jitter=0.1, loss=0.05, seed=seed)
     rig.run(0.5)
     assert rig.link.link == LINK_OK
     target = np.clip(rig.q0 + np.radians(40.0), rig.limits.lower, rig.limits.upper)
