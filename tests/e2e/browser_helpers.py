@@ -259,3 +259,25 @@ __all__ = [
     "zoom",
     "screenshot_array",
 ]
+
+
+def drag_in_background(client, gizmo: str, offset, steps: int, period: float = 0.05):
+    """The headless client drags `gizmo` by `offset` (m, world frame) in `steps` updates `period` s
+    apart, in a thread of its own (the browser looks meanwhile); the started thread."""
+    import threading
+
+    start = client.pose(gizmo)
+
+    def drag() -> None:
+        client.drag_start(gizmo)
+        for i in range(1, steps + 1):
+            target = start.copy()
+            target[:3, 3] += np.asarray(offset, dtype=float) * i / steps
+            client.drag_update(gizmo, target)
+            time.sleep(period)
+        client.drag_end(gizmo)
+
+    thread = threading.Thread(target=drag, daemon=True)
+    thread.start()
+    return thread
+

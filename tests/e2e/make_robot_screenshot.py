@@ -14,7 +14,6 @@ import argparse
 import os
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -61,19 +60,7 @@ def main(argv: list[str] | None = None) -> int:
                 page = browser.new_page(viewport={"width": args.width, "height": args.height})
                 B.open_app(page, srv.url)
                 time.sleep(1.0)
-                start = c.pose(GIZMO)
-
-                def drag() -> None:  # the headless client drags while the browser looks
-                    c.drag_start(GIZMO)
-                    for i in range(1, 41):
-                        t = start.copy()
-                        t[:3, 3] += np.array([0.0, 0.20, -0.10]) * i / 40
-                        c.drag_update(GIZMO, t)
-                        time.sleep(0.05)
-                    c.drag_end(GIZMO)
-
-                th = threading.Thread(target=drag)
-                th.start()
+                th = B.drag_in_background(c, GIZMO, [0.0, 0.20, -0.10], 40)  # the client drags, the browser looks
                 time.sleep(args.wait)
                 page.screenshot(path=args.out)
                 gap = np.linalg.norm(c.pose("/robots/panda/links/8")[:3, 3]

@@ -19,7 +19,6 @@ import argparse
 import os
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -81,19 +80,7 @@ def main(argv: list[str] | None = None) -> int:
                 c.set_value("Show prediction", True)
                 c.set_value("Enable motion", True)
                 time.sleep(1.0)
-                start = c.pose(GIZMO)
-
-                def drag() -> None:  # the headless client drags while the browser looks
-                    c.drag_start(GIZMO)
-                    for i in range(1, 61):
-                        t = start.copy()
-                        t[:3, 3] += np.array([0.0, 0.20, -0.05]) * i / 60
-                        c.drag_update(GIZMO, t)
-                        time.sleep(0.05)
-                    c.drag_end(GIZMO)
-
-                th = threading.Thread(target=drag)
-                th.start()
+                th = B.drag_in_background(c, GIZMO, [0.0, 0.20, -0.05], 60)  # the client drags, the browser looks
                 time.sleep(2.2)
                 page.screenshot(path=str(out / "prediction.png"))
                 th.join()
