@@ -20,7 +20,7 @@ sys.path.insert(0, str(HERE.parent))
 
 #: Benchmark modules (in benchmarks/), run in this order.
 BENCHES = ["machine_bench", "compile_bench", "startup_bench", "kinematics_bench", "engine_bench", "process_bench", "roundtrip_bench", "roundtrip_stages", "record_bench", "urdf_bench",
-           "robot_bench", "collision_bench"]
+           "robot_bench", "collision_bench", "memory_bench"]
 
 
 def main(argv: list[str] | None = None) -> int:

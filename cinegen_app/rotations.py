@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 # Quaternions are (w, x, y, z) everywhere in CINEGEN (viser's order); scipy uses (x, y, z, w)
 # with scalar_first=False by default, so the conversions below name the order explicitly.
@@ -140,12 +139,16 @@ def matrix_to_rotvec(R) -> np.ndarray:
 
 def rpy_to_matrix(rpy) -> np.ndarray:
     """3x3 rotation of URDF-style fixed-axis roll, pitch, yaw (rad): Rz(yaw) Ry(pitch) Rx(roll)."""
+    from scipy.spatial.transform import Rotation  # when first asked: an engine process never needs scipy
+
     return Rotation.from_euler("xyz", np.asarray(rpy, dtype=float)).as_matrix()
 
 
 def matrix_to_rpy(R) -> np.ndarray:
     """Roll, pitch, yaw (rad) of a 3x3 rotation, inverse of `rpy_to_matrix`."""
     import warnings
+
+    from scipy.spatial.transform import Rotation  # when first asked: an engine process never needs scipy
 
     with warnings.catch_warnings():  # gimbal lock: scipy warns and sets the third angle to zero
         warnings.simplefilter("ignore", UserWarning)

@@ -183,8 +183,13 @@ def main(args) -> int:
     from ..scene.preparing import Preparation
     app = None
     preparation = Preparation(rate=lambda: _first_rate(app))
-    plain.defer(on_demand={"collision": lambda: preparation.add("collision")})
     engine_kind = getattr(args, "engine", "process")
+    # with the engines in processes of their own, the app itself steps no solver: it loads the
+    # solver kernels only when it first solves (a task, a loop to close), ~25 MB less meanwhile
+    on_demand = {"collision": lambda: preparation.add("collision")}
+    if engine_kind == "process":
+        on_demand["solver"] = lambda: (preparation.add("solve"), preparation.add("step"))
+    plain.defer(on_demand=on_demand)
     if engine_kind == "process":
         from ..engine.remote import prestart
         # the first robot's engine process imports and prepares meanwhile; a spare for the next
@@ -217,10 +222,12 @@ def main(args) -> int:
             sources.insert(0, sources.pop(i))
             break
     # the collision kernels only for robots with collision shapes or obstacles (else on demand)
-    from ..engine.prepare import APP_ORDER
+    from ..engine.prepare import APP_ORDER, PHASES
     first = sources[0].doc  # None for a library URDF robot listed without loading
     wanted = first is not None and _wants_collision(first)
-    preparation.start([p for p in APP_ORDER if p != "collision" or wanted])
+    solver_phases = () if engine_kind == "process" else ("solve", "step")
+    preparation.start([p for p in APP_ORDER if (p != "collision" or wanted)
+                       and (PHASES[p][1] != "solver" or p in solver_phases)])
 
     # roles (docs/sharing.md): a token makes every client without it a viewer
     from ..scene.access.roles import print_urls, resolve_token

@@ -21,8 +21,8 @@ Progress = Callable[[int, int, str], None]
 PHASES = {
     "forward": ("forward kinematics", "core"),
     "analysis": ("Jacobians and task analysis", "core"),
-    "step": ("solver step", "core"),
-    "solve": ("solver solve", "core"),
+    "step": ("solver step", "solver"),
+    "solve": ("solver solve", "solver"),
     "collision": ("collision avoidance", "collision"),
 }
 #: the app's order (it draws first, then analyses; in an engine process's app the step comes

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .kernels.layout import LOOP_KIND_CODES, LOOP_ROW_COUNT, LoopArrays, TargetArrays
+from ..rotations import matrix_to_rotvec
 from .transforms import axis_error, nearest_rotation, so3_log
 
 __all__ = ["Target", "LoopClosure", "TargetTask", "LockedJoint", "as_target", "pack_targets",
@@ -147,7 +148,8 @@ class LoopClosure:
         A, B = poses[self.a], poses[self.b]
         pos = float(np.linalg.norm(B[:3, 3] - A[:3, 3]))
         if self.kind == "rigid":
-            rot = float(np.linalg.norm(so3_log(B[:3, :3] @ A[:3, :3].T)))
+            # the hand-written log (tested against scipy's): an engine process never loads scipy
+            rot = float(np.linalg.norm(matrix_to_rotvec(B[:3, :3] @ A[:3, :3].T)))
         elif self.kind == "revolute":
             rot = float(np.linalg.norm(axis_error(A[:3, 2], B[:3, 2])))
         else:

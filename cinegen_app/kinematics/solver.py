@@ -464,7 +464,7 @@ class Solver:
         """Whether the steps run compiled here (False: as plain Python while the kernels compile
         in the background, `kernels.plain`; the same results, slower). The step kernel is taken
         as soon as it is compiled, before the rest of its group."""
-        return K.plain.is_ready("core") or (K.plain.switches_early() and bool(getattr(K.step_kernel, "overloads", None)))
+        return K.plain.is_ready("solver") or (K.plain.switches_early() and bool(getattr(K.step_kernel, "overloads", None)))
 
     def rehearse(self) -> bool:
         """Repeat the latest `step` and discard its result: keeps the step's code and data in the

@@ -19,7 +19,6 @@ import math
 
 import numpy as np
 
-from scipy.spatial.transform import Rotation
 
 __all__ = [
     "rot_x", "rot_z", "trans_x", "trans_z", "kk_transform", "kk_transform_batch",
@@ -96,6 +95,8 @@ def inverse(a_T_b: np.ndarray) -> np.ndarray:
 def so3_exp(omega) -> np.ndarray:
     """3x3 rotation for a rotation vector (scipy: this file is the reference the kernels and the
     hand-written `rotations.rotvec_to_matrix` are tested against)."""
+    from scipy.spatial.transform import Rotation  # when first asked (the engine process never does)
+
     return Rotation.from_rotvec(np.asarray(omega, dtype=float)).as_matrix()
 
 
@@ -103,6 +104,8 @@ def so3_log(R: np.ndarray) -> np.ndarray:
     """Rotation vector (axis * angle, angle in [0, pi]) of a 3x3 rotation (scipy); the compiled
     kernels' hand-written scalar version (`kernels.rows._log_rel`) and `rotations.matrix_to_rotvec`
     are tested against it near 0 and pi."""
+    from scipy.spatial.transform import Rotation  # when first asked (the engine process never does)
+
     return Rotation.from_matrix(np.asarray(R, dtype=float)).as_rotvec()
 
 

@@ -37,6 +37,12 @@ def drag_targets(kin, q, node, steps, reach=0.04):
     return [start + np.array([reach, -0.5 * reach, 0.3 * reach]) * (k + 1) / steps for k in range(steps)]
 
 
+def all_ready():
+    """Every kernel group compiled: the step's ("solver") and the kinematics' ("core") too."""
+    for group in plain.GROUPS:
+        plain.mark_ready(group)
+
+
 def run_drag(kin, targets, node, switch_at=None):
     """q after each tick; `switch_at`: the kernels become ready before that tick."""
     solver = Solver(kin)
@@ -44,7 +50,7 @@ def run_drag(kin, targets, node, switch_at=None):
     out, compiled = [], []
     for k, t in enumerate(targets):
         if switch_at is not None and k == switch_at:
-            plain.mark_ready("core")
+            all_ready()
         compiled.append(solver.compiled)
         q = solver.step(q, {node: t}).q
         out.append(q.copy())
@@ -63,7 +69,7 @@ def test_plain_steps_equal_compiled_steps(name, kin, deferred):
     targets = drag_targets(kin, kin.home(), node, 12)
     plain_run, flags = run_drag(kin, targets, node)
     assert not any(flags)  # every step of this run was plain Python
-    plain.mark_ready("core")
+    all_ready()
     compiled_run, flags = run_drag(kin, targets, node)
     assert all(flags)
     for a, b in zip(plain_run, compiled_run):

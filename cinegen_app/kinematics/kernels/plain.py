@@ -17,8 +17,11 @@ import contextlib
 import threading
 import types
 
-#: the kernel groups: "core" (kinematics, solver, analysis), "collision" (collision avoidance)
-GROUPS = ("core", "collision")
+#: the kernel groups: "core" (forward kinematics, Jacobians, analysis), "solver" (the step and the
+#: solve: `kernels.step`, `kernels.lean`), "collision" (collision avoidance). An app whose engines
+#: run in processes of their own loads "solver" only when it first solves (a task, a loop to close)
+GROUPS = ("core", "solver", "collision")
+SOLVER_MODULES = (".kernels.step", ".kernels.lean")
 
 _ready: dict[str, threading.Event] = {g: threading.Event() for g in GROUPS}
 for _event in _ready.values():  # compiled on first use, as numba does, unless `defer`red
@@ -35,7 +38,9 @@ _lock = threading.RLock()
 def group_of(kernel) -> str:
     """The group a kernel belongs to, from the module that defines it."""
     module = getattr(getattr(kernel, "py_func", kernel), "__module__", "") or ""
-    return "collision" if ".collision" in module else "core"
+    if ".collision" in module:
+        return "collision"
+    return "solver" if module.endswith(SOLVER_MODULES) else "core"
 
 
 def is_ready(group: str = "core") -> bool:
