@@ -14,7 +14,7 @@ import logging
 import threading
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, Protocol
 
 import numpy as np
 
@@ -26,7 +26,11 @@ from .drawing.publisher import PoseMemo
 from .status import STATUS_COLORS
 
 if TYPE_CHECKING:
-    from .live import LiveRobot
+    import viser
+
+    from ..engine import Engine
+    from ..model import Document, Robot
+    from .drawing.robot_view import RobotView
 
 log = logging.getLogger(__name__)
 
@@ -45,13 +49,13 @@ class Constraint:
     gizmo_sensor: GizmoSensor
     translation: int
     rotation: int
-    handle: Any = None  # TransformControlsHandle
-    marker: Any = None  # status sphere
+    handle: viser.TransformControlsHandle | None = None
+    marker: viser.MeshHandle | None = None  # status sphere
     dragging: set = field(default_factory=set)  # client ids dragging it
     warn_since: float | None = None
     level: str = "ok"
     last_pose: np.ndarray | None = None  # last accepted gizmo pose (restored on rejection)
-    gui: list = field(default_factory=list)  # GUI handles (dropdown, remove button)
+    gui: list[viser.GuiDropdownHandle | viser.GuiButtonHandle] = field(default_factory=list)  # dropdown, remove button
 
 
 def pose_of(position, wxyz) -> np.ndarray:
@@ -60,10 +64,25 @@ def pose_of(position, wxyz) -> np.ndarray:
     return T if T is not None else np.eye(4)
 
 
+class GizmoRobot(Protocol):
+    """A live robot as its constraint set sees it (`live.LiveRobot`, which imports this module)."""
+
+    root: str  # its scene node: the gizmos go under <root>/gizmos
+    server: viser.ViserServer
+    doc: Document  # the file: its sensors
+    robot: Robot
+    extent: float  # m: the gizmos' scale
+    view: RobotView  # node handles, radius, tint
+    engine: Engine
+    sensors: dict[int, Any]  # the open serial sensors by id
+    recorder: Any  # the session recorder (None until a recording attaches it)
+    changed: threading.Event
+
+
 class ConstraintSet(Mapping):
     """The constraints of one live robot, a mapping node -> Constraint; thread-safe (`lock`)."""
 
-    def __init__(self, robot: "LiveRobot"):
+    def __init__(self, robot: GizmoRobot):
         self.robot = robot
         self.by_node: dict[int, Constraint] = {}
         self.lock = threading.RLock()

@@ -1,6 +1,6 @@
 """Binds a live robot to its robot link: engine q → command target, measured q → engine on (re)connect, events.
 
-`Teleop(app, live_robot, link)` is made by `App` for each shown robot that has a link
+`Teleop(app, live_robot, link)` (`app` a `TeleopHost`) is made by `App` for each shown robot that has a link
 (`cinegen serve FILE --driver sim|zenoh`; see docs/robot-link.md):
 
 - every new q of the engine becomes the link's target (`RobotLink.set_target`; for a
@@ -19,13 +19,14 @@ to the new live robot, which starts again from the measured joints.
 from __future__ import annotations
 
 import logging
-from typing import TYPE_CHECKING, Callable
+import threading
+from typing import TYPE_CHECKING, Callable, Protocol
 
 import numpy as np
 
 if TYPE_CHECKING:
+    from ..record.session import SessionRecorder
     from ..robot.link import RobotLink
-    from .app import App
     from .live import LiveRobot
 
 log = logging.getLogger(__name__)
@@ -34,10 +35,19 @@ log = logging.getLogger(__name__)
 MOTION_OFF = ("disabled", "stopped", "link lost")
 
 
+class TeleopHost(Protocol):
+    """The app as a `Teleop` sees it (`App` has these; scene.app imports this module)."""
+
+    changed: threading.Event  # set: something must be published
+    recording: SessionRecorder  # the measured states go to it while it records
+
+    def on_robot_event(self, robot: str, kind: str, detail: str) -> None: ...
+
+
 class Teleop:
     """One live robot bound to one `RobotLink` (see the module docstring)."""
 
-    def __init__(self, app: "App", robot: "LiveRobot", link: "RobotLink"):
+    def __init__(self, app: TeleopHost, robot: LiveRobot, link: RobotLink):
         self.app = app
         self.robot = robot
         self.link = link

@@ -18,13 +18,18 @@ result's `collision` report (`collision.avoid.CollisionReport`).
 from __future__ import annotations
 
 import logging
+from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
+import viser
 
 from ...rotations import matrix_to_quat_wxyz
 from ...geometry import meshes as M
 from .publisher import NodePoses
+
+if TYPE_CHECKING:
+    from .host import DrawnRobot
 
 log = logging.getLogger(__name__)
 
@@ -69,8 +74,8 @@ def segment_mesh(p1, p2, radius: float) -> trimesh.Trimesh:
 class CollisionView:
     """The collision nodes of one live robot (see the module)."""
 
-    def __init__(self, robot):
-        self.r = robot  # the LiveRobot
+    def __init__(self, robot: DrawnRobot):
+        self.r = robot  # the live robot
         self.server = robot.server
         self.root = f"{robot.root}/collision"
         from ...collision.limit import collision_model
@@ -79,9 +84,9 @@ class CollisionView:
         self.influence = float(robot.engine.solver.options.collision_influence_m)
         self.margin = float(robot.engine.solver.options.collision_margin_m)
         self.frames = NodePoses()
-        self.handles: list = []
-        self.line = None
-        self.label = None
+        self.handles: list[viser.SceneNodeHandle] = []
+        self.line: viser.LineSegmentsHandle | None = None
+        self.label: viser.LabelHandle | None = None
         self.tinted: set[int] = set()
         self._last: tuple | None = None
 

@@ -31,9 +31,13 @@ from __future__ import annotations
 import logging
 import threading
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ...robot.link import RobotLink
+    from .host import DrawingHost, DrawnRobot
 
 log = logging.getLogger(__name__)
 
@@ -157,7 +161,7 @@ def unit_of(kind: str, states) -> str:
 class Painter:
     """The colours of one linked live robot's links."""
 
-    def __init__(self, robot, link):
+    def __init__(self, robot: DrawnRobot, link: RobotLink):
         self.robot = robot
         self.link = link
         kin = robot.kin
@@ -250,7 +254,7 @@ class Painter:
 class ColourBy:
     """The Colour by dropdown, warn / alarm inputs and legend; `update` from the GUI thread."""
 
-    def __init__(self, app, order: float | None = None):
+    def __init__(self, app: DrawingHost, order: float | None = None):
         self.app = app
         g = app.server.gui
         kw = {} if order is None else {"order": order}
@@ -280,7 +284,7 @@ class ColourBy:
                     self.thresholds[self.kind] = (float(self.warn.value), float(self.alarm.value))
                 self.repaint()
 
-    def set_robots(self, pairs) -> None:
+    def set_robots(self, pairs: list[tuple[DrawnRobot, RobotLink]]) -> None:
         """The linked robots [(LiveRobot, RobotLink)] (after every rebuild)."""
         with self._lock:
             self.painters = [Painter(r, link) for r, link in pairs]

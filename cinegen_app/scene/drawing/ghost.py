@@ -1,7 +1,8 @@
 """The measured robot ("ghost"): a translucent copy of a robot drawn at the joints its robot link measures.
 
-`Ghost(app, live_robot, link)` draws a second `RobotView` under `/robots/<robot>/measured`
-(nodes `/robots/<robot>/measured/links/<id>`, no click callback), placed with the robot.
+`Ghost(app, live_robot, link)` (a `DrawingHost` and a `DrawnRobot`, host.py) draws a second
+`RobotView` under `/robots/<robot>/measured` (nodes `/robots/<robot>/measured/links/<id>`, no
+click callback), placed with the robot.
 A `cinegen-ghost` thread polls `link.status().measured` at 30 Hz: when it changed, it computes
 the forward kinematics and wakes the publisher (`publish()`, a publisher source inside
 `server.atomic()`, moves the ghost); at every poll it measures the **gap**: the largest
@@ -26,8 +27,7 @@ from .robot_view import RobotView
 
 if TYPE_CHECKING:
     from ...robot.link import RobotLink
-    from ..app import App
-    from ..live import LiveRobot
+    from .host import DrawingHost, DrawnRobot
 
 log = logging.getLogger(__name__)
 
@@ -46,7 +46,7 @@ POLL_HZ = 30.0
 class Ghost:
     """The measured copy of one live robot (see the module docstring)."""
 
-    def __init__(self, app: "App", robot: "LiveRobot", link: "RobotLink"):
+    def __init__(self, app: DrawingHost, robot: DrawnRobot, link: RobotLink):
         self.app = app
         self.robot = robot
         self.link = link

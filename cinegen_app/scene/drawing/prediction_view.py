@@ -12,11 +12,18 @@ next round trip) is a green line `/robots/<robot>/predicted/path`.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+import viser
 
 from ...geometry import meshes as M
 from .ghost import Ghost
 from .robot_view import RobotView
+
+if TYPE_CHECKING:
+    from ...robot.link import RobotLink
+    from .host import DrawingHost, DrawnRobot
 
 PREDICTED_OPACITY = 0.3
 PREDICTED_COLOR = (90, 200, 120)
@@ -25,7 +32,7 @@ PATH_POINTS = 60
 
 
 class Prediction(Ghost):
-    def __init__(self, app, robot, link):
+    def __init__(self, app: DrawingHost, robot: DrawnRobot, link: RobotLink):
         super().__init__(app, robot, link)
         self.root = f"{robot.root}/predicted"
         self.view = RobotView(app.server, robot.robot, self.root, M.geometry_radius(robot.extent),
@@ -35,7 +42,7 @@ class Prediction(Ghost):
         self.tool = max(robot.kin.nodes)  # the last link: the tool's path is drawn
         self._path: np.ndarray | None = None  # (k, 3) base frame, to draw
         self._path_drawn: np.ndarray | None = None
-        self._path_handle = None
+        self._path_handle: viser.LineSegmentsHandle | None = None
 
     def build(self) -> None:
         super().build()

@@ -1,10 +1,10 @@
 """The GUI panels, one class each, and the thread that refreshes their texts.
 
-A panel is a `Panel`: `build()` once at start (in GUI order), `rebuild()` after the shown
-robots changed, `refresh(now)` every 1/`rate_hz` s in the GUI thread. `Panels.add(panel)`
-appends a new one (a Robot panel, a recording panel, plots). Every client action is first
-checked with `App.allow(client_id, action)` (where a permission check such as operator
-roles goes).
+A panel is a `Panel` (base.py): `build()` once at start (in GUI order), `rebuild()` after the
+shown robots changed, `refresh(now)` every 1/`rate_hz` s in the GUI thread; it sees the app as
+a `PanelHost` (host.py). `Panels.add(panel)` appends a new one (a Robot panel, a recording
+panel, plots). Every client action is first checked with `app.allow(client_id, action)`
+(`App.allow`, where a permission check such as operator roles goes).
 
     Robot (dropdown) · error text · "Reset to home" · "free"
     Display       Show frames / Show meshes / Show generated geometry
@@ -26,32 +26,26 @@ import logging
 import math
 import threading
 import time
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+import viser
 
 from .. import goals
 from . import gui as G
+from .base import DEVICE_RATE_HZ, GUI_RATE_HZ, Panel, _remove_all
+from .device_panel import DevicesPanel
 from .plots import diagnostics_folder
+from .tabs import Tabs, tab_of
 
 if TYPE_CHECKING:
-    from ..app import App
     from ..constraints import Constraint
     from ..live import LiveRobot
+    from .host import PanelHost
+
+__all__ = ["GUI_RATE_HZ", "DEVICE_RATE_HZ", "Panel", "ControlsPanel", "DisplayPanel", "SingularityPanel",
+           "StatusPanel", "JointsPanel", "ConstraintsPanel", "Panels"]
 
 log = logging.getLogger(__name__)
-
-#: Refresh rate of the texts (joint table, status, singularity), Hz.
-GUI_RATE_HZ = 5.0
-#: Refresh rate of the serial devices' status texts, Hz.
-DEVICE_RATE_HZ = 2.0
-
-
-def _remove_all(handles: list) -> None:
-    for h in handles:
-        try:
-            h.remove()
-        except Exception:
-            pass
-    handles.clear()
 
 
 def _attr(obj, name: str) -> float | None:
@@ -60,26 +54,6 @@ def _attr(obj, name: str) -> float | None:
         return float(getattr(obj, name))
     except (AttributeError, TypeError, ValueError):
         return None
-
-
-class Panel:
-    """One part of the GUI (see the module docstring)."""
-
-    rate_hz = GUI_RATE_HZ
-
-    def __init__(self, app: "App"):
-        self.app = app
-        self.gui = app.server.gui
-        self.last_refresh = 0.0
-
-    def build(self) -> None:
-        pass
-
-    def rebuild(self) -> None:
-        pass
-
-    def refresh(self, now: float) -> None:
-        pass
 
 
 class ControlsPanel(Panel):
@@ -150,7 +124,7 @@ class DisplayPanel(Panel):
         for attr, box in boxes.items():
             self._on_box(attr, box)
 
-    def _on_box(self, attr: str, box) -> None:
+    def _on_box(self, attr: str, box: viser.GuiCheckboxHandle) -> None:
         @box.on_update
         async def _(event) -> None:
             setattr(self.app, attr, bool(event.target.value))
@@ -216,7 +190,7 @@ class JointsPanel(Panel):
 
     def build(self) -> None:
         self.folder = self.gui.add_folder("Joints")
-        self.handles: list[Any] = []
+        self.handles: list[viser.GuiMarkdownHandle | viser.GuiSliderHandle] = []
 
     def rebuild(self) -> None:
         g = self.gui
@@ -241,7 +215,7 @@ class JointsPanel(Panel):
                     self.handles.append(s)
                     self._on_slider(r, s, jid, kind, bool(link.actuated))
 
-    def _on_slider(self, r: "LiveRobot", s, jid: int, kind: str, actuated: bool) -> None:
+    def _on_slider(self, r: LiveRobot, s: viser.GuiSliderHandle, jid: int, kind: str, actuated: bool) -> None:
         @s.on_update
         async def _(event) -> None:
             if event.client_id is None:
@@ -289,13 +263,14 @@ class ConstraintsPanel(Panel):
 
     def build(self) -> None:
         self.folder = self.gui.add_folder("Constraints")
-        self.handles: dict[str, list[Any]] = {}  # robot name -> its rows
+        #: robot name -> its rows
+        self.handles: dict[str, list[viser.GuiDropdownHandle | viser.GuiButtonHandle | viser.GuiCheckboxHandle]] = {}
 
     def rebuild(self) -> None:
         for r in self.app.robots:
             self.rebuild_robot(r)
 
-    def rebuild_robot(self, r: "LiveRobot") -> None:
+    def rebuild_robot(self, r: LiveRobot) -> None:
         g = self.gui
         with self.app.build_lock:
             for c in r.constraints.values():
@@ -314,7 +289,7 @@ class ConstraintsPanel(Panel):
                         self.handles[r.name].append(fp)
                         self._on_full_pose(r, node, fp)
 
-    def _on_row(self, r: "LiveRobot", node: int, dd, rb) -> None:
+    def _on_row(self, r: LiveRobot, node: int, dd: viser.GuiDropdownHandle, rb: viser.GuiButtonHandle) -> None:
         @dd.on_update
         async def _(event) -> None:
             if event.client_id is None:
@@ -332,7 +307,7 @@ class ConstraintsPanel(Panel):
             if self.app.allow(event.client_id, "constraint"):
                 threading.Thread(target=r.remove_constraint, args=(node,), daemon=True).start()
 
-    def _on_full_pose(self, r: "LiveRobot", node: int, fp) -> None:
+    def _on_full_pose(self, r: LiveRobot, node: int, fp: viser.GuiCheckboxHandle) -> None:
         @fp.on_update
         async def _(event) -> None:
             if event.client_id is None:
@@ -346,7 +321,7 @@ class ConstraintsPanel(Panel):
             self.app.changed.set()
 
     @staticmethod
-    def show_choice(c: "Constraint") -> None:
+    def show_choice(c: Constraint) -> None:
         if c.gui:
             c.gui[0].value = c.choice
 
@@ -354,9 +329,7 @@ class ConstraintsPanel(Panel):
 class Panels:
     """The GUI panels in order, and the GUI thread refreshing them."""
 
-    def __init__(self, app: "App"):
-        from .device_panel import DevicesPanel
-
+    def __init__(self, app: PanelHost):
         self.app = app
         self.controls = ControlsPanel(app)
         self.display = DisplayPanel(app)
@@ -369,7 +342,6 @@ class Panels:
                                     self.joints, self.constraints, self.devices]
 
     def build(self) -> None:
-        from .tabs import Tabs, tab_of
         self.tabs = Tabs(self.app.server.gui)  # each panel in its tab (tabs.py)
         for p in self.panels:
             with self.tabs.tab(tab_of(p)):
@@ -377,7 +349,6 @@ class Panels:
 
     def add(self, panel: Panel) -> Panel:
         """Append a panel (built now in its tab, rebuilt and refreshed with the others)."""
-        from .tabs import tab_of
         with self.tabs.tab(tab_of(panel)):
             panel.build()
         self.panels.append(panel)

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+import viser
 
 from . import gui as G
-from .core import DEVICE_RATE_HZ, Panel, _remove_all
+from .base import DEVICE_RATE_HZ, Panel, _remove_all
 
 #: Motion frames of a serial device: robot base, the link, the browser view.
 FRAMES = ["world", "link", "camera"]
@@ -27,8 +27,8 @@ class DevicesPanel(Panel):
 
     def build(self) -> None:
         self.folder = self.gui.add_folder("Devices", visible=False)
-        self.handles: list[Any] = []
-        self.md: dict[tuple[str, int], Any] = {}  # (robot, sensor id) -> status markdown
+        self.handles: list[viser.GuiMarkdownHandle | viser.GuiDropdownHandle | viser.GuiSliderHandle] = []
+        self.md: dict[tuple[str, int], viser.GuiMarkdownHandle] = {}  # (robot, sensor id) -> status markdown
 
     def rebuild(self) -> None:
         g = self.gui
@@ -57,7 +57,8 @@ class DevicesPanel(Panel):
                     self.callbacks(sen, fr, tg, rg)
         self.folder.visible = any_sensor
 
-    def callbacks(self, sen, fr, tg, rg) -> None:
+    def callbacks(self, sen, fr: viser.GuiDropdownHandle, tg: viser.GuiSliderHandle,
+                  rg: viser.GuiSliderHandle) -> None:
         """Wire a sensor's frame dropdown and gain sliders (client values are checked)."""
         app = self.app
 

@@ -18,11 +18,13 @@ for Cartesian jogs, "joint" for joint jogs, "reset" for Undo / Redo).
 from __future__ import annotations
 
 import logging
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+import viser
 
 from .. import jog as J
 from .gizmo_options import GizmoOptions
-from .core import Panel, _remove_all
+from .base import Panel, _remove_all
 
 if TYPE_CHECKING:
     from ..live import LiveRobot
@@ -57,13 +59,13 @@ class DrivePanel(Panel):
                                       hint="of 250 mm/s, 45°/s and each joint's velocity limit")
             self.step = g.add_dropdown("Jog step", tuple(J.STEPS), initial_value=self.jogger.step_label,
                                        hint="continuous: move while held; else one exact step a click")
-            self.buttons: list[Any] = []
+            self.buttons: list[viser.GuiButtonHandle] = []
             for axis in J.AXES:
                 for sign in (+1, -1):
                     b = g.add_button(J.button_label(axis, sign))
                     self.buttons.append(b)
                     self._cartesian(b, axis, sign)
-        self.joint_handles: list[Any] = []
+        self.joint_handles: list[viser.GuiFolderHandle | viser.GuiButtonHandle] = []
         self._settings()
         self.options = GizmoOptions(app, order=None if order is None else order + 0.003)
         self.options.build()
@@ -133,7 +135,7 @@ class DrivePanel(Panel):
         node = picked[1] if picked else None
         return bool(self.app.allow(client_id, action, node))
 
-    def _cartesian(self, b, axis: str, sign: int) -> None:
+    def _cartesian(self, b: viser.GuiButtonHandle, axis: str, sign: int) -> None:
         jg = self.jogger
 
         async def click(event) -> None:
@@ -147,7 +149,7 @@ class DrivePanel(Panel):
         b.on_click(click)
         b.on_hold(hold, callback_hz=J.HOLD_HZ)
 
-    def _joint(self, b, r: "LiveRobot", i: int, sign: int) -> None:
+    def _joint(self, b: viser.GuiButtonHandle, r: LiveRobot, i: int, sign: int) -> None:
         jg = self.jogger
 
         async def click(event) -> None:

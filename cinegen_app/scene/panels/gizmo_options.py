@@ -21,16 +21,18 @@ placement offset); the link grid is the link's frame at the start of the drag.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+import viser
 
 from ...rotations import matrix_to_rotvec, rotvec_to_matrix
-from .core import _remove_all
+from .base import _remove_all
 
 if TYPE_CHECKING:
     from ..constraints import Constraint
     from ..live import LiveRobot
+    from .host import PanelHost
 
 #: The "Gizmo frame" choices.
 GIZMO_FRAMES = ("link", "world")
@@ -73,14 +75,14 @@ def snap_pose(handle_T: np.ndarray, start_handle_R: np.ndarray, start_T: np.ndar
 class GizmoOptions:
     """The "Gizmo options" folder and the filters it gives every robot's ConstraintSet."""
 
-    def __init__(self, app, order: float | None = None):
+    def __init__(self, app: PanelHost, order: float | None = None):
         self.app = app
         self.gui = app.server.gui
         self.order = order
         self.frame = "link"
         self.snap_m = 0.0
         self.snap_rad = 0.0
-        self.handles: list[Any] = []
+        self.handles: list[viser.GuiFolderHandle | viser.GuiCheckboxHandle] = []
         self.shown: tuple = ()  # (robot, node) of the rows shown
         self.starts: dict[tuple[str, int], tuple[np.ndarray, np.ndarray]] = {}
         self.translate: dict[tuple[str, int], bool] = {}
@@ -176,13 +178,13 @@ class GizmoOptions:
                             self._toggle(r, c, ro, "rotate")
                     self.apply(r, c)
 
-    def _toggle(self, r: "LiveRobot", c: "Constraint", box, which: str) -> None:
+    def _toggle(self, r: LiveRobot, c: Constraint, box: viser.GuiCheckboxHandle, which: str) -> None:
         @box.on_update
         async def _(event) -> None:
             getattr(self, which)[(r.name, c.node)] = bool(event.target.value)
             self.apply(r, c)
 
-    def apply(self, r: "LiveRobot", c: "Constraint") -> None:
+    def apply(self, r: LiveRobot, c: Constraint) -> None:
         """Show or hide the gizmo's arrows / rings."""
         h = c.handle
         if h is None:

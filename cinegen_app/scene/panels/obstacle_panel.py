@@ -17,14 +17,20 @@ from __future__ import annotations
 import dataclasses
 import logging
 import threading
+from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
+import viser
 
 from ...model import Obstacle
 from ...rotations import matrix_to_rpy, quat_wxyz_to_matrix, rpy_to_matrix, matrix_to_quat_wxyz
 from ..drawing.collision_view import CollisionView, remove_quietly
-from .core import Panel
+from .base import Panel
+
+if TYPE_CHECKING:
+    from ..live import LiveRobot
+    from .host import PanelHost
 
 log = logging.getLogger(__name__)
 
@@ -60,15 +66,17 @@ def _model(r):
     from ...collision.limit import collision_model
     return collision_model(r.engine.solver)
 
+
 class CollisionPanel(Panel):
     """The "Collision" folder and every robot's collision view and obstacle nodes."""
 
-    def __init__(self, app):
+    def __init__(self, app: PanelHost):
         super().__init__(app)
         self.views: dict[str, CollisionView] = {}
         self.obstacles: dict[int, Obstacle] = {}
-        self.nodes: dict[tuple[str, int], list] = {}  # (robot, obstacle id) -> handles
-        self.rows: dict[int, object] = {}  # obstacle id -> its delete button
+        #: (robot, obstacle id) -> its mesh and its frame (a transform control when it can be dragged)
+        self.nodes: dict[tuple[str, int], list[viser.MeshHandle | viser.FrameHandle | viser.TransformControlsHandle]] = {}
+        self.rows: dict[int, viser.GuiButtonHandle] = {}  # obstacle id -> its delete button
         self.lock = threading.RLock()
         self._doc = None
         self._gen = 0  # rebuild generation (a late view build of older robots is dropped)
@@ -217,12 +225,13 @@ class CollisionPanel(Panel):
                     self._draw(r, ob, gizmo=True)
         self.app.changed.set()
 
-    def _draw(self, r, ob: Obstacle, gizmo: bool) -> None:
+    def _draw(self, r: LiveRobot, ob: Obstacle, gizmo: bool) -> None:
         sc = self.server_scene()
         name = f"{r.root}/obstacles/{ob.id}"
         T = np.eye(4)
         T[:3, :3] = rpy_to_matrix(ob.rpy)
         pos, wxyz = tuple(float(x) for x in ob.xyz), tuple(float(x) for x in matrix_to_quat_wxyz(T[:3, :3]))
+        h: viser.FrameHandle | viser.TransformControlsHandle
         if gizmo:
             h = sc.add_transform_controls(name, scale=0.15, position=pos, wxyz=wxyz)
             self._on_gizmo(h, ob.id)
@@ -233,10 +242,10 @@ class CollisionPanel(Panel):
                                opacity=OBSTACLE_OPACITY)
         self.nodes[(r.name, ob.id)] = [m, h]
 
-    def server_scene(self):
+    def server_scene(self) -> viser.SceneApi:
         return self.app.server.scene
 
-    def _on_gizmo(self, h, oid: int) -> None:
+    def _on_gizmo(self, h: viser.TransformControlsHandle, oid: int) -> None:
         @h.on_update
         async def _(event) -> None:
             if not self.app.allow(event.client_id, "collision"):

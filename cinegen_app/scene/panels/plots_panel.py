@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 from . import gui as G
-from .core import Panel
+from .base import Panel
 from .plots import EngineSource, Plots
 
 if TYPE_CHECKING:

@@ -21,11 +21,11 @@ import numpy as np
 
 from ...record.recorder import RecordError
 from ...record.session import SessionRecorder
-from .core import Panel
+from .base import Panel
 
 if TYPE_CHECKING:
-    from ..app import App
     from ..live import LiveRobot
+    from .host import PanelHost
 
 log = logging.getLogger(__name__)
 
@@ -79,7 +79,7 @@ def attach_robot(rec: SessionRecorder, live: "LiveRobot") -> None:
 class RecordingPanel(Panel):
     """"Recording": the Record checkbox and the recorder's status line."""
 
-    def __init__(self, app: "App", rec: SessionRecorder):
+    def __init__(self, app: PanelHost, rec: SessionRecorder):
         super().__init__(app)
         self.rec = rec
         self._lock = threading.Lock()  # one start / stop at a time

@@ -27,10 +27,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .core import Panel, _remove_all
+from .base import Panel, _remove_all
 
 if TYPE_CHECKING:
+    from ..drawing.prediction_view import Prediction
     from ..live import LiveRobot
+    from .host import PanelHost
+    from .latency_plot import LatencyChart, TelemetryChart
 
 log = logging.getLogger(__name__)
 
@@ -112,7 +115,7 @@ class RobotRow:
                                      order=order)
         self.show_prediction = g.add_checkbox(f"{p}Show prediction", False,
                                               hint="where the robot will be once the commands sent have arrived")
-        self.prediction = None  # made when first shown
+        self.prediction: Prediction | None = None  # made when first shown
         self.events_md = g.add_markdown("")
         self.handles = [self.bar, self.md, self.enable, self.stop, self.show_prediction, self.events_md]
         self._callbacks(panel)
@@ -170,14 +173,14 @@ class RobotRow:
 class RobotPanel(Panel):
     """"Robot link": one row per robot with a robot link (see the module docstring)."""
 
-    def __init__(self, app, deadman_button=None):
+    def __init__(self, app: PanelHost, deadman_button=None):
         super().__init__(app)
         self.rows: list[RobotRow] = []
         self.deadman_button = deadman_button
         self._deadman_held: dict[str, bool] = {}
         self._deadman_thread: threading.Thread | None = None
-        self.latency_chart = None  # in the Plots folder, made on the first refresh (latency_plot.py)
-        self.telemetry_charts: dict = {}  # (robot, kind) -> TelemetryChart, made when first sent
+        self.latency_chart: LatencyChart | None = None  # in the Plots folder, made on the first refresh
+        self.telemetry_charts: dict[tuple[str, str], TelemetryChart] = {}  # (robot, kind): made when first sent
 
     def build(self) -> None:
         # right after the top controls ("free"), above Display: visible without scrolling

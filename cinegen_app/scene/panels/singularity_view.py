@@ -19,16 +19,22 @@ import logging
 import math
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
+import viser
 
 from ...kinematics import Solver
 from ...rotations import matrix_to_quat_wxyz
 from ...safety import MODES, DragVelocity, SingularityGuard, manipulability_ellipsoid, predict_singularity
 from ...safety.guard import HARD, task_jacobian_base
 from ..drawing.collision_view import remove_quietly
-from .core import Panel
+from .base import Panel
+
+if TYPE_CHECKING:
+    from ..live import LiveRobot
+    from .host import PanelHost
 
 log = logging.getLogger(__name__)
 
@@ -76,10 +82,11 @@ class SingularityAheadPanel(Panel):
 
     rate_hz = RATE_HZ
 
-    def __init__(self, app):
+    def __init__(self, app: PanelHost):
         super().__init__(app)
         self.mode = MODES[0]
-        self.state: dict[str, tuple] = {}  # robot name -> (guard, history, handles dict)
+        #: robot name -> (guard, drag history, drawn handles by key: ellipsoid(s), arrow)
+        self.state: dict[str, tuple[SingularityGuard, DragVelocity, dict[str, viser.MeshHandle | viser.ArrowsHandle]]] = {}
         self.sphere = _unit_sphere()
         self.radii: dict[tuple[str, str], np.ndarray] = {}  # drawn ellipsoid radii (redrawn on change)
         self.closers: dict[str, Solver] = {}  # robot name -> the look-ahead's loop-closing solver
@@ -128,7 +135,8 @@ class SingularityAheadPanel(Panel):
             except Exception:
                 log.exception("singularity look-ahead of %s", r.name)
 
-    def _robot(self, r, guard: SingularityGuard, history: DragVelocity, handles: dict) -> None:
+    def _robot(self, r: LiveRobot, guard: SingularityGuard, history: DragVelocity,
+               handles: dict[str, viser.MeshHandle | viser.ArrowsHandle]) -> None:
         c = None
         node = r.constraints.dragged
         if node is not None:

@@ -22,11 +22,16 @@ import copy
 import logging
 import threading
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
+import viser
 
 from ...tasks.format import Task, TaskError, Waypoint, load_task, save_task
-from .core import Panel
+from .base import Panel
+
+if TYPE_CHECKING:
+    from .host import PanelHost
 
 log = logging.getLogger(__name__)
 
@@ -39,7 +44,7 @@ PATH_BAD = (230, 30, 30)
 class TaskPanel(Panel):
     rate_hz = 5.0
 
-    def __init__(self, app):
+    def __init__(self, app: PanelHost):
         super().__init__(app)
         self.task = Task(waypoints=[], speed=0.5)
         self.plan = None
@@ -49,8 +54,8 @@ class TaskPanel(Panel):
         self.paused = False
         self.message = ""
         self._lock = threading.RLock()
-        self._path_handle = None
-        self._object_handles: dict = {}
+        self._path_handle: viser.LineSegmentsHandle | None = None
+        self._object_handles: dict[str, viser.BoxHandle | viser.IcosphereHandle] = {}  # by task object name
         self._stop_play = threading.Event()
         self._play_thread: threading.Thread | None = None
 
