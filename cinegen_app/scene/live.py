@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import threading
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import viser
@@ -21,14 +21,18 @@ from .constraints import Constraint, ConstraintSet
 from .drawing.robot_view import RobotView, safe_name
 from .status import Singularity, constraint_level, task_singular_values, warning_color, STATUS_COLORS
 
+if TYPE_CHECKING:
+    from ..model import Document, Robot
+    from .drawing.ghost import Ghost
+
 log = logging.getLogger(__name__)
 
 
 class LiveRobot:
     """One robot driven on the server (kinematics, engine, sensors, nodes, gizmos)."""
 
-    def __init__(self, server: viser.ViserServer, doc, robot, offset: np.ndarray, label_prefix: str,
-                 extent: float, rate: float, changed: threading.Event, notes: list[str],
+    def __init__(self, server: viser.ViserServer, doc: Document, robot: Robot, offset: np.ndarray,
+                 label_prefix: str, extent: float, rate: float, changed: threading.Event, notes: list[str],
                  urgent: threading.Event | None = None, engine: str = "thread"):
         from ..kinematics import Kinematics
 
@@ -59,12 +63,12 @@ class LiveRobot:
         self.sing = Singularity()
         self.recorder: Any = None  # the app's SessionRecorder (raw readings, events, measured joints)
         # GUI handles of this robot (the panels fill them)
-        self.sliders: dict[int, Any] = {}
+        self.sliders: dict[int, viser.GuiSliderHandle] = {}
         self.slider_touched: dict[int, float] = {}
-        self.table_md: Any = None
+        self.table_md: viser.GuiMarkdownHandle | None = None
         # with a robot link (App._link_robot): the Teleop binding and the measured-robot Ghost
-        self.teleop: Any = None
-        self.ghost: Any = None
+        self.teleop: Any = None  # a Teleop (teleop.py, which imports this module)
+        self.ghost: Ghost | None = None
 
     # -- building -------------------------------------------------------------------------
     def build(self) -> None:

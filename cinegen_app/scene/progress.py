@@ -19,7 +19,10 @@ import contextlib
 import logging
 import threading
 import time
-from typing import Iterator
+from typing import TYPE_CHECKING, Iterator
+
+if TYPE_CHECKING:
+    import viser
 
 log = logging.getLogger("cinegen.progress")
 
@@ -155,7 +158,7 @@ class Progress:
 
 
 @contextlib.contextmanager
-def progress(server, label: str, total: int | float | None = None,
+def progress(server: viser.ViserServer | None, label: str, total: int | float | None = None,
              show_after: float = SHOW_AFTER_S) -> Iterator[Progress]:
     """Show the progress of the enclosed operation (see the module docstring). `server` may be
     None (terminal only)."""

@@ -34,7 +34,7 @@ import logging
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 import viser
@@ -62,7 +62,7 @@ class PathCounts:
 counts = PathCounts()
 
 
-def fast_path_ok(h) -> bool:
+def fast_path_ok(h: viser.SceneNodeHandle) -> bool:
     """Whether `h` has the viser 1.1.1 scene-handle internals the fast path relies on."""
     impl = getattr(h, "_impl", None)
     return (impl is not None and not getattr(impl, "removed", True)
@@ -71,7 +71,7 @@ def fast_path_ok(h) -> bool:
             and callable(getattr(getattr(impl, "api", None), "_queue_scene_message", None)))
 
 
-def set_position(h, p: tuple) -> None:
+def set_position(h: viser.SceneNodeHandle, p: tuple) -> None:
     """`h.position = p` (a tuple of 3 floats, already compared with what was last sent)."""
     if _SetPosition is not None and fast_path_ok(h):
         impl = h._impl
@@ -83,7 +83,7 @@ def set_position(h, p: tuple) -> None:
         counts.fallback += 1
 
 
-def set_wxyz(h, q: tuple) -> None:
+def set_wxyz(h: viser.SceneNodeHandle, q: tuple) -> None:
     """`h.wxyz = q` (a tuple of 4 floats), the counterpart of `set_position`."""
     if _SetOrientation is not None and fast_path_ok(h):
         impl = h._impl
@@ -99,24 +99,24 @@ def set_wxyz(h, q: tuple) -> None:
 log = logging.getLogger("cinegen.roles")
 
 
-def _ws(server):
+def _ws(server: viser.ViserServer):
     return server._websock_server
 
 
-def request_path(server, client_id: int) -> str | None:
+def request_path(server: viser.ViserServer, client_id: int) -> str | None:
     """The websocket upgrade request's path with its query ('/?token=...'), None if gone."""
     conn = _ws(server)._live_connections.get(client_id)
     req = getattr(conn, "request", None)
     return None if req is None else req.path
 
 
-def request_headers(server, client_id: int) -> dict[str, str]:
+def request_headers(server: viser.ViserServer, client_id: int) -> dict[str, str]:
     conn = _ws(server)._live_connections.get(client_id)
     req = getattr(conn, "request", None)
     return {} if req is None else {k: v for k, v in req.headers.raw_items()}
 
 
-def gui_handle(server, uuid: str):
+def gui_handle(server: viser.ViserServer, uuid: str):
     """The server GUI input handle with this uuid (None: unknown or client-scoped)."""
     return server.gui._gui_input_handle_from_uuid.get(uuid)
 
@@ -126,7 +126,7 @@ def handle_uuid(handle) -> str:
     return handle._impl.uuid
 
 
-def gizmo_handle(server, name: str):
+def gizmo_handle(server: viser.ViserServer, name: str) -> viser.TransformControlsHandle | None:
     return server.scene._handle_from_transform_controls_name.get(name)
 
 
@@ -189,7 +189,7 @@ class Gate:
     """Installs `decide(client_id, message) -> "ok" | "drop" | "close:<reason>"` in front of
     every viser message handler, and per-socket open/close callbacks."""
 
-    def __init__(self, server, decide: Callable[[int, Any], str],
+    def __init__(self, server: viser.ViserServer, decide: Callable[[int, Any], str],
                  on_open: Callable[[int, str | None], None], on_close: Callable[[int], None],
                  max_message_bytes: int = 64 << 10):
         self.server = server
@@ -372,7 +372,7 @@ def gizmo_pose_messages(name: str, position, wxyz) -> list:
             _messages.SetOrientationMessage(name, tuple(float(v) for v in wxyz))]
 
 
-def input_uuids(server) -> dict[str, Any]:
+def input_uuids(server: viser.ViserServer) -> dict[str, Any]:
     """uuid -> handle of every server GUI input (buttons, sliders, dropdowns ...)."""
     return dict(server.gui._gui_input_handle_from_uuid)
 
@@ -383,7 +383,7 @@ def input_uuids(server) -> dict[str, Any]:
 # root from inside a folder. A tab group's tab order is the order of `_tab_handles`.
 
 @contextmanager
-def gui_container(gui, container_id: str):
+def gui_container(gui: viser.GuiApi, container_id: str) -> Iterator[None]:
     """New elements of this thread go into `container_id` ("root": the top level) inside the block."""
     snapshot = gui._snapshot_container_context()
     gui._set_container_uuid(container_id)
@@ -393,17 +393,17 @@ def gui_container(gui, container_id: str):
         gui._restore_container_context(snapshot)
 
 
-def tab_container_id(tab) -> str:
+def tab_container_id(tab: viser.GuiTabHandle) -> str:
     """The container id of a tab (a `GuiTabHandle`)."""
     return tab._id
 
 
-def order_tabs(group, key: Callable[[str], float]) -> None:
+def order_tabs(group: viser.GuiTabGroupHandle, key: Callable[[str], float]) -> None:
     """Sort the tabs of a tab group by `key(label)` (sent to the clients)."""
     group._tab_handles.sort(key=lambda t: key(t._label))
     group._rebuild_tab_props()
 
 
-def tab_labels(group) -> list[str]:
+def tab_labels(group: viser.GuiTabGroupHandle) -> list[str]:
     """The labels of a tab group's tabs, in their order."""
     return list(group._tab_labels)

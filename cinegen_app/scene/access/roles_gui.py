@@ -13,10 +13,13 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .. import viser_private as P
 from .roles import OPERATOR, RELEASE_LABEL, TAKE_LABEL, VIEWER, Roles
+
+if TYPE_CHECKING:
+    import viser
 
 log = logging.getLogger("cinegen.roles")
 
@@ -66,7 +69,7 @@ def small_value(v: Any) -> bool:
 class Session:
     """Roles on one viser server: the gate, the control GUI, the view-only notice."""
 
-    def __init__(self, server, roles: Roles):
+    def __init__(self, server: viser.ViserServer, roles: Roles):
         self.server = server
         self.roles = roles
         self.control_uuids: set[str] = set()
@@ -244,7 +247,7 @@ def _html(s: str) -> str:
     return s.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
 
-def install(server, token: str | None, share: bool = False, idle_takeover_s: float | None = None) -> Session:
+def install(server: viser.ViserServer, token: str | None, share: bool = False, idle_takeover_s: float | None = None) -> Session:
     """The roles on `server` (call right after creating it): `token=None` an open session.
     viser's share button (a public relay) is hidden unless `share`; share requests are refused
     by the gate anyway. (A later `configure_theme` call must pass `show_share_button` again.)"""

@@ -48,13 +48,13 @@ class NodePoses:
     def __init__(self) -> None:
         self.ids: list[int] = []
         self.names: list[str] = []
-        self.handles: list[Any] = []
+        self.handles: list[viser.SceneNodeHandle] = []
         self.p = np.zeros((0, 3))
         self.q = np.zeros((0, 4))
         self._row: dict[int, int] = {}
         self._now: tuple[Any, list[int], np.ndarray] | None = None  # (poses, rows, Q) of the last call
 
-    def track(self, nodes: dict[int, tuple[str, Any]], poses: dict[int, np.ndarray]) -> None:
+    def track(self, nodes: dict[int, tuple[str, viser.SceneNodeHandle]], poses: dict[int, np.ndarray]) -> None:
         """Follow {node: (scene name, handle)}, each last published at `poses[node]`."""
         self.ids = list(nodes)
         self.names = [nodes[n][0] for n in self.ids]

@@ -14,6 +14,7 @@ from __future__ import annotations
 import collections
 
 import numpy as np
+import viser
 
 from .plots import PALETTE
 
@@ -24,7 +25,7 @@ COLORS = ("#2f7ed8", "#e08a3a", "#3aa657", "#c03030")
 class _WindowChart:
     """A uPlot chart of the last WINDOW_S seconds of rows (time, values...) in the Plots folder."""
 
-    def __init__(self, server, folder, title: str, series: list[dict]):
+    def __init__(self, server: viser.ViserServer, folder: viser.GuiFolderHandle, title: str, series: list[dict]):
         self.t0: float | None = None
         self.rows: collections.deque = collections.deque()
         with folder:
@@ -50,7 +51,7 @@ class _WindowChart:
 
 
 class LatencyChart(_WindowChart):
-    def __init__(self, server, folder, robots: list[str]):
+    def __init__(self, server: viser.ViserServer, folder: viser.GuiFolderHandle, robots: list[str]):
         self.robots = list(robots)
         series = [{"label": "t (s)"}]
         for i, name in enumerate(self.robots):
@@ -71,7 +72,7 @@ class LatencyChart(_WindowChart):
 class TelemetryChart(_WindowChart):
     """One measured per-joint quantity of a linked robot over the last WINDOW_S seconds."""
 
-    def __init__(self, server, folder, robot: str, kind: str, unit: str, names: list[str]):
+    def __init__(self, server: viser.ViserServer, folder: viser.GuiFolderHandle, robot: str, kind: str, unit: str, names: list[str]):
         self.kind = kind
         self.n = len(names)
         series = [{"label": "t (s)"}] + [{"label": f"{nm} ({unit})", "stroke": PALETTE[i % len(PALETTE)], "width": 1.5}

@@ -27,9 +27,12 @@ import math
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Protocol, Sequence, runtime_checkable
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Protocol, Sequence, runtime_checkable
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import viser
 
 log = logging.getLogger(__name__)
 
@@ -179,7 +182,7 @@ class Ring:
 @dataclass
 class _Chart:
     name: str
-    handle: Any
+    handle: viser.GuiUplotHandle
     channels: list[int]  # columns of the robot's ring, in series order (after x)
     constants: list[float]  # constant series (limit lines), after the channels
     scale: np.ndarray | None = None  # display factor per channel (SI -> deg / mm)
@@ -192,7 +195,8 @@ def _display_factor(kind: str) -> float:
 class Plots:
     """The charts of one robot at a time (`select`), sampled and sent from their own thread."""
 
-    def __init__(self, server, sources: Mapping[str, PlotSource] | None = None, folder=None,
+    def __init__(self, server: viser.ViserServer, sources: Mapping[str, PlotSource] | None = None,
+                 folder: viser.GuiFolderHandle | None = None,
                  window_s: float = WINDOW_S, sample_hz: float = SAMPLE_HZ, push_hz: float = PUSH_HZ,
                  charts: Sequence[str] = DEFAULT_CHARTS):
         self.server = server
@@ -467,7 +471,8 @@ class Plots:
         self._thread = None
 
 
-def diagnostics_folder(server, handles: Sequence[Any] = ()):
+def diagnostics_folder(server: viser.ViserServer,
+                       handles: Sequence[viser.GuiMarkdownHandle] = ()) -> viser.GuiFolderHandle:
     """The collapsed "Diagnostics" folder for the numbers that stay as text (solver status,
     engine timing, rejected poses, singularity values). Returns the folder; `handles` (GUI
     elements made elsewhere) are re-created inside it: viser cannot move an element, so each

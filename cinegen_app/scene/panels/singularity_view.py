@@ -177,7 +177,8 @@ class SingularityAheadPanel(Panel):
             handles["ellipsoid_rotation"].visible = False
         self._arrow(r, handles, pose, pred)
 
-    def _ellipsoid(self, r, handles, key, ell, pose, color) -> None:
+    def _ellipsoid(self, r: LiveRobot, handles: dict[str, viser.MeshHandle | viser.ArrowsHandle], key: str, ell,
+                   pose: np.ndarray, color) -> None:
         v = self.sphere.vertices * ell.display_radii  # axes frame, then rotated by `axes`
         name = f"{r.root}/singularity/{key}"
         old = handles.get(key)
@@ -194,7 +195,8 @@ class SingularityAheadPanel(Panel):
         h.wxyz = tuple(float(x) for x in matrix_to_quat_wxyz(ell.axes))
         h.visible = True
 
-    def _arrow(self, r, handles, pose, pred) -> None:
+    def _arrow(self, r: LiveRobot, handles: dict[str, viser.MeshHandle | viser.ArrowsHandle], pose: np.ndarray,
+               pred) -> None:
         u = np.asarray(pred.direction[:3], dtype=float)
         show = pred.approaching and math.isfinite(pred.time) and np.linalg.norm(u) > 1e-9
         h = handles.get("arrow")

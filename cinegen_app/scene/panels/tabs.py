@@ -22,6 +22,8 @@ import threading
 from contextlib import contextmanager
 from typing import Iterator
 
+import viser
+
 from .. import viser_private as vp
 
 #: The tabs, in this order.
@@ -47,20 +49,20 @@ def tab_of(panel) -> str:
 class Tabs:
     """The tab group at the top of the panel (made on the first `tab()`)."""
 
-    def __init__(self, gui):
+    def __init__(self, gui: viser.GuiApi):
         self.gui = gui
-        self.group = None
-        self.tabs: dict[str, object] = {}
+        self.group: viser.GuiTabGroupHandle | None = None
+        self.tabs: dict[str, viser.GuiTabHandle] = {}
         self.lock = threading.RLock()
         self._above = itertools.count(1)
 
-    def _group(self):
+    def _group(self) -> viser.GuiTabGroupHandle:
         if self.group is None:
             with vp.gui_container(self.gui, "root"):
                 self.group = self.gui.add_tab_group()
         return self.group
 
-    def get(self, name: str):
+    def get(self, name: str) -> viser.GuiTabHandle:
         """The tab `name` (made, in its place, when it does not exist yet)."""
         with self.lock:
             t = self.tabs.get(name)
@@ -72,7 +74,7 @@ class Tabs:
             return t
 
     @contextmanager
-    def tab(self, name: str) -> Iterator[object]:
+    def tab(self, name: str) -> Iterator[viser.GuiTabHandle]:
         """New GUI elements of this thread go into tab `name` inside the block."""
         t = self.get(name)
         with vp.gui_container(self.gui, vp.tab_container_id(t)):

@@ -86,7 +86,7 @@ class TaskPanel(Panel):
         self._callbacks()
 
     def _callbacks(self) -> None:
-        def on(handle, fn, action="task"):
+        def on(handle: viser.GuiButtonHandle, fn, action="task"):
             @handle.on_click
             def _(event) -> None:
                 if event.client_id is not None and not self.app.allow(event.client_id, action):
