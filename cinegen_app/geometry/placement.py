@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import meshes as M
+from . import meshes
 
 
 @dataclass
@@ -29,9 +29,9 @@ def place(robots: list) -> list[Placement]:
     for robot in robots:
         kin = Kinematics(robot)
         poses = kin.forward(np.asarray(kin.home(), dtype=float))
-        ext = M.robot_extent(robot, poses)
+        ext = meshes.robot_extent(robot, poses)
         pts = np.array([np.asarray(T)[:3, 3] for T in poses.values()] + [np.zeros(3)])
-        r = M.geometry_radius(ext) * 4
+        r = meshes.geometry_radius(ext) * 4
         ylo, yhi = float(pts[:, 1].min()) - r, float(pts[:, 1].max()) + r
         off = 0.0 if first else y - ylo + 0.2 * ext
         first = False

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from . import meshes as M
+from . import meshes
 
 #: Default plate colour (RGB) when no frame on the platform has a colour.
 PLATE_COLOR = (200, 200, 205)
@@ -169,7 +169,7 @@ def robot_plates_at(robot, poses: dict, thickness: float, margin: float = 0.0) -
         pts = np.array([np.asarray(poses[n], dtype=float)[:3, 3] for n in legs])
         made = plate_mesh(pts, thickness, margin)
         if made is not None:
-            color = tuple(robot.base.color) if robot.base.color is not None else M.BASE_COLOR
+            color = tuple(robot.base.color) if robot.base.color is not None else meshes.BASE_COLOR
             plates.append(Plate(0, "base", made[0], pts, legs, float(margin), made[1], float(thickness), color))
     return plates
 
@@ -208,9 +208,9 @@ def parallelograms(robot, radius: float, width: float = PARALLELOGRAM_WIDTH) -> 
         l4 = links[kids4[0]]
         if not (l4.joint == "revolute" and _near(l4.alpha, -l2.alpha, _ANGLE_TOL) and _near(l4.d, 0.0, _LEN_TOL)):
             continue
-        end = M.child_segment_points(l3)[-1]
+        end = meshes.child_segment_points(l3)[-1]
         length = float(np.linalg.norm(end))
-        bar = M.capsule_between(np.zeros(3), end, radius)
+        bar = meshes.capsule_between(np.zeros(3), end, radius)
         if bar is None:
             continue
         out.append(Parallelogram(node=j2, axis_node=l1.id, half_width=0.5 * width * length,

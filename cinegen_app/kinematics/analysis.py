@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import kernels as K
+from . import kernels
 from .constraints import as_target, pack_loops
 from .kernels.layout import TargetArrays, make_workspace
 
@@ -98,8 +98,8 @@ def loop_jacobian(kin, q) -> np.ndarray:
     rows = _loop_rows(kin)
     ws, loops = rows.ws, rows.loops
     q = np.array(q, dtype=float)  # a fresh C array of the bound kernels' type
-    K.call_bound(K.fk, kin.arrays, q, ws.T)
-    K.call_bound(K.loop_rows, kin.arrays, ws.T, loops, True, ws.J1, ws.v1, ws.lerr, ws.Ja, ws.Jb)
+    kernels.call_bound(kernels.fk, kin.arrays, q, ws.T)
+    kernels.call_bound(kernels.loop_rows, kin.arrays, ws.T, loops, True, ws.J1, ws.v1, ws.lerr, ws.Ja, ws.Jb)
     return ws.J1.copy()
 
 
@@ -139,7 +139,7 @@ def task_state(kin, q, node, rows: int = 6, locked=None, tol: float = RANK_TOL) 
     sv = np.zeros(min(rows, kin.n))
     k = kin.index[node]
     freef = _free_mask(kin, locked).astype(float)
-    K.call_bound(K.projected_task_jacobian, kin.arrays, r.loops, np.array(kin._check_q(q)), k, rows, freef,
+    kernels.call_bound(kernels.projected_task_jacobian, kin.arrays, r.loops, np.array(kin._check_q(q)), k, rows, freef,
                  tol, ws.T, ws.J1, ws.v1, ws.lerr, ws.Ja, ws.Jb, r.Jn, out, sv)
     pose = np.eye(4)
     pose[:3] = ws.T[k]

@@ -39,10 +39,10 @@ from typing import Iterable
 
 import numpy as np
 
-from . import kernels as K
+from . import kernels
 from .constraints import (_EYE4, TARGET_CLIP_M, Target, check_priority, pack_loops, priority_ranks,
                           raise_bad_target, target_entry)
-from .kernels import layout as L
+from .kernels import layout
 from .kernels.layout import TargetArrays
 from .limits import Limit, option_names
 from .tree import Kinematics
@@ -114,29 +114,29 @@ class SolverOptions:
         object.__setattr__(self, "_routes", routes)
 
     def vector(self, for_solve: bool = False) -> np.ndarray:
-        o = np.zeros(L.N_OPTS)
-        o[L.O_MAX_STEP_RAD] = self.solve_max_step_rad if for_solve else self.max_step_rad
-        o[L.O_MAX_STEP_M] = self.solve_max_step_m if for_solve else self.max_step_m
-        o[L.O_TOL_M] = self.tolerance_m
-        o[L.O_TOL_RAD] = self.tolerance_rad
-        o[L.O_LOOP_TOL] = self.loop_tolerance
-        o[L.O_CLAMP_M] = self.solve_translation_error_clamp_m if for_solve else self.translation_error_clamp_m
-        o[L.O_CLAMP_RAD] = self.solve_rotation_error_clamp_rad if for_solve else self.rotation_error_clamp_rad
-        o[L.O_ERR_DAMP] = self.solve_error_damping if for_solve else self.error_damping
-        o[L.O_RANK_TOL] = self.rank_tolerance
-        o[L.O_DAMP_EPS] = self.singular_threshold
-        o[L.O_DAMP_MAX] = self.solve_max_damping if for_solve else self.max_damping
-        o[L.O_LOOP_DAMP_MAX] = self.loop_max_damping
-        o[L.O_NULL_GAIN] = self.solve_nullspace_gain if for_solve else self.nullspace_gain
-        o[L.O_LIMIT_GAIN] = self.limit_gain
-        o[L.O_LIMIT_MARGIN] = self.limit_margin
-        o[L.O_STALL_RATIO] = self.stall_ratio
-        o[L.O_MAX_HALVINGS] = self.max_halvings
-        o[L.O_MAX_CORRECTIONS] = self.max_corrections
-        o[L.O_MAX_ITERATIONS] = self.max_iterations
-        o[L.O_STALL_WINDOW] = self.stall_window
-        o[L.O_TARGET_CLIP_M] = TARGET_CLIP_M
-        o[L.O_LEAN_SOLVE] = 1.0 if (for_solve and self.solve_normal_equations) else 0.0
+        o = np.zeros(layout.N_OPTS)
+        o[layout.O_MAX_STEP_RAD] = self.solve_max_step_rad if for_solve else self.max_step_rad
+        o[layout.O_MAX_STEP_M] = self.solve_max_step_m if for_solve else self.max_step_m
+        o[layout.O_TOL_M] = self.tolerance_m
+        o[layout.O_TOL_RAD] = self.tolerance_rad
+        o[layout.O_LOOP_TOL] = self.loop_tolerance
+        o[layout.O_CLAMP_M] = self.solve_translation_error_clamp_m if for_solve else self.translation_error_clamp_m
+        o[layout.O_CLAMP_RAD] = self.solve_rotation_error_clamp_rad if for_solve else self.rotation_error_clamp_rad
+        o[layout.O_ERR_DAMP] = self.solve_error_damping if for_solve else self.error_damping
+        o[layout.O_RANK_TOL] = self.rank_tolerance
+        o[layout.O_DAMP_EPS] = self.singular_threshold
+        o[layout.O_DAMP_MAX] = self.solve_max_damping if for_solve else self.max_damping
+        o[layout.O_LOOP_DAMP_MAX] = self.loop_max_damping
+        o[layout.O_NULL_GAIN] = self.solve_nullspace_gain if for_solve else self.nullspace_gain
+        o[layout.O_LIMIT_GAIN] = self.limit_gain
+        o[layout.O_LIMIT_MARGIN] = self.limit_margin
+        o[layout.O_STALL_RATIO] = self.stall_ratio
+        o[layout.O_MAX_HALVINGS] = self.max_halvings
+        o[layout.O_MAX_CORRECTIONS] = self.max_corrections
+        o[layout.O_MAX_ITERATIONS] = self.max_iterations
+        o[layout.O_STALL_WINDOW] = self.stall_window
+        o[layout.O_TARGET_CLIP_M] = TARGET_CLIP_M
+        o[layout.O_LEAN_SOLVE] = 1.0 if (for_solve and self.solve_normal_equations) else 0.0
         return o
 
 
@@ -230,13 +230,13 @@ class Solver:
         self._home = None
         self._free_all = ~kin.mimic_columns  # mimic joints follow their masters: never free
         self._free_f = self._free_all.astype(float)
-        self._names = L.STATUS_NAMES
+        self._names = layout.STATUS_NAMES
         # `step` reuses its packed target arrays and its workspace while the target layout
         # (nodes, dof, kind) stays the same (a drag: one new pose per tick); one caller at a
         # time, others pack afresh (the arrays are written in place).
         self._pack_lock = threading.Lock()
         self._pack_key: tuple | None = None
-        self._pack: tuple[TargetArrays, L.Workspace] | None = None
+        self._pack: tuple[TargetArrays, layout.Workspace] | None = None
         self._last_step: tuple | None = None  # (q, targets, locked) of the latest step, for rehearse()
         self._mimic = bool(kin.mimic)
         self._lo, self._hi = kin.arrays.lo, kin.arrays.hi
@@ -306,10 +306,10 @@ class Solver:
         """The configuration the secondary objective pulls toward (default: kin.home())."""
         self._home = self.kin.clip(self.kin._check_q(q))
 
-    def _workspace(self, targets: TargetArrays) -> L.Workspace:
-        return L.make_workspace(len(self.kin.nodes), self.kin.n, self.loops, targets)
+    def _workspace(self, targets: TargetArrays) -> layout.Workspace:
+        return layout.make_workspace(len(self.kin.nodes), self.kin.n, self.loops, targets)
 
-    def _pack_step(self, targets, reuse: bool) -> tuple[TargetArrays, L.Workspace]:
+    def _pack_step(self, targets, reuse: bool) -> tuple[TargetArrays, layout.Workspace]:
         """Target arrays and a workspace for `step`, validated by the kernel (`sanitize_targets`).
         With reuse (caller holds self._pack_lock) both are kept while the layout is unchanged."""
         kin = self.kin
@@ -389,23 +389,24 @@ class Solver:
     def _result(self, q_out, info, sv, hit, restarts=0) -> SolveResult:
         kin = self.kin
         inf = info.tolist()
-        worst = int(inf[L.I_WORST_LOOP])
+        worst = int(inf[layout.I_WORST_LOOP])
         h = hit.tolist()
         limited = [kin.joints[c] for c in range(len(h)) if h[c]] if True in h else []
         return SolveResult(
-            q_out, self._names[int(inf[L.I_STATUS])], inf[L.I_LOOP_ERR],
-            max(inf[L.I_TERR_M], inf[L.I_TERR_RAD]), sv[:int(inf[L.I_NSV])].copy(), int(inf[L.I_ITER]),
-            inf[L.I_TERR_M], inf[L.I_TERR_RAD], inf[L.I_LOOP_ERR_M], inf[L.I_LOOP_ERR_RAD],
+            q_out, self._names[int(inf[layout.I_STATUS])], inf[layout.I_LOOP_ERR],
+            max(inf[layout.I_TERR_M], inf[layout.I_TERR_RAD]), sv[:int(inf[layout.I_NSV])].copy(),
+            int(inf[layout.I_ITER]),
+            inf[layout.I_TERR_M], inf[layout.I_TERR_RAD], inf[layout.I_LOOP_ERR_M], inf[layout.I_LOOP_ERR_RAD],
             limited, kin.loops[worst] if 0 <= worst < len(kin.loops) else None, restarts,
             {**self._no_reports} if self._no_reports else {},
         )
 
     def _run(self, kernel, q, free, tg, ws, opts, use_null, targets, rb=None):
         """Run a step or solve kernel; returns copies of (q_out, info, sv, hit)."""
-        K.call_bound(kernel, self.kin.arrays if rb is None else rb, self.loops, tg, ws, q, free,
+        kernels.call_bound(kernel, self.kin.arrays if rb is None else rb, self.loops, tg, ws, q, free,
                      self._home_q(), opts, use_null)
         info = ws.info
-        if info[L.I_BAD_Q] != 0.0 or info[L.I_BAD_TARGET] != 0.0:
+        if info[layout.I_BAD_Q] != 0.0 or info[layout.I_BAD_TARGET] != 0.0:
             _raise_bad_input(info, targets)
         return ws.q_out.copy(), info.copy(), ws.sv, ws.hit.copy()
 
@@ -445,14 +446,14 @@ class Solver:
         if not self._pack_lock.acquire(blocking=False):  # another thread is stepping
             q, free = self._prepare_q(q, locked)
             tg, ws = self._pack_step(targets, reuse=False)
-            return self._result(*self._run(K.step_kernel, q, free, tg, ws, opts, use_null, targets))
+            return self._result(*self._run(kernels.step_kernel, q, free, tg, ws, opts, use_null, targets))
         try:
             q, free = self._prepare_q(q, locked)
             tg, ws = self._pack_step(targets, reuse=True)
-            K.call_bound(K.step_kernel, self.kin.arrays, self.loops, tg, ws, q, free, self._home_q(),
+            kernels.call_bound(kernels.step_kernel, self.kin.arrays, self.loops, tg, ws, q, free, self._home_q(),
                          opts, use_null)
             info = ws.info
-            if info[L.I_BAD_TARGET] != 0.0 or info[L.I_BAD_Q] != 0.0:
+            if info[layout.I_BAD_TARGET] != 0.0 or info[layout.I_BAD_Q] != 0.0:
                 self._pack_key = None  # the arrays are rebuilt from scratch next time
                 _raise_bad_input(info, targets)
             return self._result(ws.q_out.copy(), info, ws.sv, ws.hit)
@@ -464,7 +465,8 @@ class Solver:
         """Whether the steps run compiled here (False: as plain Python while the kernels compile
         in the background, `kernels.plain`; the same results, slower). The step kernel is taken
         as soon as it is compiled, before the rest of its group."""
-        return K.plain.is_ready("core") or (K.plain.switches_early() and bool(getattr(K.step_kernel, "overloads", None)))
+        return kernels.plain.is_ready("core") or (
+            kernels.plain.switches_early() and bool(getattr(kernels.step_kernel, "overloads", None)))
 
     def rehearse(self) -> bool:
         """Repeat the latest `step` and discard its result: keeps the step's code and data in the
@@ -522,20 +524,20 @@ class Solver:
         if not (tolerance_m is None and tolerance_rad is None and max_iterations is None
                 and max_step_rad is None and max_step_m is None):
             opts = opts.copy()  # the cached vector stays the options' own
-            for index, value in ((L.O_TOL_M, tolerance_m), (L.O_TOL_RAD, tolerance_rad),
-                                 (L.O_MAX_ITERATIONS, max_iterations), (L.O_MAX_STEP_RAD, max_step_rad),
-                                 (L.O_MAX_STEP_M, max_step_m)):
+            for index, value in ((layout.O_TOL_M, tolerance_m), (layout.O_TOL_RAD, tolerance_rad),
+                                 (layout.O_MAX_ITERATIONS, max_iterations), (layout.O_MAX_STEP_RAD, max_step_rad),
+                                 (layout.O_MAX_STEP_M, max_step_m)):
                 if value is not None:
                     opts[index] = value
         use_null = bool(self.options.solve_secondary if secondary is None else secondary)
         if not restarts:  # the common case, without the bookkeeping of restarts
-            return self._result(*self._run(K.solve_kernel, q, free, tg, ws, opts, use_null, targets))
-        run = functools.partial(self._run, K.solve_kernel, free=free, tg=tg, ws=ws, opts=opts,
+            return self._result(*self._run(kernels.solve_kernel, q, free, tg, ws, opts, use_null, targets))
+        run = functools.partial(self._run, kernels.solve_kernel, free=free, tg=tg, ws=ws, opts=opts,
                                 use_null=use_null, targets=targets)
         best = _copy_sv(run(q))
         tries = 0
-        total_iter = int(best[1][L.I_ITER])
-        if restarts and int(best[1][L.I_STATUS]) != L.S_CONVERGED:
+        total_iter = int(best[1][layout.I_ITER])
+        if restarts and int(best[1][layout.I_STATUS]) != layout.S_CONVERGED:
             rng = np.random.default_rng(seed)
             ra = self.kin.arrays
             lo, hi = self._seed_box()
@@ -547,12 +549,12 @@ class Solver:
                     qr = rng.uniform(lo, hi)
                 qr[~free] = q[~free]
                 out = _copy_sv(run(qr))
-                total_iter += int(out[1][L.I_ITER])
+                total_iter += int(out[1][layout.I_ITER])
                 if _better(out[1], best[1]):
                     best = out
-                if int(best[1][L.I_STATUS]) == L.S_CONVERGED:
+                if int(best[1][layout.I_STATUS]) == layout.S_CONVERGED:
                     break
-        best[1][L.I_ITER] = total_iter
+        best[1][layout.I_ITER] = total_iter
         return self._result(*best, restarts=tries)
 
     def _seed_box(self) -> tuple[np.ndarray, np.ndarray]:
@@ -627,10 +629,10 @@ class Solver:
 
 def _raise_bad_input(info, targets) -> None:
     """The ValueError of a kernel that refused its input (non-finite q, bad target)."""
-    if info[L.I_BAD_Q] != 0.0:
+    if info[layout.I_BAD_Q] != 0.0:
         raise ValueError("q contains NaN or inf")
-    if info[L.I_BAD_TARGET] != 0.0:
-        raise_bad_target(info[L.I_BAD_TARGET], targets)
+    if info[layout.I_BAD_TARGET] != 0.0:
+        raise_bad_target(info[layout.I_BAD_TARGET], targets)
 
 
 def _copy_sv(out):
@@ -640,9 +642,9 @@ def _copy_sv(out):
 
 def _better(a, b) -> bool:
     """Is solve info a better than b (converged first, then loop error, then target merit)."""
-    ca, cb = a[L.I_STATUS] == L.S_CONVERGED, b[L.I_STATUS] == L.S_CONVERGED
+    ca, cb = a[layout.I_STATUS] == layout.S_CONVERGED, b[layout.I_STATUS] == layout.S_CONVERGED
     if ca != cb:
         return bool(ca)
-    if abs(a[L.I_LOOP_ERR] - b[L.I_LOOP_ERR]) > 1e-12:
-        return bool(a[L.I_LOOP_ERR] < b[L.I_LOOP_ERR])
-    return bool(a[L.I_MERIT] < b[L.I_MERIT])
+    if abs(a[layout.I_LOOP_ERR] - b[layout.I_LOOP_ERR]) > 1e-12:
+        return bool(a[layout.I_LOOP_ERR] < b[layout.I_LOOP_ERR])
+    return bool(a[layout.I_MERIT] < b[layout.I_MERIT])

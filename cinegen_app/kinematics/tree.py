@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 from ..model import Frame, Link, Robot
-from . import kernels as K
+from . import kernels
 from .kernels.layout import JOINT_CODES, RobotArrays
 from .transforms import kk_transform
 
@@ -247,7 +247,7 @@ class Kinematics:
         """Poses of all nodes, (N, 4, 4) in tree order (`self.nodes`)."""
         q = self._check_q(q)
         T = np.empty((len(self.nodes), 3, 4))  # per call: forward() may run in several threads
-        K.run(K.fk, self.arrays, q, T)
+        kernels.run(kernels.fk, self.arrays, q, T)
         out = np.zeros((len(self.nodes), 4, 4))
         out[:, :3, :] = T
         out[:, 3, 3] = 1.0
@@ -339,9 +339,9 @@ class Kinematics:
         if node not in self.index:
             raise ValueError(f"unknown node {node!r}")
         T = np.empty((len(self.nodes), 3, 4))
-        K.run(K.fk, self.arrays, q, T)
+        kernels.run(kernels.fk, self.arrays, q, T)
         J = np.zeros((6, self.n))
-        K.run(K.node_jacobian, self.arrays, T, self.index[node], J)
+        kernels.run(kernels.node_jacobian, self.arrays, T, self.index[node], J)
         return J
 
     def jacobian_reference(self, q, node: int) -> np.ndarray:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import channels as C
+from . import channels
 from .recorder import RobotSource
 
 
@@ -57,23 +57,23 @@ class Recording:
 
     @property
     def events(self) -> list[tuple[float, dict]]:
-        return self.messages.get(C.EVENTS_TOPIC, [])
+        return self.messages.get(channels.EVENTS_TOPIC, [])
 
     def targets(self, robot: str) -> list[tuple[float, dict]]:
-        return self.messages.get(C.targets_topic(robot), [])
+        return self.messages.get(channels.targets_topic(robot), [])
 
     def task(self, robot: str) -> list[tuple[float, dict]]:
         """The robot's task channel: (t, {"kind", "task", "detail"}), the task first."""
-        return self.messages.get(C.task_topic(robot), [])
+        return self.messages.get(channels.task_topic(robot), [])
 
     def solver(self, robot: str) -> list[tuple[float, dict]]:
-        return self.messages.get(C.solver_topic(robot), [])
+        return self.messages.get(channels.solver_topic(robot), [])
 
     def sensor(self, robot: str, sensor: str) -> list[tuple[float, dict]]:
-        return self.messages.get(C.sensor_topic(robot, sensor), [])
+        return self.messages.get(channels.sensor_topic(robot, sensor), [])
 
     def series(self, robot: str, kind: str = "commanded") -> JointSeries | None:
-        return self.joints.get((C.topic_part(robot), kind))
+        return self.joints.get((channels.topic_part(robot), kind))
 
     @property
     def start(self) -> float:
@@ -172,7 +172,7 @@ def open_recording(path: str | os.PathLike) -> Recording:
     counts = {t: len(v) for t, v in raw.items()}
     for topic, items in raw.items():
         parts = topic.strip("/").split("/")
-        if len(parts) == 3 and parts[1] == "joints" and parts[2] in C.JOINT_KINDS:
+        if len(parts) == 3 and parts[1] == "joints" and parts[2] in channels.JOINT_KINDS:
             joints[(parts[0], parts[2])] = _series(items)
         elif not topic.endswith("/robot_description"):
             messages[topic] = [(ns * 1e-9, m) for ns, m in items]

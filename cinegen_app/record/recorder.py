@@ -30,7 +30,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from . import channels as C
+from . import channels
 
 log = logging.getLogger(__name__)
 
@@ -110,7 +110,7 @@ def robot_source_from_file(path: str | os.PathLike, robot_name: str | None = Non
 
 def session_name(robots, when: float | None = None) -> str:
     stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(when if when is not None else time.time()))
-    names = "+".join(C.topic_part(r) for r in robots) or "session"
+    names = "+".join(channels.topic_part(r) for r in robots) or "session"
     return f"cinegen-{stamp}-{names}"
 
 
@@ -138,7 +138,7 @@ class JsonBackend:
         self.writer.start(profile=PROFILE, library="cinegen")
         self.schemas: dict[str, int] = {}
         self.channels: dict[str, int] = {}
-        self.kinds = {C.topic_part(n): dict(src.joint_kinds) for n, src in robots.items()}
+        self.kinds = {channels.topic_part(n): dict(src.joint_kinds) for n, src in robots.items()}
         self.writer.add_metadata("cinegen", {
             "robots": json.dumps(list(robots)), "format": "json", "started_ns": str(started_ns)})
         for name, src in robots.items():
@@ -154,11 +154,11 @@ class JsonBackend:
     def channel(self, topic: str) -> int:
         cid = self.channels.get(topic)
         if cid is None:
-            schema = C.schema_of(topic)
+            schema = channels.schema_of(topic)
             sid = self.schemas.get(schema)
             if sid is None:
                 sid = self.schemas[schema] = self.writer.register_schema(
-                    schema, "jsonschema", C.schema_bytes(schema))
+                    schema, "jsonschema", channels.schema_bytes(schema))
             meta = {}
             robot = topic.split("/")[1]
             if "/joints/" in topic and robot in self.kinds:
@@ -167,7 +167,7 @@ class JsonBackend:
         return cid
 
     def write(self, topic: str, stamp_ns: int, msg: dict) -> None:
-        self.writer.add_message(self.channel(topic), stamp_ns, C.encode(msg), stamp_ns)
+        self.writer.add_message(self.channel(topic), stamp_ns, channels.encode(msg), stamp_ns)
 
     def flush(self) -> None:
         self.writer.flush()
@@ -236,7 +236,7 @@ class Recorder:
         except OSError as exc:
             raise RecordError(f"cannot create the recording directory {directory}: {exc.strerror or exc}") from None
         started = time.time()
-        started_ns = C.to_ns(started)
+        started_ns = channels.to_ns(started)
         stem = session_name(srcs, started)
         try:
             if fmt == "ros2":
@@ -309,13 +309,13 @@ class Recorder:
         if self._state != "recording":
             return False
         try:
-            topic = C.joints_topic(robot, kind)
+            topic = channels.joints_topic(robot, kind)
             vel = None if velocity is None else np.array(velocity, dtype=float)
             tel = None if not telemetry else _snapshot({k: v for k, v in telemetry.items() if k not in ("fields", "units")})
             if tel is not None and telemetry.get("fields"):
                 tel["fields"] = {k: np.array(v, dtype=float) for k, v in telemetry["fields"].items()}
                 tel["units"] = dict(telemetry.get("units") or {})
-            item = (topic, C.to_ns(stamp), "joints", (tuple(names), np.array(position, dtype=float), vel, tel))
+            item = (topic, channels.to_ns(stamp), "joints", (tuple(names), np.array(position, dtype=float), vel, tel))
         except Exception as exc:
             return self._reject(f"joints {robot!r} {kind!r}: {exc}")
         return self._put(item)
@@ -326,7 +326,7 @@ class Recorder:
             return False
         try:
             snap = [dict(t, pose=np.array(t["pose"], dtype=float)) for t in targets]
-            item = (C.targets_topic(robot), C.to_ns(stamp), "targets", snap)
+            item = (channels.targets_topic(robot), channels.to_ns(stamp), "targets", snap)
         except Exception as exc:
             return self._reject(f"targets {robot!r}: {exc}")
         return self._put(item)
@@ -336,7 +336,7 @@ class Recorder:
         if self._state != "recording":
             return False
         try:
-            item = (C.sensor_topic(robot, sensor_name), C.to_ns(stamp), "sensor",
+            item = (channels.sensor_topic(robot, sensor_name), channels.to_ns(stamp), "sensor",
                     (str(sensor_name), _snapshot(data)))
         except Exception as exc:
             return self._reject(f"sensor {robot!r} {sensor_name!r}: {exc}")
@@ -347,7 +347,7 @@ class Recorder:
         if self._state != "recording":
             return False
         try:
-            item = (C.solver_topic(robot), C.to_ns(stamp), "solver", dict(data))
+            item = (channels.solver_topic(robot), channels.to_ns(stamp), "solver", dict(data))
         except Exception as exc:
             return self._reject(f"solver {robot!r}: {exc}")
         return self._put(item)
@@ -357,7 +357,7 @@ class Recorder:
         if self._state != "recording":
             return False
         try:
-            item = (C.EVENTS_TOPIC, C.to_ns(stamp), "event", (str(kind), _snapshot(detail or {}), robot))
+            item = (channels.EVENTS_TOPIC, channels.to_ns(stamp), "event", (str(kind), _snapshot(detail or {}), robot))
         except Exception as exc:
             return self._reject(f"event {kind!r}: {exc}")
         return self._put(item)
@@ -369,7 +369,8 @@ class Recorder:
         if self._state != "recording":
             return False
         try:
-            item = (C.task_topic(robot), C.to_ns(stamp), "task", (str(kind), task, _snapshot(detail or {})))
+            item = (channels.task_topic(robot), channels.to_ns(stamp), "task",
+                    (str(kind), task, _snapshot(detail or {})))
         except Exception as exc:
             return self._reject(f"task {kind!r}: {exc}")
         return self._put(item)
@@ -460,19 +461,19 @@ def _snapshot(data: dict) -> dict:
 def _build(what: str, stamp_ns: int, payload) -> dict:
     if what == "joints":
         names, pos, vel, tel = payload
-        return C.joint_state(stamp_ns, names, pos, vel, tel)
+        return channels.joint_state(stamp_ns, names, pos, vel, tel)
     if what == "targets":
-        return C.targets_msg(stamp_ns, payload)
+        return channels.targets_msg(stamp_ns, payload)
     if what == "sensor":
-        return C.sensor_msg(stamp_ns, payload[0], payload[1])
+        return channels.sensor_msg(stamp_ns, payload[0], payload[1])
     if what == "solver":
-        return C.solver_msg(stamp_ns, payload)
+        return channels.solver_msg(stamp_ns, payload)
     if what == "event":
         kind, detail, robot = payload
-        return C.event_msg(stamp_ns, kind, detail, robot)
+        return channels.event_msg(stamp_ns, kind, detail, robot)
     if what == "task":
         kind, task, detail = payload
-        return C.task_msg(stamp_ns, kind, task, detail)
+        return channels.task_msg(stamp_ns, kind, task, detail)
     raise ValueError(f"unknown sample {what!r}")
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import channels as C
+from . import channels
 
 _TYPESTORE = None
 
@@ -70,7 +70,7 @@ class Ros2Backend:
         self.writer.open()
         self.conns: dict[str, object] = {}
         for name, src in robots.items():
-            topic = f"/{C.topic_part(name)}/robot_description"
+            topic = f"/{channels.topic_part(name)}/robot_description"
             self._write(topic, "std_msgs/msg/String", started_ns, string_cdr(src.text))
         self.flush()
 

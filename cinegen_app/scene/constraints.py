@@ -21,7 +21,7 @@ import numpy as np
 from ..rotations import matrix_to_quat_wxyz
 from ..sensors.gizmo import GizmoSensor, validate_pose
 from . import goals
-from ..geometry import meshes as M
+from ..geometry import meshes
 from .drawing.publisher import PoseMemo
 from .status import STATUS_COLORS
 
@@ -221,7 +221,7 @@ class ConstraintSet(Mapping):
         c.handle = h
         c.last_pose = pose.copy()
         self.gizmo_poses.remember(name, pose)
-        m = M.capsule_between([0, 0, 0], [0, 0, 1e-4], 0.6 * self.robot.view.radius)
+        m = meshes.capsule_between([0, 0, 0], [0, 0, 1e-4], 0.6 * self.robot.view.radius)
         c.marker = sc.add_mesh_simple(f"{name}/status", m.vertices, m.faces, color=STATUS_COLORS["ok"])
 
         @h.on_update

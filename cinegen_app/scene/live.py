@@ -16,7 +16,7 @@ import numpy as np
 import viser
 
 from ..engine import Engine
-from ..geometry import meshes as M
+from ..geometry import meshes
 from .constraints import Constraint, ConstraintSet
 from .drawing.robot_view import RobotView, safe_name
 from .status import Singularity, constraint_level, task_singular_values, warning_color, STATUS_COLORS
@@ -56,7 +56,7 @@ class LiveRobot:
         self.has_loops = bool(robot.loops)
         self.joints = list(self.kin.joints)
         self.sensors: dict[int, Any] = {}  # serial sensors by id
-        self.view = RobotView(server, robot, self.root, M.geometry_radius(extent), position=self.offset,
+        self.view = RobotView(server, robot, self.root, meshes.geometry_radius(extent), position=self.offset,
                               on_click=self.on_link_click, notes=notes)
         self.lift = 0.0  # z added to the placement so the robot stands on the grid at home
         self.constraints = ConstraintSet(self)

@@ -11,13 +11,13 @@ from __future__ import annotations
 import numpy as np
 
 from ..kinematics.analysis import manipulability
-from ..geometry import meshes as M
+from ..geometry import meshes
 
 #: Target error above which a dragged link is shown as unreachable, m.
 WARN_ERROR_M = 0.005
 #: How long the error must last before the warning shows (a fast drag lags briefly), s.
 WARN_DELAY_S = 0.3
-STATUS_COLORS = {"ok": (60, 200, 90), "limited": M.WARNING_COLOR, "unreachable": M.ERROR_COLOR}
+STATUS_COLORS = {"ok": (60, 200, 90), "limited": meshes.WARNING_COLOR, "unreachable": meshes.ERROR_COLOR}
 
 
 def warning_color(level: str) -> tuple[int, int, int] | None:

@@ -38,7 +38,7 @@ def expand_xacro(path: str | os.PathLike, args: dict[str, str] | None = None) ->
 def expand_xacro_files(path: str | os.PathLike, args: dict[str, str] | None = None) -> tuple[str, list[str]]:
     """(URDF text, the files it was expanded from: the xacro file, then what it included)."""
     import xacro
-    from xacro import substitution_args as sa
+    from xacro import substitution_args
 
     path = Path(path)
     start = path.absolute().parent
@@ -56,8 +56,8 @@ def expand_xacro_files(path: str | os.PathLike, args: dict[str, str] | None = No
         return original_extension(text)
 
     with _XACRO_LOCK:
-        saved = sa._eval_find, sa._eval_dict.get("find")
-        sa._eval_find = sa._eval_dict["find"] = find
+        saved = substitution_args._eval_find, substitution_args._eval_dict.get("find")
+        substitution_args._eval_find = substitution_args._eval_dict["find"] = find
         xacro.eval_extension = extension
         try:
             text = xacro.process_file(str(path), mappings=dict(args or {})).toprettyxml(indent="  ")
@@ -65,7 +65,7 @@ def expand_xacro_files(path: str | os.PathLike, args: dict[str, str] | None = No
         except Exception as e:  # xacro raises XacroException, XML errors, NameError...: all bad input
             raise _error(xacro, path, e) from None
         finally:
-            sa._eval_find, sa._eval_dict["find"] = saved
+            substitution_args._eval_find, substitution_args._eval_dict["find"] = saved
             xacro.eval_extension = original_extension
             xacro.substitution_args_context.pop("filename", None)
             try:  # xacro keeps a global file stack for its error messages

@@ -15,7 +15,7 @@ import threading
 import time
 from typing import TYPE_CHECKING, Any
 
-from .. import viser_private as P
+from .. import viser_private
 from .roles import OPERATOR, RELEASE_LABEL, TAKE_LABEL, VIEWER, Roles
 
 if TYPE_CHECKING:
@@ -80,7 +80,7 @@ class Session:
         self._gizmo_reset: dict[int, float] = {}
         self._stop = threading.Event()
         self._dirty = threading.Event()
-        self.gate = P.Gate(server, self._decide, self._opened, self._closed)
+        self.gate = viser_private.Gate(server, self._decide, self._opened, self._closed)
         if roles.enabled:
             self._build_control_gui()
         roles.on_change(self._dirty.set)
@@ -104,7 +104,7 @@ class Session:
                 return action, "GUI value too large"
         if uuid in self.control_uuids:
             return "control", None
-        h = P.gui_handle(self.server, uuid) if isinstance(uuid, str) else None
+        h = viser_private.gui_handle(self.server, uuid) if isinstance(uuid, str) else None
         return (_GUI_ACTION.get(type(h).__name__, "gui") if h is not None else "gui"), None
 
     def _decide(self, client_id: int, message) -> str:
@@ -134,9 +134,9 @@ class Session:
             if action == "gizmo" and now - self._gizmo_reset.get(client_id, -1e9) < 0.2:
                 return
             self._gizmo_reset[client_id] = now
-            h = P.gizmo_handle(self.server, message.name)
+            h = viser_private.gizmo_handle(self.server, message.name)
             if h is not None:
-                for m in P.gizmo_pose_messages(message.name, h.position, h.wxyz):
+                for m in viser_private.gizmo_pose_messages(message.name, h.position, h.wxyz):
                     self.gate.send(client_id, m)
         # (no such undo for GUI values: a viewer's inputs are disabled in its page, and a
         # per-client value could arrive after a newer broadcast one and stay stale)
@@ -184,7 +184,7 @@ class Session:
         take = g.add_button(TAKE_LABEL, hint="drive the session (the operator in control must be idle "
                                             f"for {self.roles.idle_takeover_s:g} s)")
         release = g.add_button(RELEASE_LABEL, hint="let another operator drive")
-        self.control_uuids = {P.handle_uuid(take), P.handle_uuid(release)}
+        self.control_uuids = {viser_private.handle_uuid(take), viser_private.handle_uuid(release)}
 
         @take.on_click
         def _(event) -> None:
@@ -225,7 +225,7 @@ class Session:
     def _sync_viewers(self) -> None:
         if not self._synced:
             return
-        inputs = P.input_uuids(self.server)
+        inputs = viser_private.input_uuids(self.server)
         now = time.monotonic()
         for cid, sent in list(self._synced.items()):
             due = self._resync.get(cid, [])
@@ -234,7 +234,7 @@ class Session:
                     due.pop(0)
                 sent.clear()
             for uuid in inputs.keys() - sent:
-                self.gate.send(cid, P.gui_disable_message(uuid, True))
+                self.gate.send(cid, viser_private.gui_disable_message(uuid, True))
                 sent.add(uuid)
             sent &= inputs.keys()
 

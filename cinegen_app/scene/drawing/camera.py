@@ -15,7 +15,7 @@ import viser
 
 from ...rotations import look_at
 from ...sensors.gizmo import validate_pose
-from ...geometry import meshes as M
+from ...geometry import meshes
 
 log = logging.getLogger(__name__)
 
@@ -64,14 +64,14 @@ class Camera:
         lo = np.min([np.asarray(r.offset) + r.view.bounds[0] for r in robots], axis=0)
         hi = np.max([np.asarray(r.offset) + r.view.bounds[1] for r in robots], axis=0)
         size = float(np.max(hi - lo)) or 0.1
-        cell = M.nice_step(size / 8.0)
+        cell = meshes.nice_step(size / 8.0)
         reach = float(np.max(np.abs(np.concatenate([lo[:2], hi[:2]]))))
         width = 5 * cell * np.ceil(max(2.6 * reach, 1.6 * size, 10 * cell) / (5 * cell))
         self.grid = self.server.scene.add_grid(
             "/grid", width=float(width), height=float(width), cell_size=cell, section_size=5 * cell,
             plane="xy", position=(0.0, 0.0, 0.0), shadow_opacity=0.2)
         hull = np.vstack([np.asarray(r.offset) + r.view.hull for r in robots])
-        pos, look = M.camera_for_bounds(lo, hi, points=hull)
+        pos, look = meshes.camera_for_bounds(lo, hi, points=hull)
         self.home_camera = (pos, look)
         ic = self.server.initial_camera
         ic.up = (0.0, 0.0, 1.0)

@@ -25,7 +25,7 @@ import trimesh
 import viser
 
 from ...rotations import matrix_to_quat_wxyz
-from ...geometry import meshes as M
+from ...geometry import meshes
 from .publisher import NodePoses
 
 if TYPE_CHECKING:
@@ -150,7 +150,7 @@ class CollisionView:
         for nid in self.tinted - at:
             self.r.view.tint(nid, None)
         for nid in at - self.tinted:
-            self.r.view.tint(nid, M.ERROR_COLOR)
+            self.r.view.tint(nid, meshes.ERROR_COLOR)
         self.tinted = at
         return n + 2
 

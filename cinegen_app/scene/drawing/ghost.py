@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ...geometry import meshes as M
+from ...geometry import meshes
 from .robot_view import RobotView
 
 if TYPE_CHECKING:
@@ -52,7 +52,7 @@ class Ghost:
         self.link = link
         self.index = link.limits.index
         self.root = f"{robot.root}/measured"
-        self.view = RobotView(app.server, robot.robot, self.root, M.geometry_radius(robot.extent),
+        self.view = RobotView(app.server, robot.robot, self.root, meshes.geometry_radius(robot.extent),
                               opacity=GHOST_OPACITY, on_click=None, notes=[])
         self.gap = 0.0  # m, now
         self.gap_node: int | None = None

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import viser
 
-from ...geometry import meshes as M
+from ...geometry import meshes
 from .ghost import Ghost
 from .robot_view import RobotView
 
@@ -35,7 +35,7 @@ class Prediction(Ghost):
     def __init__(self, app: DrawingHost, robot: DrawnRobot, link: RobotLink):
         super().__init__(app, robot, link)
         self.root = f"{robot.root}/predicted"
-        self.view = RobotView(app.server, robot.robot, self.root, M.geometry_radius(robot.extent),
+        self.view = RobotView(app.server, robot.robot, self.root, meshes.geometry_radius(robot.extent),
                               opacity=PREDICTED_OPACITY, on_click=None, notes=[])
         self.shown = True
         self._visible = False

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 
 import viser
 
-from .. import jog as J
+from .. import jog
 from .gizmo_options import GizmoOptions
 from .base import Panel, _remove_all
 
@@ -52,17 +52,17 @@ class DrivePanel(Panel):
         self._history_buttons()
         self.folder = g.add_folder("Jog", order=None if order is None else order + 0.002)
         with self.folder:
-            self.frame = g.add_dropdown("Jog frame", J.FRAMES, initial_value=self.jogger.frame,
+            self.frame = g.add_dropdown("Jog frame", jog.FRAMES, initial_value=self.jogger.frame,
                                         hint="world / robot base axes, or the jogged link's own axes")
             self.speed = g.add_slider("Jog speed (%)", min=1, max=100, step=1,
                                       initial_value=round(self.jogger.speed * 100),
                                       hint="of 250 mm/s, 45°/s and each joint's velocity limit")
-            self.step = g.add_dropdown("Jog step", tuple(J.STEPS), initial_value=self.jogger.step_label,
+            self.step = g.add_dropdown("Jog step", tuple(jog.STEPS), initial_value=self.jogger.step_label,
                                        hint="continuous: move while held; else one exact step a click")
             self.buttons: list[viser.GuiButtonHandle] = []
-            for axis in J.AXES:
+            for axis in jog.AXES:
                 for sign in (+1, -1):
-                    b = g.add_button(J.button_label(axis, sign))
+                    b = g.add_button(jog.button_label(axis, sign))
                     self.buttons.append(b)
                     self._cartesian(b, axis, sign)
         self.joint_handles: list[viser.GuiFolderHandle | viser.GuiButtonHandle] = []
@@ -108,7 +108,7 @@ class DrivePanel(Panel):
 
         @self.frame.on_update
         async def _(event) -> None:
-            if event.target.value in J.FRAMES:
+            if event.target.value in jog.FRAMES:
                 jg.frame = str(event.target.value)
             else:
                 event.target.value = jg.frame
@@ -124,7 +124,7 @@ class DrivePanel(Panel):
 
         @self.step.on_update
         async def _(event) -> None:
-            if event.target.value in J.STEPS:
+            if event.target.value in jog.STEPS:
                 jg.end()
                 jg.step_label = str(event.target.value)
             else:
@@ -147,7 +147,7 @@ class DrivePanel(Panel):
                 jg.hold(axis, sign)
 
         b.on_click(click)
-        b.on_hold(hold, callback_hz=J.HOLD_HZ)
+        b.on_hold(hold, callback_hz=jog.HOLD_HZ)
 
     def _joint(self, b: viser.GuiButtonHandle, r: LiveRobot, i: int, sign: int) -> None:
         jg = self.jogger
@@ -161,7 +161,7 @@ class DrivePanel(Panel):
                 jg.joint_hold(r, i, sign)
 
         b.on_click(click)
-        b.on_hold(hold, callback_hz=J.HOLD_HZ)
+        b.on_hold(hold, callback_hz=jog.HOLD_HZ)
 
     # -- per robot --------------------------------------------------------------------------
     def rebuild(self) -> None:
@@ -176,7 +176,7 @@ class DrivePanel(Panel):
                 motors = [i for i, jid in enumerate(r.joints) if r.robot.links[jid].actuated]
                 for i in (motors if r.has_loops and motors else range(len(r.joints))):
                     for sign in (+1, -1):
-                        b = g.add_button(J.joint_label(i, sign, r.prefix))
+                        b = g.add_button(jog.joint_label(i, sign, r.prefix))
                         self.joint_handles.append(b)
                         self._joint(b, r, i, sign)
         self.options.rebuild()

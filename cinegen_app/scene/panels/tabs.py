@@ -24,7 +24,7 @@ from typing import Iterator
 
 import viser
 
-from .. import viser_private as vp
+from .. import viser_private
 
 #: The tabs, in this order.
 TAB_ORDER = ("Drive", "Robot link", "Task", "Safety", "Record", "Plots", "Info")
@@ -58,7 +58,7 @@ class Tabs:
 
     def _group(self) -> viser.GuiTabGroupHandle:
         if self.group is None:
-            with vp.gui_container(self.gui, "root"):
+            with viser_private.gui_container(self.gui, "root"):
                 self.group = self.gui.add_tab_group()
         return self.group
 
@@ -70,14 +70,14 @@ class Tabs:
                 group = self._group()
                 t = self.tabs[name] = group.add_tab(name)
                 known = {n: i for i, n in enumerate(TAB_ORDER)}
-                vp.order_tabs(group, lambda label: known.get(label, len(TAB_ORDER)))
+                viser_private.order_tabs(group, lambda label: known.get(label, len(TAB_ORDER)))
             return t
 
     @contextmanager
     def tab(self, name: str) -> Iterator[viser.GuiTabHandle]:
         """New GUI elements of this thread go into tab `name` inside the block."""
         t = self.get(name)
-        with vp.gui_container(self.gui, vp.tab_container_id(t)):
+        with viser_private.gui_container(self.gui, viser_private.tab_container_id(t)):
             yield t
 
     @contextmanager
@@ -87,10 +87,10 @@ class Tabs:
         with self.lock:
             base = float(self._group().order)
             order = base - 1.0 + next(self._above) * 1e-3
-        with vp.gui_container(self.gui, "root"):
+        with viser_private.gui_container(self.gui, "root"):
             yield order
 
     def names(self) -> list[str]:
         """The tab labels, in their order on the page."""
         with self.lock:
-            return [] if self.group is None else vp.tab_labels(self.group)
+            return [] if self.group is None else viser_private.tab_labels(self.group)
