@@ -12,11 +12,18 @@ next round trip) is a green line `/robots/<robot>/predicted/path`.
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
 
-from ...geometry import meshes as M
+import numpy as np
+import viser
+
+from ...geometry import meshes
 from .ghost import Ghost
 from .robot_view import RobotView
+
+if TYPE_CHECKING:
+    from ...robot.link import RobotLink
+    from .host import DrawingHost, DrawnRobot
 
 PREDICTED_OPACITY = 0.3
 PREDICTED_COLOR = (90, 200, 120)
@@ -25,17 +32,17 @@ PATH_POINTS = 60
 
 
 class Prediction(Ghost):
-    def __init__(self, app, robot, link):
+    def __init__(self, app: DrawingHost, robot: DrawnRobot, link: RobotLink):
         super().__init__(app, robot, link)
         self.root = f"{robot.root}/predicted"
-        self.view = RobotView(app.server, robot.robot, self.root, M.geometry_radius(robot.extent),
+        self.view = RobotView(app.server, robot.robot, self.root, meshes.geometry_radius(robot.extent),
                               opacity=PREDICTED_OPACITY, on_click=None, notes=[])
         self.shown = True
         self._visible = False
         self.tool = max(robot.kin.nodes)  # the last link: the tool's path is drawn
         self._path: np.ndarray | None = None  # (k, 3) base frame, to draw
         self._path_drawn: np.ndarray | None = None
-        self._path_handle = None
+        self._path_handle: viser.LineSegmentsHandle | None = None
 
     def build(self) -> None:
         super().build()

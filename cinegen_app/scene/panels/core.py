@@ -1,10 +1,10 @@
 """The GUI panels, one class each, and the thread that refreshes their texts.
 
-A panel is a `Panel`: `build()` once at start (in GUI order), `rebuild()` after the shown
-robots changed, `refresh(now)` every 1/`rate_hz` s in the GUI thread. `Panels.add(panel)`
-appends a new one (a Robot panel, a recording panel, plots). Every client action is first
-checked with `App.allow(client_id, action)` (where a permission check such as operator
-roles goes).
+A panel is a `Panel` (base.py): `build()` once at start (in GUI order), `rebuild()` after the
+shown robots changed, `refresh(now)` every 1/`rate_hz` s in the GUI thread; it sees the app as
+a `PanelHost` (host.py). `Panels.add(panel)` appends a new one (a Robot panel, a recording
+panel, plots). Every client action is first checked with `app.allow(client_id, action)`
+(`App.allow`, where a permission check such as operator roles goes).
 
     Robot (dropdown) · error text · "Reset to home" · "free"
     Display       Show frames / Show meshes / Show generated geometry
@@ -26,32 +26,26 @@ import logging
 import math
 import threading
 import time
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+import viser
 
 from .. import goals
-from . import gui as G
+from . import gui
+from .base import DEVICE_RATE_HZ, GUI_RATE_HZ, Panel, _remove_all
+from .device_panel import DevicesPanel
 from .plots import diagnostics_folder
+from .tabs import Tabs, tab_of
 
 if TYPE_CHECKING:
-    from ..app import App
     from ..constraints import Constraint
     from ..live import LiveRobot
+    from .host import PanelHost
+
+__all__ = ["GUI_RATE_HZ", "DEVICE_RATE_HZ", "Panel", "ControlsPanel", "DisplayPanel", "SingularityPanel",
+           "StatusPanel", "JointsPanel", "ConstraintsPanel", "Panels"]
 
 log = logging.getLogger(__name__)
-
-#: Refresh rate of the texts (joint table, status, singularity), Hz.
-GUI_RATE_HZ = 5.0
-#: Refresh rate of the serial devices' status texts, Hz.
-DEVICE_RATE_HZ = 2.0
-
-
-def _remove_all(handles: list) -> None:
-    for h in handles:
-        try:
-            h.remove()
-        except Exception:
-            pass
-    handles.clear()
 
 
 def _attr(obj, name: str) -> float | None:
@@ -60,26 +54,6 @@ def _attr(obj, name: str) -> float | None:
         return float(getattr(obj, name))
     except (AttributeError, TypeError, ValueError):
         return None
-
-
-class Panel:
-    """One part of the GUI (see the module docstring)."""
-
-    rate_hz = GUI_RATE_HZ
-
-    def __init__(self, app: "App"):
-        self.app = app
-        self.gui = app.server.gui
-        self.last_refresh = 0.0
-
-    def build(self) -> None:
-        pass
-
-    def rebuild(self) -> None:
-        pass
-
-    def refresh(self, now: float) -> None:
-        pass
 
 
 class ControlsPanel(Panel):
@@ -150,7 +124,7 @@ class DisplayPanel(Panel):
         for attr, box in boxes.items():
             self._on_box(attr, box)
 
-    def _on_box(self, attr: str, box) -> None:
+    def _on_box(self, attr: str, box: viser.GuiCheckboxHandle) -> None:
         @box.on_update
         async def _(event) -> None:
             setattr(self.app, attr, bool(event.target.value))
@@ -172,7 +146,7 @@ class SingularityPanel(Panel):
         for r in list(self.app.robots):
             smin, manip, node = r.singularity()
             if smin is not None:
-                val, col = G.singularity_level(smin, r.sing.sigma_now)
+                val, col = gui.singularity_level(smin, r.sing.sigma_now)
                 ahead = getattr(r, "singularity_ahead", None)  # scene/panels/singularity_view.py
                 if ahead is not None and ahead.warn and col == "green":
                     col = "orange"  # amber ahead of time: predicted within its warning time
@@ -201,9 +175,11 @@ class StatusPanel(Panel):
             res = r.engine.last_result
             lines.append(
                 f"{r.prefix}solver **{st.status or '–'}**"
-                f" · loop error {G.fmt_mm(_attr(res, 'loop_error_m'))} / {G.fmt_deg(_attr(res, 'loop_error_rad'))}"
-                f" · target error {G.fmt_mm(_attr(res, 'target_error_m'))} / {G.fmt_deg(_attr(res, 'target_error_rad'))}"
-                f" · iterations {getattr(res, 'iterations', '–')}\n\n{r.prefix}{G.stats_markdown(st)}")
+                f" · loop error {gui.fmt_mm(_attr(res, 'loop_error_m'))}"
+                f" / {gui.fmt_deg(_attr(res, 'loop_error_rad'))}"
+                f" · target error {gui.fmt_mm(_attr(res, 'target_error_m'))}"
+                f" / {gui.fmt_deg(_attr(res, 'target_error_rad'))}"
+                f" · iterations {getattr(res, 'iterations', '–')}\n\n{r.prefix}{gui.stats_markdown(st)}")
             for sid, sen in sorted(r.sensors.items()):
                 lines.append(f"{r.prefix}sensor {sid} ({getattr(sen, 'device', '?')} on "
                              f"{getattr(sen, 'port', '?')}): {getattr(sen, 'status', '?')}")
@@ -216,7 +192,7 @@ class JointsPanel(Panel):
 
     def build(self) -> None:
         self.folder = self.gui.add_folder("Joints")
-        self.handles: list[Any] = []
+        self.handles: list[viser.GuiMarkdownHandle | viser.GuiSliderHandle] = []
 
     def rebuild(self) -> None:
         g = self.gui
@@ -230,18 +206,18 @@ class JointsPanel(Panel):
                 for i, jid in enumerate(r.joints):
                     link = r.robot.links[jid]
                     kind = link.joint
-                    lo, hi = G.slider_range(kind, link.limits, r.extent)
-                    val = min(max(G.to_display(kind, q[i]), lo), hi)
+                    lo, hi = gui.slider_range(kind, link.limits, r.extent)
+                    val = min(max(gui.to_display(kind, q[i]), lo), hi)
                     step = 0.1 if kind == "prismatic" else 0.5
                     hint = ("motor: locks the joint while the loops solve the rest"
                             if link.actuated else "sets the joint")
-                    s = g.add_slider(G.slider_label(link, r.prefix), min=lo, max=hi, step=step, initial_value=val,
+                    s = g.add_slider(gui.slider_label(link, r.prefix), min=lo, max=hi, step=step, initial_value=val,
                                      hint=hint)
                     r.sliders[jid] = s
                     self.handles.append(s)
                     self._on_slider(r, s, jid, kind, bool(link.actuated))
 
-    def _on_slider(self, r: "LiveRobot", s, jid: int, kind: str, actuated: bool) -> None:
+    def _on_slider(self, r: LiveRobot, s: viser.GuiSliderHandle, jid: int, kind: str, actuated: bool) -> None:
         @s.on_update
         async def _(event) -> None:
             if event.client_id is None:
@@ -254,7 +230,7 @@ class JointsPanel(Panel):
                     return
                 # a client may send any float: keep to the slider's range (an unlimited joint
                 # locked at 1e298 rad could never move again: q + dq == q)
-                value = G.from_display(kind, min(max(shown, float(s.min)), float(s.max)))
+                value = gui.from_display(kind, min(max(shown, float(s.min)), float(s.max)))
                 r.slider_touched[jid] = time.monotonic()
                 self.app.history.checkpoint("slider", [r], key=(r.name, jid))
                 if actuated or r.has_loops:
@@ -273,13 +249,13 @@ class JointsPanel(Panel):
             locks = r.engine.locks
             if r.table_md is not None:
                 r.table_md.content = ((f"**{r.robot.name}**\n\n" if r.prefix else "")
-                                      + G.joint_table(G.joint_rows(r.robot, r.joints, q, locks)))
+                                      + gui.joint_table(gui.joint_rows(r.robot, r.joints, q, locks)))
             for i, jid in enumerate(r.joints):
                 s = r.sliders.get(jid)
                 if s is None or now - r.slider_touched.get(jid, -1e9) < 1.0:
                     continue
                 kind = r.robot.links[jid].joint
-                val = min(max(G.to_display(kind, q[i]), s.min), s.max)
+                val = min(max(gui.to_display(kind, q[i]), s.min), s.max)
                 if not abs(s.value - val) <= 1e-3:  # (a NaN from a client is replaced too)
                     s.value = round(val, 3)
 
@@ -289,13 +265,14 @@ class ConstraintsPanel(Panel):
 
     def build(self) -> None:
         self.folder = self.gui.add_folder("Constraints")
-        self.handles: dict[str, list[Any]] = {}  # robot name -> its rows
+        #: robot name -> its rows
+        self.handles: dict[str, list[viser.GuiDropdownHandle | viser.GuiButtonHandle | viser.GuiCheckboxHandle]] = {}
 
     def rebuild(self) -> None:
         for r in self.app.robots:
             self.rebuild_robot(r)
 
-    def rebuild_robot(self, r: "LiveRobot") -> None:
+    def rebuild_robot(self, r: LiveRobot) -> None:
         g = self.gui
         with self.app.build_lock:
             for c in r.constraints.values():
@@ -314,7 +291,7 @@ class ConstraintsPanel(Panel):
                         self.handles[r.name].append(fp)
                         self._on_full_pose(r, node, fp)
 
-    def _on_row(self, r: "LiveRobot", node: int, dd, rb) -> None:
+    def _on_row(self, r: LiveRobot, node: int, dd: viser.GuiDropdownHandle, rb: viser.GuiButtonHandle) -> None:
         @dd.on_update
         async def _(event) -> None:
             if event.client_id is None:
@@ -332,7 +309,7 @@ class ConstraintsPanel(Panel):
             if self.app.allow(event.client_id, "constraint"):
                 threading.Thread(target=r.remove_constraint, args=(node,), daemon=True).start()
 
-    def _on_full_pose(self, r: "LiveRobot", node: int, fp) -> None:
+    def _on_full_pose(self, r: LiveRobot, node: int, fp: viser.GuiCheckboxHandle) -> None:
         @fp.on_update
         async def _(event) -> None:
             if event.client_id is None:
@@ -346,7 +323,7 @@ class ConstraintsPanel(Panel):
             self.app.changed.set()
 
     @staticmethod
-    def show_choice(c: "Constraint") -> None:
+    def show_choice(c: Constraint) -> None:
         if c.gui:
             c.gui[0].value = c.choice
 
@@ -354,9 +331,7 @@ class ConstraintsPanel(Panel):
 class Panels:
     """The GUI panels in order, and the GUI thread refreshing them."""
 
-    def __init__(self, app: "App"):
-        from .device_panel import DevicesPanel
-
+    def __init__(self, app: PanelHost):
         self.app = app
         self.controls = ControlsPanel(app)
         self.display = DisplayPanel(app)
@@ -369,7 +344,6 @@ class Panels:
                                     self.joints, self.constraints, self.devices]
 
     def build(self) -> None:
-        from .tabs import Tabs, tab_of
         self.tabs = Tabs(self.app.server.gui)  # each panel in its tab (tabs.py)
         for p in self.panels:
             with self.tabs.tab(tab_of(p)):
@@ -377,7 +351,6 @@ class Panels:
 
     def add(self, panel: Panel) -> Panel:
         """Append a panel (built now in its tab, rebuilt and refreshed with the others)."""
-        from .tabs import tab_of
         with self.tabs.tab(tab_of(panel)):
             panel.build()
         self.panels.append(panel)

@@ -18,11 +18,13 @@ for Cartesian jogs, "joint" for joint jogs, "reset" for Undo / Redo).
 from __future__ import annotations
 
 import logging
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-from .. import jog as J
+import viser
+
+from .. import jog
 from .gizmo_options import GizmoOptions
-from .core import Panel, _remove_all
+from .base import Panel, _remove_all
 
 if TYPE_CHECKING:
     from ..live import LiveRobot
@@ -50,20 +52,20 @@ class DrivePanel(Panel):
         self._history_buttons()
         self.folder = g.add_folder("Jog", order=None if order is None else order + 0.002)
         with self.folder:
-            self.frame = g.add_dropdown("Jog frame", J.FRAMES, initial_value=self.jogger.frame,
+            self.frame = g.add_dropdown("Jog frame", jog.FRAMES, initial_value=self.jogger.frame,
                                         hint="world / robot base axes, or the jogged link's own axes")
             self.speed = g.add_slider("Jog speed (%)", min=1, max=100, step=1,
                                       initial_value=round(self.jogger.speed * 100),
                                       hint="of 250 mm/s, 45°/s and each joint's velocity limit")
-            self.step = g.add_dropdown("Jog step", tuple(J.STEPS), initial_value=self.jogger.step_label,
+            self.step = g.add_dropdown("Jog step", tuple(jog.STEPS), initial_value=self.jogger.step_label,
                                        hint="continuous: move while held; else one exact step a click")
-            self.buttons: list[Any] = []
-            for axis in J.AXES:
+            self.buttons: list[viser.GuiButtonHandle] = []
+            for axis in jog.AXES:
                 for sign in (+1, -1):
-                    b = g.add_button(J.button_label(axis, sign))
+                    b = g.add_button(jog.button_label(axis, sign))
                     self.buttons.append(b)
                     self._cartesian(b, axis, sign)
-        self.joint_handles: list[Any] = []
+        self.joint_handles: list[viser.GuiFolderHandle | viser.GuiButtonHandle] = []
         self._settings()
         self.options = GizmoOptions(app, order=None if order is None else order + 0.003)
         self.options.build()
@@ -106,7 +108,7 @@ class DrivePanel(Panel):
 
         @self.frame.on_update
         async def _(event) -> None:
-            if event.target.value in J.FRAMES:
+            if event.target.value in jog.FRAMES:
                 jg.frame = str(event.target.value)
             else:
                 event.target.value = jg.frame
@@ -122,7 +124,7 @@ class DrivePanel(Panel):
 
         @self.step.on_update
         async def _(event) -> None:
-            if event.target.value in J.STEPS:
+            if event.target.value in jog.STEPS:
                 jg.end()
                 jg.step_label = str(event.target.value)
             else:
@@ -133,7 +135,7 @@ class DrivePanel(Panel):
         node = picked[1] if picked else None
         return bool(self.app.allow(client_id, action, node))
 
-    def _cartesian(self, b, axis: str, sign: int) -> None:
+    def _cartesian(self, b: viser.GuiButtonHandle, axis: str, sign: int) -> None:
         jg = self.jogger
 
         async def click(event) -> None:
@@ -145,9 +147,9 @@ class DrivePanel(Panel):
                 jg.hold(axis, sign)
 
         b.on_click(click)
-        b.on_hold(hold, callback_hz=J.HOLD_HZ)
+        b.on_hold(hold, callback_hz=jog.HOLD_HZ)
 
-    def _joint(self, b, r: "LiveRobot", i: int, sign: int) -> None:
+    def _joint(self, b: viser.GuiButtonHandle, r: LiveRobot, i: int, sign: int) -> None:
         jg = self.jogger
 
         async def click(event) -> None:
@@ -159,7 +161,7 @@ class DrivePanel(Panel):
                 jg.joint_hold(r, i, sign)
 
         b.on_click(click)
-        b.on_hold(hold, callback_hz=J.HOLD_HZ)
+        b.on_hold(hold, callback_hz=jog.HOLD_HZ)
 
     # -- per robot --------------------------------------------------------------------------
     def rebuild(self) -> None:
@@ -174,7 +176,7 @@ class DrivePanel(Panel):
                 motors = [i for i, jid in enumerate(r.joints) if r.robot.links[jid].actuated]
                 for i in (motors if r.has_loops and motors else range(len(r.joints))):
                     for sign in (+1, -1):
-                        b = g.add_button(J.joint_label(i, sign, r.prefix))
+                        b = g.add_button(jog.joint_label(i, sign, r.prefix))
                         self.joint_handles.append(b)
                         self._joint(b, r, i, sign)
         self.options.rebuild()

@@ -22,7 +22,9 @@ import threading
 from contextlib import contextmanager
 from typing import Iterator
 
-from .. import viser_private as vp
+import viser
+
+from .. import viser_private
 
 #: The tabs, in this order.
 TAB_ORDER = ("Drive", "Robot link", "Task", "Safety", "Record", "Plots", "Info")
@@ -47,20 +49,20 @@ def tab_of(panel) -> str:
 class Tabs:
     """The tab group at the top of the panel (made on the first `tab()`)."""
 
-    def __init__(self, gui):
+    def __init__(self, gui: viser.GuiApi):
         self.gui = gui
-        self.group = None
-        self.tabs: dict[str, object] = {}
+        self.group: viser.GuiTabGroupHandle | None = None
+        self.tabs: dict[str, viser.GuiTabHandle] = {}
         self.lock = threading.RLock()
         self._above = itertools.count(1)
 
-    def _group(self):
+    def _group(self) -> viser.GuiTabGroupHandle:
         if self.group is None:
-            with vp.gui_container(self.gui, "root"):
+            with viser_private.gui_container(self.gui, "root"):
                 self.group = self.gui.add_tab_group()
         return self.group
 
-    def get(self, name: str):
+    def get(self, name: str) -> viser.GuiTabHandle:
         """The tab `name` (made, in its place, when it does not exist yet)."""
         with self.lock:
             t = self.tabs.get(name)
@@ -68,14 +70,14 @@ class Tabs:
                 group = self._group()
                 t = self.tabs[name] = group.add_tab(name)
                 known = {n: i for i, n in enumerate(TAB_ORDER)}
-                vp.order_tabs(group, lambda label: known.get(label, len(TAB_ORDER)))
+                viser_private.order_tabs(group, lambda label: known.get(label, len(TAB_ORDER)))
             return t
 
     @contextmanager
-    def tab(self, name: str) -> Iterator[object]:
+    def tab(self, name: str) -> Iterator[viser.GuiTabHandle]:
         """New GUI elements of this thread go into tab `name` inside the block."""
         t = self.get(name)
-        with vp.gui_container(self.gui, vp.tab_container_id(t)):
+        with viser_private.gui_container(self.gui, viser_private.tab_container_id(t)):
             yield t
 
     @contextmanager
@@ -85,10 +87,10 @@ class Tabs:
         with self.lock:
             base = float(self._group().order)
             order = base - 1.0 + next(self._above) * 1e-3
-        with vp.gui_container(self.gui, "root"):
+        with viser_private.gui_container(self.gui, "root"):
             yield order
 
     def names(self) -> list[str]:
         """The tab labels, in their order on the page."""
         with self.lock:
-            return [] if self.group is None else vp.tab_labels(self.group)
+            return [] if self.group is None else viser_private.tab_labels(self.group)
