@@ -96,7 +96,7 @@ def test_urdf_without_any_visual_and_raff_keep_generated_geometry(tmp_path, serv
 
 
 def test_replay_drawing_draws_urdf_visuals_and_no_generated_geometry_without_them(tmp_path, server):
-    from cinegen_app.scene.replay.player import RobotDrawing
+    from cinegen_app.scene.replay.drawings import RobotDrawing
 
     (tmp_path / "arm.urdf").write_text(ARM)
     (robot,) = load_robot(tmp_path / "arm.urdf").robots.values()

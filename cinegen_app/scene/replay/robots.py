@@ -41,7 +41,7 @@ class ReplayRobot:
         from ...robot.factory import make_link
         from ...robot.limits import joint_limits
         from ...record.channels import topic_part
-        from .player import RobotDrawing
+        from .drawings import RobotDrawing
 
         self.name = name
         self.drawing = drawing
@@ -54,7 +54,7 @@ class ReplayRobot:
         self.link = make_link(args, name, self.limits, initial=drawing.home.copy(),
                               on_event=lambda kind, detail: on_event(self, kind, detail) if on_event else None)
         self.ghost = RobotDrawing(server, drawing.robot, f"/robots/{topic_part(name)}/measured",
-                                  opacity=GHOST_OPACITY, kin=kin)
+                                  opacity=GHOST_OPACITY, kin=kin, radius=drawing.radius, extent=drawing.extent)
         self.targets_set = 0
 
     def start(self) -> None:
@@ -63,7 +63,7 @@ class ReplayRobot:
     def target_at(self, time_s: float) -> np.ndarray | None:
         """The recorded commanded q at `time_s` in the robot's joint order; joints without a
         finite recorded value keep the measured value (else home): they are never driven home."""
-        from .player import sample_index
+        from .drawings import sample_index
 
         s = self.series
         if s is None or not len(s):

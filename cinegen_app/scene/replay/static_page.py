@@ -51,7 +51,7 @@ def record_scene(rec, fps: float = FPS, max_seconds: float | None = None) -> tup
     import viser
 
     from ..progress import progress
-    from .player import build_scene, show_at
+    from .drawings import build_scene, show_at
 
     import contextlib
     import io
