@@ -15,7 +15,7 @@ from __future__ import annotations
 from .client import Client
 from .errors import ClientError, ClientTimeout
 from .mirror import GuiComponent, Node, SceneMirror, matrix_to_pose, matrix_to_quat, pose_matrix, quat_to_matrix
-from .wire import decode_frame
+from .wire import decode_frame, decode_scene_file
 
 __all__ = [
     "Client",
@@ -25,6 +25,7 @@ __all__ = [
     "GuiComponent",
     "SceneMirror",
     "decode_frame",
+    "decode_scene_file",
     "pose_matrix",
     "matrix_to_pose",
     "matrix_to_quat",

@@ -1,7 +1,9 @@
 """viser's websocket wire format: frame decoding, message encoding, URLs and version negotiation.
 
 Server -> client frames are zstd-compressed msgpack with out-of-band binary buffers; client ->
-server frames are plain msgpack. docs/viser-wire.md describes the format and its sources.
+server frames are plain msgpack; a `.viser` scene recording (viser's scene serializer, what
+`cinegen publish` writes) holds the same messages with their times. docs/viser-wire.md
+describes the formats and their sources.
 Written by hand: viser ships only a browser client, and importing viser's server-side message
 classes would tie the client to the server's process and version.
 """
@@ -96,3 +98,32 @@ def decode_frame(data: bytes) -> tuple[list[dict], float | None]:
             offset += n
         messages = [_resolve_binary(m, buffers) for m in messages]
     return messages, payload.get("timestampSec")
+
+
+def decode_scene_file(data: bytes) -> tuple[list[tuple[float, dict]], float]:
+    """Decode a `.viser` scene recording (viser's `StateSerializer.serialize()`) into
+    ([(time s, message)], duration s).
+
+    Layout: u64 little-endian length of the inner payload, then the inner payload as one zstd
+    stream: u64 msgpack length, the msgpack ``{"durationSeconds", "messages": [[t, message]...],
+    "viserVersion", "binaryBufferLengths"}``, then the binary buffers, each starting on an
+    8-byte boundary of the inner payload."""
+    if len(data) < 8:
+        raise ClientError(f"short scene recording ({len(data)} bytes)")
+    size = int.from_bytes(data[0:8], "little")
+    try:
+        inner = zstandard.ZstdDecompressor().decompressobj().decompress(data[8:])
+    except zstandard.ZstdError as exc:
+        raise ClientError(f"not a viser scene recording: {exc}") from exc
+    if len(inner) != size or size < 8:
+        raise ClientError(f"scene recording of {len(inner)} bytes, its header says {size}")
+    n = int.from_bytes(inner[0:8], "little")
+    payload = msgspec.msgpack.decode(inner[8 : 8 + n])
+    view = memoryview(inner)
+    offset, buffers = 8 + n, []
+    for length in payload.get("binaryBufferLengths") or ():
+        offset += (8 - offset % 8) % 8
+        buffers.append(view[offset : offset + length])
+        offset += length
+    messages = [(float(t), _resolve_binary(m, buffers)) for t, m in payload.get("messages") or []]
+    return messages, float(payload.get("durationSeconds") or 0.0)

@@ -65,7 +65,11 @@ def record_scene(rec, fps: float = FPS, max_seconds: float | None = None) -> tup
         serializer = server.get_scene_serializer()
         end = rec.end if max_seconds is None else min(rec.end, rec.start + max_seconds)
         dt = 1.0 / float(fps)
-        times = np.arange(rec.start, end + 0.5 * dt, dt)
+        # frame times from the start (an arange on the recording's epoch clock, ~1.7e9 s, would
+        # round its step to the clock's 0.24 us resolution and fall short of the last sample);
+        # the last frame shows the end
+        times = rec.start + np.arange(0.0, end - rec.start + 0.5 * dt, dt)
+        times[-1] = end
         n_frames = len(times)
         with progress(None, "Publishing the recording", total=n_frames) as p:  # in the terminal
             for k, t in enumerate(times):
