@@ -12,11 +12,15 @@ the Delta's parallelogram bars are among them; the replay's camera is the live o
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import numpy as np
 import pytest
 import viser
 
-from cinegen_app import load_raff
+import browser_helpers as B
+
+from cinegen_app import Kinematics, load_raff
 from cinegen_app.client import Client, SceneMirror, decode_scene_file
 from cinegen_app.record.reader import open_recording
 from cinegen_app.record.recorder import Recorder, joint_names_and_kinds, robot_source_from_file
@@ -71,18 +75,19 @@ def rx(a: float) -> np.ndarray:
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
-@pytest.fixture(scope="module", params=sorted(ROBOTS))
-def scenes(request, tmp_path_factory):
-    """(robot name, live nodes, replayed nodes, published nodes, live camera, replay camera)."""
-    name = request.param
+@contextmanager
+def live_dragged(name: str):
+    """The live app (in process) serving `name`, its gizmo dragged away from home and the engine
+    converged there; yields (url, live robot, connected client, converged q)."""
     fname, gizmo_node, shift, turn = ROBOTS[name]
     path = ROOT / "robots" / fname
     root = f"/robots/{name}"
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = App(server, [Source(fname, path, load_raff(path))], rate=500, watch=False)
+    url = f"http://127.0.0.1:{server.get_port()}"
     try:
         v = app.robots[0]
-        with Client.connect(f"http://127.0.0.1:{server.get_port()}") as c:
+        with Client.connect(url) as c:
             c.wait_for_scene()
             gizmo = f"{root}/gizmos/{gizmo_node}"
             c.wait_for(lambda: c.has_node(gizmo), what="the gizmo")
@@ -109,35 +114,52 @@ def scenes(request, tmp_path_factory):
                 return (q.copy(),)
 
             (q,) = c.wait_for(settled, timeout=60, what=f"{name} converged at the dragged target")
-            live = client_nodes(c, root)
-            live_cam = dict(c.camera)
+            assert np.abs(q - v.kin.home()).max() > 0.01  # away from home: not the start pose compared
+            yield url, v, c, q
     finally:
         app.close()
         server.stop()
-    home = v.kin.home()
-    assert np.abs(q - home).max() > 0.01  # moved away from home: the comparison is not of the start pose
 
-    names, _ = joint_names_and_kinds(v.robot)
+
+def recording_at(name: str, robot, q, folder):
+    """A recording of `name`: home at T0, `q` one second later (what the live app would write)."""
+    names, _ = joint_names_and_kinds(robot)
     rec = Recorder()
-    mcap = rec.start(tmp_path_factory.mktemp(f"looks-{name}"), {name: robot_source_from_file(path)})
-    rec.joints(name, "commanded", T0, names, home)
+    mcap = rec.start(folder, {name: robot_source_from_file(ROOT / "robots" / ROBOTS[name][0])})
+    rec.joints(name, "commanded", T0, names, Kinematics(robot).home())
     rec.joints(name, "commanded", T0 + 1.0, names, q)
     rec.stop()
-    recording = open_recording(mcap)
+    return open_recording(mcap)
 
+
+@contextmanager
+def replayed(recording):
+    """`cinegen replay`'s player (timeline GUI and all) on its own server, at the recording's end; yields its URL."""
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     replay = Replay(server, recording)
     try:
-        replay.seek(1.0)
-        with Client.connect(f"http://127.0.0.1:{server.get_port()}") as c:
-            c.wait_for_scene()
-            replayed = client_nodes(c, root)
-            replay_cam = dict(c.camera)
+        replay.seek(recording.end - recording.start)
+        yield f"http://127.0.0.1:{server.get_port()}"
     finally:
         replay.close()
         server.stop()
+
+
+@pytest.fixture(scope="module", params=sorted(ROBOTS))
+def scenes(request, tmp_path_factory):
+    """(robot name, live nodes, replayed nodes, published nodes, live camera, replay camera)."""
+    name = request.param
+    root = f"/robots/{name}"
+    with live_dragged(name) as (_url, v, c, q):
+        live = client_nodes(c, root)
+        live_cam = dict(c.camera)
+    recording = recording_at(name, v.robot, q, tmp_path_factory.mktemp(f"looks-{name}"))
+    with replayed(recording) as url, Client.connect(url) as c:
+        c.wait_for_scene()
+        replayed_nodes = client_nodes(c, root)
+        replay_cam = dict(c.camera)
     data, _ = record_scene(recording)
-    return name, live, replayed, file_nodes(data, root), live_cam, replay_cam
+    return name, live, replayed_nodes, file_nodes(data, root), live_cam, replay_cam
 
 
 def assert_same_drawing(live: dict, other: dict, what: str) -> None:
@@ -170,3 +192,44 @@ def test_replay_and_published_page_hold_the_live_scene(scenes):
     assert_same_drawing(live, published, "published page")
     for key in ("position", "look_at", "up_direction"):
         np.testing.assert_allclose(replay_cam[key], live_cam[key], atol=1e-9, err_msg=key)
+
+
+#: Share of the compared pixels (the canvas left of the GUI panels) that may differ between the live
+#: and the replayed picture: software WebGL draws the same scene the same way, a few edge pixels aside.
+CHANGED_MAX = 0.003
+
+
+@pytest.mark.browser
+def test_replayed_minidelta_looks_like_the_live_one_in_chromium(tmp_path):
+    """The same q and camera (both servers aim the browser's camera as the live app does): the
+    live and the replayed MiniDelta give the same picture left of the GUI panels, the live app's
+    input gizmo removed (the replay has none)."""
+    B.require_chromium()
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = B.launch(p)
+        try:
+            with live_dragged("minidelta") as (url, v, _c, _q):
+                v.remove_constraint(ROBOTS["minidelta"][1])  # its gizmo and status ball go
+                page = browser.new_page(viewport={"width": 1000, "height": 640})
+                B.open_app(page, url)
+                live = B.stable_screenshot(page, path=tmp_path / "live.png")
+                q = v.engine.q.copy()  # what the picture shows
+                page.close()
+            recording = recording_at("minidelta", v.robot, q, tmp_path)
+            with replayed(recording) as url:
+                page = browser.new_page(viewport={"width": 1000, "height": 640})
+                page.goto(url)
+                page.get_by_role("button", name="Play").wait_for(timeout=30_000)
+                page.locator("canvas").first.wait_for(timeout=30_000)
+                again = B.stable_screenshot(page, path=tmp_path / "replayed.png")
+                page.close()
+        finally:
+            browser.close()
+    left = slice(0, int(0.55 * live.shape[1]))  # the GUI panels differ; the robot is left of them
+    a, b = live[:, left], again[:, left]
+    drawn = (a.max(axis=2) - a.min(axis=2) > 60).mean()
+    assert drawn > 0.02, drawn  # the robot's saturated colours are in the compared part
+    changed = (np.abs(a - b).max(axis=2) > 40).mean()
+    assert changed < CHANGED_MAX, (changed, tmp_path)
