@@ -19,7 +19,9 @@ import time
 
 import numpy as np
 
-from .drawings import RobotDrawing, build_scene, sample_index, show_at  # noqa: F401 (the replay's API)
+from .drawings import RobotDrawing, build_scene, sample_index, show_at
+
+__all__ = ["Replay", "RobotDrawing", "build_scene", "sample_index", "show_at", "SPEED_MIN", "SPEED_MAX"]
 
 log = logging.getLogger(__name__)
 
