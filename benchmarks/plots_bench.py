@@ -28,7 +28,7 @@ import viser  # noqa: E402
 from cinegen_app import load_raff  # noqa: E402
 from cinegen_app.client import Client  # noqa: E402
 from cinegen_app.scene.app import App, Source  # noqa: E402
-from cinegen_app.scene.panels.plots import CHARTS  # noqa: E402
+from cinegen_app.scene.charts.plots import CHARTS  # noqa: E402
 
 
 def drag_for(c: Client, giz: str, seconds: float) -> None:

@@ -85,7 +85,7 @@ def test_a_raff_robot_without_names_keeps_its_ids():
 def test_plots_and_the_robot_link_use_the_names(baxter):
     from cinegen_app.engine import Engine
     from cinegen_app.robot.limits import joint_limits
-    from cinegen_app.scene.panels.plots import EngineSource
+    from cinegen_app.scene.charts.plots import EngineSource
 
     _, robot, kin = baxter
     names = [r[0] for r in G.joint_rows(robot, kin.joints, np.zeros(kin.n))]

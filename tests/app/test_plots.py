@@ -19,7 +19,7 @@ import polling
 from cinegen_app import Kinematics, load_raff
 from cinegen_app.client import Client
 from cinegen_app.engine import Engine
-from cinegen_app.scene.panels.plots import CHART_TITLES, EngineSource, Plots, Ring
+from cinegen_app.scene.charts.plots import CHART_TITLES, EngineSource, Plots, Ring
 
 REPO = Path(__file__).resolve().parents[2]
 PANDA = REPO / "robots" / "panda.raff"

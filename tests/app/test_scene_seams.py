@@ -33,7 +33,7 @@ from cinegen_app.scene.history import History
 from cinegen_app.scene.jog import Jogger
 from cinegen_app.scene.live import LiveRobot
 from cinegen_app.scene.panels import host as panel_host
-from cinegen_app.scene.panels.plots import Plots
+from cinegen_app.scene.charts.plots import Plots
 from cinegen_app.scene.panels.tabs import Tabs
 from cinegen_app.scene.reload import Source
 from scene_sessions import delta_app  # noqa: F401 (fixture)

@@ -29,7 +29,7 @@ import browser_helpers as B  # noqa: E402
 
 from cinegen_app.client import Client  # noqa: E402
 from cinegen_app.testing import ServerProcess  # noqa: E402
-from cinegen_app.scene.panels.plots import CHART_TITLES  # noqa: E402
+from cinegen_app.scene.charts.plots import CHART_TITLES  # noqa: E402
 
 
 def _drag(c: Client, giz: str, offset, turn_deg: float = 0.0, steps: int = 20) -> None:

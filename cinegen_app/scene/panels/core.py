@@ -34,7 +34,7 @@ from .. import goals
 from . import gui
 from .base import DEVICE_RATE_HZ, GUI_RATE_HZ, Panel, _remove_all
 from .device_panel import DevicesPanel
-from .plots import diagnostics_folder
+from ..charts.plots import diagnostics_folder
 from .tabs import Tabs, tab_of
 
 if TYPE_CHECKING:

@@ -29,7 +29,7 @@ if TYPE_CHECKING:
     from ..jog import Jogger
     from ..live import LiveRobot
     from ..reload import Source
-    from .plots import Plots
+    from ..charts.plots import Plots
     from .tabs import Tabs
 
 

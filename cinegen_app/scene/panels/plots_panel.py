@@ -15,7 +15,7 @@ import numpy as np
 
 from . import gui
 from .base import Panel
-from .plots import EngineSource, Plots
+from ..charts.plots import EngineSource, Plots
 
 if TYPE_CHECKING:
     from ..live import LiveRobot

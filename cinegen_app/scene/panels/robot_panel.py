@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from ..drawing.prediction_view import Prediction
     from ..live import LiveRobot
     from .host import PanelHost
-    from .latency_plot import LatencyChart, TelemetryChart
+    from ..charts.latency_plot import LatencyChart, TelemetryChart
 
 log = logging.getLogger(__name__)
 
@@ -230,7 +230,7 @@ class RobotPanel(Panel):
         if not self.rows or folder is None:
             return
         if self.latency_chart is None:
-            from .latency_plot import LatencyChart
+            from ..charts.latency_plot import LatencyChart
             self.latency_chart = LatencyChart(self.app.server, folder, [row.robot.name for row in self.rows])
         self.latency_chart.sample(now, {row.robot.name: row.link.status().latency for row in self.rows})
         for row in list(self.rows):  # the telemetry the robot reports: a chart each, once sent
@@ -240,7 +240,7 @@ class RobotPanel(Panel):
                 key = (row.robot.name, kind)
                 chart = self.telemetry_charts.get(key)
                 if chart is None and values is not None:
-                    from .latency_plot import TelemetryChart
+                    from ..charts.latency_plot import TelemetryChart
                     chart = self.telemetry_charts[key] = TelemetryChart(self.app.server, folder, row.robot.name, kind,
                                                                         unit, list(row.link.limits.names))
                 if chart is not None:
