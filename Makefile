@@ -58,7 +58,7 @@ demo-task: $(STAMP)
 # The compiled kernels (numba), once, before the tests: 1-2 minutes on a new machine, with a
 # progress line; a second or two when ~/.cache/cinegen/numba (CINEGEN_CACHE_DIR) has them.
 kernels: $(STAMP)
-	$(PY) -c 'import sys; from cinegen_app.kinematics.prepare import main; sys.exit(main())'
+	$(PY) -c 'import sys; from cinegen_app.engine.prepare import main; sys.exit(main())'
 
 # First the layer contracts of pyproject.toml ([tool.importlinter], docs/architecture.md), then the suite.
 # Includes tests/test_install.py: a wheel built from this checkout, installed into a fresh
