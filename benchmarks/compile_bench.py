@@ -3,14 +3,14 @@
 Every figure is a new interpreter with a fresh, empty kernel cache (CINEGEN_CACHE_DIR in a new
 temporary directory), as on a machine that never ran CINEGEN:
 
-- each phase of `kinematics.prepare` alone (forward kinematics, task analysis, solver step,
+- each phase of `engine.prepare` alone (forward kinematics, task analysis, solver step,
   solver solve, collision): what a process compiles for it (a phase compiles the kernels it calls, the forward
   kinematics included);
 - every phase in one process, with the ten kernels that took longest (numba's compile events:
   the time inside a kernel's own compilation, its callees' compilations left out) and their
   count;
 - the app and its engine process side by side, as `cinegen serve` prepares (the phase locks of
-  `kinematics.prepare`: the engine process takes the step first, the app the rest): when the
+  `engine.prepare`: the engine process takes the step first, the app the rest): when the
   engine's step is compiled (a drag then runs compiled) and when both are done;
 - every phase again from the warm cache (loading, not compiling).
 

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
-from test_link_latency import DT, Rig
+from robot_helpers import RIG_DT as DT, LinkRig
 
 
 def test_prediction_leads_the_measured_robot_by_the_latency_and_matches_once_settled():
     lat = 0.3
-    rig = Rig(lat)
+    rig = LinkRig(lat)
     rig.run(1.5)  # connected, round trips measured
     target = np.clip(rig.q0 + np.radians(25.0), rig.limits.lower, rig.limits.upper)
     rig.link.set_target(target)
@@ -41,7 +41,7 @@ def test_prediction_leads_the_measured_robot_by_the_latency_and_matches_once_set
 
 
 def test_without_ack_the_prediction_uses_the_round_trip_else_the_last_command():
-    rig = Rig(0.1)
+    rig = LinkRig(0.1)
     rig.run(1.0)
     st = rig.driver.measured()
     st.ack = None
