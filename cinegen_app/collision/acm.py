@@ -30,7 +30,7 @@ from typing import Callable
 
 import numpy as np
 
-from . import reference as R
+from . import reference
 from .rows import DEFAULT_SAFETY
 
 __all__ = ["CollisionMatrix", "allowed_collision_matrix", "format_matrix", "summary_lines", "rigid_bodies",
@@ -90,7 +90,7 @@ def _min_distance(Pa, shapes_a, Pb, shapes_b):
         ea = _world(Pa, np.array([sa.p1, sa.p2 if sa.kind == "capsule" else sa.p1]))
         for sb in shapes_b:
             eb = _world(Pb, np.array([sb.p1, sb.p2 if sb.kind == "capsule" else sb.p1]))
-            d = R.segment_segment(ea[:, 0], ea[:, 1], np.full(len(Pa), sa.radius),
+            d = reference.segment_segment(ea[:, 0], ea[:, 1], np.full(len(Pa), sa.radius),
                                   eb[:, 0], eb[:, 1], np.full(len(Pb), sb.radius))[0]
             best = d if best is None else np.minimum(best, d)
     return best

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..kinematics import kernels as K
+from ..kinematics import kernels
 from ..kinematics.kernels import plain
 from .acm import CollisionMatrix, allowed_collision_matrix
 from .bundle import CollisionArrays, pack
@@ -185,12 +185,12 @@ class CollisionModel:
             return plain.plain(kernel)(*args)
         entry = self._entries.get(kernel)
         if entry is None:
-            entry = self._entries[kernel] = K.bind(kernel, *args)
+            entry = self._entries[kernel] = kernels.bind(kernel, *args)
         return entry(*args)
 
     def _evaluate(self, R: _Rows, q: np.ndarray, key: tuple) -> None:
         kin, a = self.kin, R.arrays
-        self._call(K.fk, kin.arrays, q, R.T)
+        self._call(kernels.fk, kin.arrays, q, R.T)
         R.m = int(self._call(collision_rows, R.T, kin.arrays.parent, kin.arrays.jtype, kin.arrays.qidx, a.snode, a.sp, a.srad,
                              a.okind, a.opose, a.osize, a.pa, a.pb, a.ptype, key[0], key[1], key[2], key[3],
                              R.A, R.b, R.dist, R.wit, R.active))

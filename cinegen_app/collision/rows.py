@@ -34,7 +34,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from . import reference as R
+from . import reference
 from .bundle import CollisionArrays
 from .distance import segment_box, segment_segment
 
@@ -248,14 +248,14 @@ def distances_reference(kin, q, arrays: CollisionArrays):
         a0, a1, ra = W[i, 0], W[i, 1], arrays.srad[i]
         if o is None:
             j = pb[ks]
-            put(ks, R.segment_segment(a0, a1, ra, W[j, 0], W[j, 1], arrays.srad[j]))
+            put(ks, reference.segment_segment(a0, a1, ra, W[j, 0], W[j, 1], arrays.srad[j]))
         elif arrays.okind[o] == 0:
-            put(ks, R.segment_box(a0, a1, ra, arrays.opose[o], arrays.osize[o]))
+            put(ks, reference.segment_box(a0, a1, ra, arrays.opose[o], arrays.osize[o]))
         else:
             h, r = (0.0, arrays.osize[o, 0]) if arrays.okind[o] == 1 else arrays.osize[o, :2]
             c, z = arrays.opose[o, :, 3], arrays.opose[o, :, 2]
             ends = np.broadcast_to(c - h * z, a0.shape), np.broadcast_to(c + h * z, a0.shape)
-            put(ks, R.segment_segment(a0, a1, ra, *ends, np.full(ks.size, r)))
+            put(ks, reference.segment_segment(a0, a1, ra, *ends, np.full(ks.size, r)))
     return dist, wit
 
 

@@ -26,8 +26,8 @@ import numpy as np
 import viser
 
 from ...rotations import matrix_to_quat_wxyz
-from ...geometry import meshes as M
-from ...geometry import plates as PL
+from ...geometry import meshes
+from ...geometry import plates
 from .. import viser_private as fastpose
 from ..progress import progress
 from .publisher import NodePoses
@@ -112,7 +112,7 @@ class RobotView:
         self._build_plates(built)
         pts = np.vstack(self._pts) if self._pts else np.zeros((1, 3))
         self.bounds = (pts.min(axis=0), pts.max(axis=0))
-        self.hull = M.hull_points(pts)  # what the initial camera must see
+        self.hull = meshes.hull_points(pts)  # what the initial camera must see
         self._pts = []
         self.poses.track({nid: (self.node_name(nid), h) for nid, h in self.node_handles.items()}, built)
 
@@ -121,11 +121,11 @@ class RobotView:
         a plate is generated geometry of its node; a forearm's body is hidden for its two bars."""
         sc = self.server.scene
         kw = {} if self.opacity >= 1.0 else {"opacity": self.opacity}
-        for p in PL.robot_plates_at(self.robot, poses, thickness=1.2 * self.radius, margin=2.5 * self.radius):
+        for p in plates.robot_plates_at(self.robot, poses, thickness=1.2 * self.radius, margin=2.5 * self.radius):
             g = self._mesh(f"{self.node_name(p.node)}/geom/plate", p.mesh.vertices, p.mesh.faces, p.color, p.node)
             self.geom_nodes.setdefault(p.node, []).append(g)
         self.bars = []
-        found = PL.parallelograms(self.robot, 0.7 * self.radius)
+        found = plates.parallelograms(self.robot, 0.7 * self.radius)
         if found:
             sc.add_frame(f"{self.root}/bars", show_axes=False)
         for b in found:
@@ -133,7 +133,7 @@ class RobotView:
             if body is not None:
                 body[0].visible = False  # the two bars replace the forearm
                 self.geom_nodes[b.node] = [h for h in self.geom_nodes.get(b.node, []) if h is not body[0]]
-            color = body[1] if body is not None else M.BASE_COLOR
+            color = body[1] if body is not None else meshes.BASE_COLOR
             hs = []
             for k, T in enumerate(b.poses(poses)):
                 hs.append(sc.add_mesh_simple(f"{self.root}/bars/{b.node}/{k}", b.mesh.vertices, b.mesh.faces,
@@ -167,44 +167,44 @@ class RobotView:
         self.node_handles[nid] = h
         ax = sc.add_frame(f"{name}/axes", axes_length=2.5 * self.radius * 2, axes_radius=self.radius * 0.12)
         self.axes.append(ax)
-        color = M.BASE_COLOR if nid == 0 else M.link_color(index - 1, getattr(node, "color", None))
+        color = meshes.BASE_COLOR if nid == 0 else meshes.link_color(index - 1, getattr(node, "color", None))
 
         # graphics files
-        meshes = []
+        drawn = []
         for k, fn in enumerate(getattr(node, "filenames", []) or []):
             try:
-                mesh = M.load_mesh(fn, getattr(node, "mesh_scale", 0.001))
+                mesh = meshes.load_mesh(fn, getattr(node, "mesh_scale", 0.001))
             except Exception as exc:
                 log.warning("%s node %s: cannot load %s: %s", self.robot.name, nid, fn, exc)
                 self.notes.append(f"cannot load {fn}: {exc}")
                 continue
             mname = f"{name}/mesh/{k}"
-            own = M.has_own_colors(mesh)
+            own = meshes.has_own_colors(mesh)
             if own and self.opacity >= 1.0:
                 mh = sc.add_mesh_trimesh(mname, mesh)
                 self._clickable(mh, nid)
             else:  # a translucent copy is drawn in one colour
                 mh = self._mesh(mname, mesh.vertices, mesh.faces, color, nid)
-            meshes.append(mh)
+            drawn.append(mh)
             self.file_meshes.setdefault(nid, []).append((mname, mh, None if own else color, mesh))
-            self._pts.append(M.transform_points(pose, mesh.vertices))
-        meshes += self._build_visuals(nid, node, name, color, pose)
-        self.mesh_nodes[nid] = meshes
+            self._pts.append(meshes.transform_points(pose, mesh.vertices))
+        drawn += self._build_visuals(nid, node, name, color, pose)
+        self.mesh_nodes[nid] = drawn
 
         # generated geometry (none for a node marked so: a URDF link without <visual>)
         if getattr(node, "draw_generated", True):
-            geom = M.generated_geometry(self.robot, nid, self.radius)
+            geom = meshes.generated_geometry(self.robot, nid, self.radius)
         else:
             geom = {"joint": None, "body": None, "rail": None}
-        if not meshes:  # what is drawn at home (a node with a file shows the file)
+        if not drawn:  # what is drawn at home (a node with a file shows the file)
             for part in ("joint", "body", "rail"):
                 if geom[part] is not None:
-                    self._pts.append(M.transform_points(pose, geom[part].vertices))
+                    self._pts.append(meshes.transform_points(pose, geom[part].vertices))
             if not any(geom[p] is not None for p in ("joint", "body", "rail")):
                 self._pts.append(pose[:3, 3][None, :])
         gh = []
         if geom["joint"] is not None:
-            jc = M.darker(color, 0.55) if nid != 0 else color
+            jc = meshes.darker(color, 0.55) if nid != 0 else color
             gh.append(self._mesh(f"{name}/geom/joint", geom["joint"].vertices, geom["joint"].faces, jc, nid))
         if geom["body"] is not None:
             g = self._mesh(f"{name}/geom/body", geom["body"].vertices, geom["body"].faces, color, nid)
@@ -248,7 +248,7 @@ class RobotView:
                 self._clickable(vh, nid)
                 out.append(vh)
                 self.file_meshes.setdefault(nid, []).append((vname, vh, pcolor, part.mesh))
-                self._pts.append(M.transform_points(pose, part.mesh.vertices))
+                self._pts.append(meshes.transform_points(pose, part.mesh.vertices))
         return out
 
     def _clickable(self, handle, nid: int) -> None:
@@ -268,10 +268,10 @@ class RobotView:
         """Frames, graphics files, generated geometry (shown where a node has no file shown)."""
         for ax in self.axes:
             ax.visible = show_frames
-        for nid, meshes in self.mesh_nodes.items():
-            for mh in meshes:
+        for nid, drawn in self.mesh_nodes.items():
+            for mh in drawn:
                 mh.visible = show_meshes
-            has_mesh = bool(meshes) and show_meshes
+            has_mesh = bool(drawn) and show_meshes
             for g in self.geom_nodes.get(nid, []):
                 g.visible = show_geom and not has_mesh
 
