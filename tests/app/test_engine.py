@@ -341,7 +341,7 @@ class SlowFirstSolver(StillSolver):
 def test_warmup_step_is_left_out_of_the_statistics():
     """Truth: the solver's own call count: after warmup() (one step, taking 50 ms) the
     statistics hold no step (the GUI says "idle"), and the later step is the only one counted."""
-    from cinegen_app.scene.panels.gui import stats_markdown
+    from cinegen_app.scene.panels.formatting import stats_markdown
     kin = PlanarKin()
     clock = FakeClock()
     solver = SlowFirstSolver(clock)
@@ -465,7 +465,7 @@ class SlowSolver(BusySolver):
 def test_missed_rate_is_missed_over_counted_ticks():
     """Truth: the clock. A solver that takes two periods on every step misses every
     deadline: the rate (over the last ticks) is 1; the GUI line shows it in percent."""
-    from cinegen_app.scene.panels.gui import stats_markdown
+    from cinegen_app.scene.panels.formatting import stats_markdown
     clock = FakeClock()
     solver = SlowSolver(clock)
     solver.delay = 0.02
@@ -485,7 +485,7 @@ def test_an_engine_that_cannot_hold_its_rate_lowers_it_and_says_so():
     cheap solver holds, an engine started low climbs back to the requested rate. (20 and 30
     rate checks, every ADAPT_EVERY_S.)"""
     from cinegen_app.engine.stats import ADAPT_UP
-    from cinegen_app.scene.panels.gui import stats_markdown
+    from cinegen_app.scene.panels.formatting import stats_markdown
     clock = FakeClock()
     solver = SlowSolver(clock)
     solver.delay = 0.008
@@ -611,5 +611,5 @@ def test_misses_of_short_ticks_that_woke_late_do_not_lower_the_rate():
     assert st.rate_now_hz == 200.0
     # and they are told apart from heavy ticks: (nearly) every miss was a short tick that woke late
     assert st.missed_late_rate >= 0.9 * st.missed_rate
-    from cinegen_app.scene.panels.gui import stats_markdown
+    from cinegen_app.scene.panels.formatting import stats_markdown
     assert f"{st.missed_late_rate * 100:.2f} % by short ticks that woke late" in stats_markdown(st)

@@ -19,7 +19,7 @@ from cinegen_app import load_robot
 from cinegen_app.cli import main as cli
 from cinegen_app.kinematics.tree import Kinematics
 from cinegen_app.raff.parser import load_raff
-from cinegen_app.scene.panels import gui as G
+from cinegen_app.scene.panels import formatting
 from urdf_helpers import missing_robot_data
 
 REPO = Path(__file__).resolve().parents[2]
@@ -47,7 +47,7 @@ def test_the_joints_table_names_baxters_joints_as_pinocchio_does(baxter):
         m = robot.links[j].mimic
         if m is not None:
             q[c] = m.multiplier * q[kin.joint_index[m.master]] + m.offset
-    rows = G.joint_rows(robot, kin.joints, q)
+    rows = formatting.joint_rows(robot, kin.joints, q)
     labels = [r[0] for r in rows]
     assert labels[:3] == ["head_pan", "right_s0", "right_s1"] and "left_w2" in labels
     model = pin.buildModelFromUrdf(str(path))
@@ -65,21 +65,21 @@ def test_the_joints_table_names_baxters_joints_as_pinocchio_does(baxter):
     for link in ("right_hand_link", "left_hand_link", "head", "r_gripper_l_finger", "l_gripper_r_finger_tip"):
         T = data.oMf[model.getFrameId(link, pin.BODY)].homogeneous
         np.testing.assert_allclose(ours[kin.node_id(link)], T, atol=1e-9, err_msg=link)
-    table = G.joint_table(rows)
+    table = formatting.joint_table(rows)
     assert "| head_pan | revolute |" in table and "| right_s0 | revolute |" in table
     assert f"| {kin.joints[0]} |" not in table  # no node id (6) as a row label
-    assert [G.slider_label(robot.links[j]) for j in kin.joints] == labels
-    assert G.slider_label(robot.links[kin.joints[1]], "baxter: ") == "baxter: right_s0"
+    assert [formatting.slider_label(robot.links[j]) for j in kin.joints] == labels
+    assert formatting.slider_label(robot.links[kin.joints[1]], "baxter: ") == "baxter: right_s0"
 
 
 def test_a_raff_robot_without_names_keeps_its_ids():
     robot = load_raff(REPO / "robots" / "panda.raff").robots["panda"]
     kin = Kinematics(robot)
-    rows = G.joint_rows(robot, kin.joints, kin.home(), locks={2})
+    rows = formatting.joint_rows(robot, kin.joints, kin.home(), locks={2})
     assert [r[0] for r in rows] == [str(j) for j in kin.joints]
     assert [r[4] for r in rows] == [j == 2 for j in kin.joints]
-    assert G.slider_label(robot.links[2]) == "joint 2"
-    assert "| 2 | revolute |" in G.joint_table(rows)
+    assert formatting.slider_label(robot.links[2]) == "joint 2"
+    assert "| 2 | revolute |" in formatting.joint_table(rows)
 
 
 def test_plots_and_the_robot_link_use_the_names(baxter):
@@ -88,7 +88,7 @@ def test_plots_and_the_robot_link_use_the_names(baxter):
     from cinegen_app.scene.charts.plots import EngineSource
 
     _, robot, kin = baxter
-    names = [r[0] for r in G.joint_rows(robot, kin.joints, np.zeros(kin.n))]
+    names = [r[0] for r in formatting.joint_rows(robot, kin.joints, np.zeros(kin.n))]
     assert EngineSource(Engine(kin, rate=100), robot).joint_names == names
     assert joint_limits(robot, kin).names == names
 

@@ -290,7 +290,7 @@ def test_bad_input_is_logged_with_device_port_and_byte_offset(tmp_path, cleanup,
     name the device, the port and the offset of the bad byte in the stream since connect."""
     import logging
 
-    from cinegen_app.scene.panels.gui import device_markdown
+    from cinegen_app.scene.panels.formatting import device_markdown
 
     link = tmp_path / "spaceball"
     line = FakeLine(link, "spaceball")

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING
 import viser
 
 from .. import goals
-from . import gui
+from . import formatting
 from .base import DEVICE_RATE_HZ, GUI_RATE_HZ, Panel, _remove_all
 from .device_panel import DevicesPanel
 from ..charts.plots import diagnostics_folder
@@ -146,7 +146,7 @@ class SingularityPanel(Panel):
         for r in list(self.app.robots):
             smin, manip, node = r.singularity()
             if smin is not None:
-                val, col = gui.singularity_level(smin, r.sing.sigma_now)
+                val, col = formatting.singularity_level(smin, r.sing.sigma_now)
                 ahead = getattr(r, "singularity_ahead", None)  # scene/panels/singularity_view.py
                 if ahead is not None and ahead.warn and col == "green":
                     col = "orange"  # amber ahead of time: predicted within its warning time
@@ -175,11 +175,11 @@ class StatusPanel(Panel):
             res = r.engine.last_result
             lines.append(
                 f"{r.prefix}solver **{st.status or '–'}**"
-                f" · loop error {gui.fmt_mm(_attr(res, 'loop_error_m'))}"
-                f" / {gui.fmt_deg(_attr(res, 'loop_error_rad'))}"
-                f" · target error {gui.fmt_mm(_attr(res, 'target_error_m'))}"
-                f" / {gui.fmt_deg(_attr(res, 'target_error_rad'))}"
-                f" · iterations {getattr(res, 'iterations', '–')}\n\n{r.prefix}{gui.stats_markdown(st)}")
+                f" · loop error {formatting.fmt_mm(_attr(res, 'loop_error_m'))}"
+                f" / {formatting.fmt_deg(_attr(res, 'loop_error_rad'))}"
+                f" · target error {formatting.fmt_mm(_attr(res, 'target_error_m'))}"
+                f" / {formatting.fmt_deg(_attr(res, 'target_error_rad'))}"
+                f" · iterations {getattr(res, 'iterations', '–')}\n\n{r.prefix}{formatting.stats_markdown(st)}")
             for sid, sen in sorted(r.sensors.items()):
                 lines.append(f"{r.prefix}sensor {sid} ({getattr(sen, 'device', '?')} on "
                              f"{getattr(sen, 'port', '?')}): {getattr(sen, 'status', '?')}")
@@ -206,12 +206,12 @@ class JointsPanel(Panel):
                 for i, jid in enumerate(r.joints):
                     link = r.robot.links[jid]
                     kind = link.joint
-                    lo, hi = gui.slider_range(kind, link.limits, r.extent)
-                    val = min(max(gui.to_display(kind, q[i]), lo), hi)
+                    lo, hi = formatting.slider_range(kind, link.limits, r.extent)
+                    val = min(max(formatting.to_display(kind, q[i]), lo), hi)
                     step = 0.1 if kind == "prismatic" else 0.5
                     hint = ("motor: locks the joint while the loops solve the rest"
                             if link.actuated else "sets the joint")
-                    s = g.add_slider(gui.slider_label(link, r.prefix), min=lo, max=hi, step=step, initial_value=val,
+                    s = g.add_slider(formatting.slider_label(link, r.prefix), min=lo, max=hi, step=step, initial_value=val,
                                      hint=hint)
                     r.sliders[jid] = s
                     self.handles.append(s)
@@ -230,7 +230,7 @@ class JointsPanel(Panel):
                     return
                 # a client may send any float: keep to the slider's range (an unlimited joint
                 # locked at 1e298 rad could never move again: q + dq == q)
-                value = gui.from_display(kind, min(max(shown, float(s.min)), float(s.max)))
+                value = formatting.from_display(kind, min(max(shown, float(s.min)), float(s.max)))
                 r.slider_touched[jid] = time.monotonic()
                 self.app.history.checkpoint("slider", [r], key=(r.name, jid))
                 if actuated or r.has_loops:
@@ -249,13 +249,13 @@ class JointsPanel(Panel):
             locks = r.engine.locks
             if r.table_md is not None:
                 r.table_md.content = ((f"**{r.robot.name}**\n\n" if r.prefix else "")
-                                      + gui.joint_table(gui.joint_rows(r.robot, r.joints, q, locks)))
+                                      + formatting.joint_table(formatting.joint_rows(r.robot, r.joints, q, locks)))
             for i, jid in enumerate(r.joints):
                 s = r.sliders.get(jid)
                 if s is None or now - r.slider_touched.get(jid, -1e9) < 1.0:
                     continue
                 kind = r.robot.links[jid].joint
-                val = min(max(gui.to_display(kind, q[i]), s.min), s.max)
+                val = min(max(formatting.to_display(kind, q[i]), s.min), s.max)
                 if not abs(s.value - val) <= 1e-3:  # (a NaN from a client is replaced too)
                     s.value = round(val, 3)
 

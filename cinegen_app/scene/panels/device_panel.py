@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import viser
 
-from . import gui
+from . import formatting
 from .base import DEVICE_RATE_HZ, Panel, _remove_all
 
 #: Motion frames of a serial device: robot base, the link, the browser view.
@@ -16,7 +16,7 @@ def device_text(label: str, sen) -> str:
     info = sen.info() if hasattr(sen, "info") else None
     if info is None:
         return f"**{label}**: {getattr(sen, 'status', '?')}"
-    return gui.device_markdown(label, info)
+    return formatting.device_markdown(label, info)
 
 
 class DevicesPanel(Panel):

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from . import gui
+from . import formatting
 from .base import Panel
 from ..charts.plots import EngineSource, Plots
 
@@ -50,7 +50,7 @@ def plot_source(r: "LiveRobot") -> EngineSource:
     """What the charts read of live robot `r`."""
     def sigma():
         smin, _, _ = r.singularity()
-        return smin, gui.AMBER_FRACTION * r.sing.sigma_now
+        return smin, formatting.AMBER_FRACTION * r.sing.sigma_now
     return EngineSource(r.engine, r.robot, measured=measured_of(r), sigma=sigma)
 
 
