@@ -7,6 +7,10 @@ gizmo callback receiving the update (`GizmoSensor.push_pose`) to the first time 
 reached after it:
 
 - readings sent:   `ProcessEngine` sends the reading to the engine process;
+- host received:   the engine process's main thread applies the readings command;
+- host tick:       its engine thread starts the tick that takes the reading;
+- host step done:  the step (and the singularity guard before it) is done;
+- host sent:       its sender thread sends the step back;
 - step applied:    the engine process's step is back in the app (`ProcessEngine._apply`);
 - publish start:   the publisher thread starts its batch;
 - sources done:    every source (links, gizmos, ghosts...) has queued its poses;
@@ -33,7 +37,40 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-STAGES = ("readings sent", "step applied", "publish start", "sources done", "flushed")
+STAGES = ("readings sent", "host received", "host tick", "host step done", "host sent", "step applied",
+          "publish start", "sources done", "flushed")
+
+
+def _probe_host(argv: list[str], out: str) -> int:
+    """An engine process with marks on its stages (perf_counter is CLOCK_MONOTONIC on Linux: one
+    clock for both processes), written to `out` at exit."""
+    marks: list[tuple[str, float]] = []
+    from cinegen_app.engine import core, host
+    from cinegen_app.engine.protocol import Command, Reply
+
+    readings = host.COMMANDS[Command.READINGS]
+
+    def c_readings(h, *args):
+        marks.append(("host received", time.perf_counter()))
+        return readings(h, *args)
+    host.COMMANDS[Command.READINGS] = c_readings
+    tick, on_step, send = core.Engine._tick_inner, host.Host._on_step, host.Host._send
+
+    def tick_inner(self):
+        marks.append(("host tick", time.perf_counter()))
+        return tick(self)
+
+    def step_done(self, *args):
+        marks.append(("host step done", time.perf_counter()))
+        return on_step(self, *args)
+
+    def sent(self, batch):
+        if any(item and item[0] == Reply.STEP.value for item in batch):
+            marks.append(("host sent", time.perf_counter()))
+        return send(self, batch)
+    core.Engine._tick_inner, host.Host._on_step, host.Host._send = tick_inner, step_done, sent
+    atexit.register(lambda: Path(out).write_text(json.dumps(marks)))
+    return host.main(argv)
 
 
 def _probe_and_serve(argv: list[str], out: str) -> int:
@@ -55,6 +92,22 @@ def _probe_and_serve(argv: list[str], out: str) -> int:
     from cinegen_app.sensors.gizmo import GizmoSensor
 
     wrap(GizmoSensor, "push_pose", "push")
+    import subprocess
+
+    from cinegen_app.engine import remote
+
+    class ProbedHosts:  # remote's `subprocess`, starting probed engine processes
+        def __getattr__(self, name):
+            return getattr(subprocess, name)
+
+        def Popen(self, args, *rest, **kwargs):  # noqa: N802 - subprocess's name
+            if "cinegen_app.engine.host" in args:
+                i = list(args).index("-m")
+                args = [*args[:i], str(Path(__file__).resolve()), "--host", out + f".host{len(hosts)}", *args[i + 2:]]
+                hosts.append(args[i + 2])
+            return subprocess.Popen(args, *rest, **kwargs)
+    hosts: list[str] = []
+    remote.subprocess = ProbedHosts()
     wrap(ProcessEngine, "_send", "readings sent", when=lambda a: a and a[0] == Command.READINGS)
     wrap(ProcessEngine, "_apply", "step applied")
 
@@ -110,6 +163,8 @@ def measure(robot: str, n: int) -> str:
         while not os.path.exists(out) and time.monotonic() < deadline:
             time.sleep(0.1)
         marks = json.loads(Path(out).read_text()) if os.path.exists(out) else []
+        for extra in Path(tmp).glob("marks.json.host*"):  # the engine processes' own marks
+            marks += json.loads(extra.read_text())
     lines = [f"round trip stages ({Path(robot).stem}, engine process, {len(marks)} marks): ms after the gizmo callback"]
     for stage, values in stage_times(marks).items():
         if values:
@@ -130,6 +185,8 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["--serve"]:
         return _probe_and_serve(argv[2:], argv[1])
+    if argv[:1] == ["--host"]:
+        return _probe_host(argv[2:], argv[1])
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("robot", nargs="?", default=str(REPO / "robots" / "panda.raff"))
