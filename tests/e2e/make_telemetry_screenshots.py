@@ -71,6 +71,9 @@ def main(argv: list[str] | None = None) -> int:
                     if np.linalg.norm(np.asarray(cam.wait_stable()["position"]) - base) > 1.25:
                         break
                     page.mouse.wheel(0, 200)
+                # the Robot link tab: Colour by, Show prediction and the link's status in the panel
+                page.get_by_role("tab", name="Robot link").click(timeout=60_000)
+                page.get_by_text("Colour by", exact=True).first.wait_for(state="visible", timeout=60_000)
                 c.set_value("Colour by", "temperature")
                 c.set_value("warn", 0.0)
                 c.set_value("alarm", 0.0)
