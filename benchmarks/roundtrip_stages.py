@@ -111,21 +111,17 @@ def _probe_and_serve(argv: list[str], out: str) -> int:
     wrap(ProcessEngine, "_send", "readings sent", when=lambda a: a and a[0] == Command.READINGS)
     wrap(ProcessEngine, "_apply", "step applied")
 
-    def publish_once(self):
-        marks.append(("publish start", time.perf_counter()))
-        n = 0
-        with self.lock:
-            sources = list(self.sources()) + list(self.extra)
-            with self.server.atomic():
-                for src in sources:
-                    n += src()
+    wrap(publisher.Publisher, "publish_once", "publish start")
+    import viser
+
+    flush = viser.ViserServer.flush
+
+    def flushed(self, *args, **kwargs):  # the publisher flushes once its sources have queued
         marks.append(("sources done", time.perf_counter()))
-        if n:
-            self.server.flush()
-            self.batches += 1
-            marks.append(("flushed", time.perf_counter()))
-        return n
-    publisher.Publisher.publish_once = publish_once  # the same steps as the original, with marks
+        out = flush(self, *args, **kwargs)
+        marks.append(("flushed", time.perf_counter()))
+        return out
+    viser.ViserServer.flush = flushed
 
     atexit.register(lambda: Path(out).write_text(json.dumps(marks)))
     from cinegen_app.cli import main

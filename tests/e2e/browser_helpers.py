@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
 import os
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from urllib.parse import urlencode
 
 import numpy as np
@@ -280,4 +282,32 @@ def drag_in_background(client, gizmo: str, offset, steps: int, period: float = 0
     thread = threading.Thread(target=drag, daemon=True)
     thread.start()
     return thread
+
+
+@contextlib.contextmanager
+def linked_panda(sim_args, repo: Path | None = None):
+    """robots/panda.raff served with `--driver zenoh`, linked to `cinegen robot-sim` (with
+    `sim_args`, e.g. ``["--latency", "0.3"]``) on a free loopback port, and a client connected to
+    the link's "link ok"; yields (server, client); the simulated robot is stopped at the end."""
+    import subprocess
+    import sys
+
+    from cinegen_app.client import Client
+    from cinegen_app.testing import ServerProcess, free_port
+
+    repo = repo or Path(__file__).resolve().parents[2]
+    panda = repo / "robots" / "panda.raff"
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    env = dict(os.environ, PYTHONPATH=str(repo), NUMBA_NUM_THREADS="1")
+    sim = subprocess.Popen([sys.executable, "-m", "cinegen_app.cli", "robot-sim", str(panda), *sim_args,
+                            "--zenoh-listen", ep], env=env, stdout=subprocess.DEVNULL)
+    try:
+        with ServerProcess([panda], cwd=repo, extra_args=["--driver", "zenoh", "--zenoh-connect", ep]) as srv, \
+                Client.connect(srv.url) as client:
+            client.wait_for_scene()
+            client.wait_for(lambda: any("link ok" in t for t in client.gui_texts()), timeout=60)
+            yield srv, client
+    finally:
+        sim.terminate()
+        sim.wait(timeout=10)
 

@@ -11,8 +11,6 @@ takes the screenshot: the measured robot stays behind, translucent and amber, th
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -26,10 +24,7 @@ sys.path.insert(0, str(REPO))
 
 import browser_helpers as B  # noqa: E402
 
-from cinegen_app.client import Client  # noqa: E402
-from cinegen_app.testing import ServerProcess, free_port  # noqa: E402
 
-PANDA = REPO / "robots" / "panda.raff"
 GIZMO = "/robots/panda/gizmos/8"
 
 
@@ -46,33 +41,22 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     from playwright.sync_api import sync_playwright
 
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    env = dict(os.environ, PYTHONPATH=str(REPO), NUMBA_NUM_THREADS="1")
-    sim = subprocess.Popen([sys.executable, "-m", "cinegen_app.cli", "robot-sim", str(PANDA), "--latency", "0.3",
-                            "--zenoh-listen", ep], env=env, stdout=subprocess.DEVNULL)
-    try:
-        with ServerProcess([PANDA], cwd=REPO, extra_args=["--driver", "zenoh", "--zenoh-connect", ep]) as srv, \
-                Client.connect(srv.url) as c, sync_playwright() as p:
-            c.wait_for_scene()
-            c.wait_for(lambda: any("link ok" in t for t in c.gui_texts()), timeout=30)
-            browser = B.launch(p)
-            try:
-                page = browser.new_page(viewport={"width": args.width, "height": args.height})
-                B.open_app(page, srv.url)
-                time.sleep(1.0)
-                th = B.drag_in_background(c, GIZMO, [0.0, 0.20, -0.10], 40)  # the client drags, the browser looks
-                time.sleep(args.wait)
-                page.screenshot(path=args.out)
-                gap = np.linalg.norm(c.pose("/robots/panda/links/8")[:3, 3]
-                                     - c.pose("/robots/panda/measured/links/8")[:3, 3])
-                th.join()
-                c.press("Stop")
-                time.sleep(0.5)
-            finally:
-                browser.close()
-    finally:
-        sim.terminate()
-        sim.wait(timeout=10)
+    with B.linked_panda(["--latency", "0.3"], REPO) as (srv, c), sync_playwright() as p:
+        browser = B.launch(p)
+        try:
+            page = browser.new_page(viewport={"width": args.width, "height": args.height})
+            B.open_app(page, srv.url)
+            time.sleep(1.0)
+            th = B.drag_in_background(c, GIZMO, [0.0, 0.20, -0.10], 40)  # the client drags, the browser looks
+            time.sleep(args.wait)
+            page.screenshot(path=args.out)
+            gap = np.linalg.norm(c.pose("/robots/panda/links/8")[:3, 3]
+                                 - c.pose("/robots/panda/measured/links/8")[:3, 3])
+            th.join()
+            c.press("Stop")
+            time.sleep(0.5)
+        finally:
+            browser.close()
     print(f"wrote {args.out} (gap commanded-measured {gap * 1e3:.0f} mm at the shot)")
     return 0 if gap > 0.005 else 1
 

@@ -16,8 +16,6 @@ Starts `cinegen robot-sim robots/panda.raff --latency 0.25 --thermal-time 0.5` (
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -31,10 +29,7 @@ sys.path.insert(0, str(REPO))
 
 import browser_helpers as B  # noqa: E402
 
-from cinegen_app.client import Client  # noqa: E402
-from cinegen_app.testing import ServerProcess, free_port  # noqa: E402
 
-PANDA = REPO / "robots" / "panda.raff"
 GIZMO = "/robots/panda/gizmos/8"
 W, H = 800, 500
 
@@ -50,50 +45,39 @@ def main(argv: list[str] | None = None) -> int:
     from playwright.sync_api import sync_playwright
 
     out = Path(args.out)
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    env = dict(os.environ, PYTHONPATH=str(REPO), NUMBA_NUM_THREADS="1")
-    sim = subprocess.Popen([sys.executable, "-m", "cinegen_app.cli", "robot-sim", str(PANDA), "--latency", "0.25",
-                            "--thermal-time", "0.5", "--zenoh-listen", ep], env=env, stdout=subprocess.DEVNULL)
-    try:
-        with ServerProcess([PANDA], cwd=REPO, extra_args=["--driver", "zenoh", "--zenoh-connect", ep]) as srv, \
-                Client.connect(srv.url) as c, sync_playwright() as p:
-            c.wait_for_scene()
-            c.wait_for(lambda: any("link ok" in t for t in c.gui_texts()), timeout=60)
-            browser = B.launch(p)
-            try:
-                page = browser.new_page(viewport={"width": W, "height": H})
-                cam = B.ViewerCamera(page)
-                B.open_app(page, srv.url, timeout_ms=120_000)
-                cam.wait_stable(quiet=1.0, timeout=30)
-                base = c.pose("/robots/panda/base")[:3, 3]
-                page.mouse.move(220, H / 2)
-                for _ in range(12):
-                    if np.linalg.norm(np.asarray(cam.wait_stable()["position"]) - base) > 1.25:
-                        break
-                    page.mouse.wheel(0, 200)
-                # the Robot link tab: Colour by, Show prediction and the link's status in the panel
-                page.get_by_role("tab", name="Robot link").click(timeout=60_000)
-                page.get_by_text("Colour by", exact=True).first.wait_for(state="visible", timeout=60_000)
-                c.set_value("Colour by", "temperature")
-                c.set_value("warn", 0.0)
-                c.set_value("alarm", 0.0)
-                B.stable_screenshot(page, at_least=2.0, region=slice(0, W - 360),
-                                    path=out / "colour-by-temperature.png")
-                c.set_value("Colour by", "none")
-                c.set_value("Show prediction", True)
-                c.set_value("Enable motion", True)
-                time.sleep(1.0)
-                th = B.drag_in_background(c, GIZMO, [0.0, 0.20, -0.05], 60)  # the client drags, the browser looks
-                time.sleep(2.2)
-                page.screenshot(path=str(out / "prediction.png"))
-                th.join()
-                c.press("Stop")
-                time.sleep(0.5)
-            finally:
-                browser.close()
-    finally:
-        sim.terminate()
-        sim.wait(timeout=10)
+    with B.linked_panda(["--latency", "0.25", "--thermal-time", "0.5"], REPO) as (srv, c), sync_playwright() as p:
+        browser = B.launch(p)
+        try:
+            page = browser.new_page(viewport={"width": W, "height": H})
+            cam = B.ViewerCamera(page)
+            B.open_app(page, srv.url, timeout_ms=120_000)
+            cam.wait_stable(quiet=1.0, timeout=30)
+            base = c.pose("/robots/panda/base")[:3, 3]
+            page.mouse.move(220, H / 2)
+            for _ in range(12):
+                if np.linalg.norm(np.asarray(cam.wait_stable()["position"]) - base) > 1.25:
+                    break
+                page.mouse.wheel(0, 200)
+            # the Robot link tab: Colour by, Show prediction and the link's status in the panel
+            page.get_by_role("tab", name="Robot link").click(timeout=60_000)
+            page.get_by_text("Colour by", exact=True).first.wait_for(state="visible", timeout=60_000)
+            c.set_value("Colour by", "temperature")
+            c.set_value("warn", 0.0)
+            c.set_value("alarm", 0.0)
+            B.stable_screenshot(page, at_least=2.0, region=slice(0, W - 360),
+                                path=out / "colour-by-temperature.png")
+            c.set_value("Colour by", "none")
+            c.set_value("Show prediction", True)
+            c.set_value("Enable motion", True)
+            time.sleep(1.0)
+            th = B.drag_in_background(c, GIZMO, [0.0, 0.20, -0.05], 60)  # the client drags, the browser looks
+            time.sleep(2.2)
+            page.screenshot(path=str(out / "prediction.png"))
+            th.join()
+            c.press("Stop")
+            time.sleep(0.5)
+        finally:
+            browser.close()
     print(f"wrote {out / 'colour-by-temperature.png'} and {out / 'prediction.png'}")
     return 0
 
