@@ -84,10 +84,17 @@ def test_snap_puts_a_dragged_target_on_the_world_grid(delta):
             T[:3, 3] = start[:3, 3] + (k + 1) / 3 * np.array([0.0071, -0.0032, 0.0113])
         cl.drag(name, path)
         goal_world = path[-1][:3, 3]  # (the client drags in world coordinates)
+        seen = []  # the last target looked at: named when the wait fails
+
         def on_grid():
             w = v.engine.target(30)[:3, 3] + v.offset
+            seen[:] = [w]
             return np.allclose(w, np.round(w / 0.005) * 0.005, atol=1e-9) and np.all(np.abs(w - goal_world) <= 0.0025 + 1e-9)
-        wait_until(on_grid, what="target on the 5 mm grid, nearest to the drag")
+        try:
+            wait_until(on_grid, what="target on the 5 mm grid, nearest to the drag")
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}: target (world) {seen[0] if seen else None}, dragged to {goal_world}, "
+                                 f"snap {opts.snap_m} m in the {opts.frame} frame") from None
         cl.set_value("Snap (mm)", 0.0)
         cl.set_value("Gizmo frame", "link")
         wait_until(lambda: opts.snap_m == 0.0 and opts.frame == "link", what="snap off")
