@@ -79,13 +79,19 @@ def test_the_link_follows_the_trajectory_exactly_and_pauses_within_the_limits(ri
     assert runner.exact_ticks > 0.9 * (len(sent) - 60)
 
 
-def test_stop_brakes_within_the_limits_and_ends_the_task(rig):
-    panda, driver, link = rig
+def _moving(panda, link):
+    """(plan, runner) of the task on the rig's link, enabled and 1.5 s into its trajectory."""
     plan = plan_task(task(), panda, link.initial_q())
     runner = TaskRunner(plan, link)
     link.enable(True)
     runner.start()
     wait_until(lambda: runner.tau > 1.5, timeout=20, what="moving")
+    return plan, runner
+
+
+def test_stop_brakes_within_the_limits_and_ends_the_task(rig):
+    panda, driver, link = rig
+    plan, runner = _moving(panda, link)
     link.stop()
     assert runner.run_until_done(timeout=10) == "stopped"
     wait_until(lambda: link.shaper.at_rest, what="standstill")
@@ -114,11 +120,7 @@ def test_export_writes_the_trajectory_at_the_rate(tmp_path):
 
 def test_a_disable_mid_task_freezes_it_and_enable_continues_within_the_limits(rig):
     panda, driver, link = rig
-    plan = plan_task(task(), panda, link.initial_q())
-    runner = TaskRunner(plan, link)
-    link.enable(True)
-    runner.start()
-    wait_until(lambda: runner.tau > 1.5, timeout=20, what="moving")
+    plan, runner = _moving(panda, link)
     link.enable(False)  # a released deadman: the link brakes off the path and holds
     wait_until(lambda: link.shaper.at_rest, timeout=10, what="braked")
     frozen = runner.tau
