@@ -33,9 +33,13 @@ import socket
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..engine.stats import settle_gc
 from ..scene.access.roles import is_loopback  # one definition: what counts as a local host
+
+if TYPE_CHECKING:
+    from ..scene.reload import Source
 
 log = logging.getLogger("cinegen.serve")
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import threading
 import time
 from collections.abc import Callable, Sequence
 
@@ -134,7 +135,6 @@ def prepare_in_background(phases: Sequence[str] = ENGINE_ORDER[:4]) -> "threadin
     process); the collision group is prepared when first needed. A failure is logged and the
     kernels then compile on first use."""
     import logging
-    import threading
 
     from ..kinematics.kernels import plain
 
