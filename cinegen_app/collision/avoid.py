@@ -7,8 +7,8 @@
 The solver's `limit.CollisionLimit` runs `avoid` on each plain compiled step: the collision rows at
 q0 (compiled `rows.collision_rows`), the least-change projection of the step onto them inside
 the loop null space with the joint limits as bounds (compiled `projection.project_step`), the
-second-order check (the step is halved while a pair would end closer than both its margin and
-where it started) and, with loops, a few loop-closing iterations. It is `step.avoid_step` (the
+second-order check (the step is halved while a pair would end more than 0.1 mm inside its margin
+and closer than where it started) and, with loops, a few loop-closing iterations. It is `step.avoid_step` (the
 readable reference) with every buffer allocated once and the compiled entry points bound once
 (`kinematics.kernels.bind`); the rows computed by the check at the new q serve the next step
 when it starts from there (a drag), so a step evaluates the rows about once.
@@ -271,13 +271,15 @@ class CollisionModel:
         else:
             out[:] = dq
         rows = R.m
-        old = R.dist.copy()  # each pair may not end closer than both its margin and this
+        # each pair may not end closer than this: 0.1 mm inside its margin, or where it is when
+        # it is deeper (it may not approach then: no creep over many steps)
         ds = key[1] - 1e-4
+        floor = np.minimum(R.dist, ds)
         halvings = 0
         while True:
             q_new = self._clip(q0 + out)
             R = self.rows_at(q_new, *key, R=cur)
-            if R.dist.size == 0 or R.dist.min() >= ds or np.all(R.dist >= np.minimum(old, key[1]) - 1e-4):
+            if R.dist.size == 0 or np.all(R.dist >= floor):
                 break
             if halvings >= max_halvings:
                 q_new = q0.copy()

@@ -46,11 +46,21 @@ def segment_point_param(p, q, c):
 
 
 @njit(cache=True)
+def _gap2(rx, ry, rz, d1x, d1y, d1z, d2x, d2y, d2z, s, t):
+    """Squared distance of p1 + s d1 and p2 + t d2 (r = p1 - p2)."""
+    x = rx + s * d1x - t * d2x
+    y = ry + s * d1y - t * d2y
+    z = rz + s * d1z - t * d2z
+    return x * x + y * y + z * z
+
+
+@njit(cache=True)
 def segment_segment_params(p1, q1, p2, q2):
     """(s, t) of the closest points p1 + s (q1 - p1), p2 + t (q2 - p2) of two segments.
 
-    Ericson, Real-Time Collision Detection (2005), section 5.1.9; parallel segments take s = 0
-    (then t and s clamped: one of the equally close pairs)."""
+    Ericson, Real-Time Collision Detection (2005), section 5.1.9. (Nearly) parallel segments,
+    where that solve is ill-conditioned, take the closest of the four endpoint-to-segment pairs
+    (exact for parallel segments and for segments touching at an endpoint)."""
     d1x = q1[0] - p1[0]
     d1y = q1[1] - p1[1]
     d1z = q1[2] - p1[2]
@@ -72,9 +82,21 @@ def segment_segment_params(p1, q1, p2, q2):
         return _clamp01(-c / a), 0.0
     b = d1x * d2x + d1y * d2y + d1z * d2z
     denom = a * e - b * b
-    s = 0.0
-    if denom > 1e-14 * a * e:
-        s = _clamp01((b * f - c * e) / denom)
+    if denom <= 1e-14 * a * e:
+        best_s, best_t = 0.0, _clamp01(f / e)
+        best = _gap2(rx, ry, rz, d1x, d1y, d1z, d2x, d2y, d2z, best_s, best_t)
+        for k in range(3):
+            if k == 0:
+                s, t = 1.0, _clamp01((b + f) / e)
+            elif k == 1:
+                s, t = _clamp01(-c / a), 0.0
+            else:
+                s, t = _clamp01((b - c) / a), 1.0
+            g = _gap2(rx, ry, rz, d1x, d1y, d1z, d2x, d2y, d2z, s, t)
+            if g < best:
+                best, best_s, best_t = g, s, t
+        return best_s, best_t
+    s = _clamp01((b * f - c * e) / denom)
     t = (b * s + f) / e
     if t < 0.0:
         t = 0.0

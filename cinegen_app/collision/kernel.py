@@ -9,8 +9,8 @@ for the others (one kernel call instead of a dozen small numpy operations per ti
 forward kinematics (`kinematics.kernels.fk`) and `rows.collision_rows` at q0 (skipped when
 have_rows: the buffers already hold q0's rows, computed by the previous call's check at its
 q_new), `projection.project_step` of dq = (q_step - q0) x free (the solver's plain step; free joints, the limits lo/hi as absolute bounds),
-then q_new = clip(q0 + out), its rows, halving out while a pair ends closer than both its
-margin and its distance at q0; after max_halvings q_new = q0. The buffers then hold q_new's
+then q_new = clip(q0 + out), its rows, halving out while a pair ends more than 0.1 mm
+inside its margin and closer than at q0; after max_halvings q_new = q0. The buffers then hold q_new's
 rows. info[0] rows at q0, [1] projection status, [2] halvings, [3] 1.0 when the rows changed
 the step, [4] the closest pair at q_new (-1: no pair).
 """
@@ -59,7 +59,7 @@ def avoid_kernel(rb, q0, q_step, dq, free, lo, hi, Bn, nb, snode, sp, srad, okin
         if out[j] != dq[j]:
             changed = 1.0
     for k in range(P):
-        old[k] = min(dist[k], d_safety) - 1e-4
+        old[k] = min(dist[k], d_safety - 1e-4)
     halvings = 0
     m_new = 0
     while True:

@@ -20,7 +20,8 @@ def _dot(a, b):
 
 
 def segment_segment_params(p1, q1, p2, q2):
-    """(s, t) arrays of the closest points of segments p1-q1 and p2-q2 (Ericson 5.1.9)."""
+    """(s, t) arrays of the closest points of segments p1-q1 and p2-q2 (Ericson 5.1.9; nearly
+    parallel pairs: the closest of the four endpoint-to-segment pairs)."""
     d1 = q1 - p1
     d2 = q2 - p2
     r = p1 - p2
@@ -35,6 +36,14 @@ def segment_segment_params(p1, q1, p2, q2):
         t = (b * s + f) / e
         s = np.where(t < 0.0, np.clip(-c / a, 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / a, 0.0, 1.0), s))
         t = np.clip(t, 0.0, 1.0)
+        # (nearly) parallel: the closest endpoint-to-segment pair
+        cand = [(np.zeros_like(a), np.clip(f / e, 0.0, 1.0)), (np.ones_like(a), np.clip((b + f) / e, 0.0, 1.0)),
+                (np.clip(-c / a, 0.0, 1.0), np.zeros_like(a)), (np.clip((b - c) / a, 0.0, 1.0), np.ones_like(a))]
+        gaps = np.stack([_dot(v, v) for v in (r + cs[..., None] * d1 - ct[..., None] * d2 for cs, ct in cand)])
+        pick = np.argmin(np.nan_to_num(gaps, nan=np.inf), axis=0)
+        par = ~(denom > 1e-14 * a * e)
+        s = np.where(par, np.choose(pick, [cs for cs, _ in cand]), s)
+        t = np.where(par, np.choose(pick, [ct for _, ct in cand]), t)
         # degenerate segments (points)
         a0 = a <= EPS2
         e0 = e <= EPS2

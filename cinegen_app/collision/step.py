@@ -7,8 +7,9 @@ public APIs only: the unconstrained step dq = Solver.step(q, targets).q - q (loo
 limits, targets, null-space objective), the collision rows at q, then `project_step` of dq in
 the null space of the loop rows (free joints only) with the joint limits as bounds. Loops are
 re-closed afterwards by a few solver iterations without targets (second-order drift of the
-correction). The step is halved while a pair would end closer than both its margin and its
-current distance (the rows hold to first order only), and dropped after `max_halvings`.
+correction). The step is halved while a pair would end more than 0.1 mm inside its margin and
+closer than its current distance (the rows hold to first order only), and dropped after
+`max_halvings`.
 """
 
 from __future__ import annotations
@@ -51,9 +52,10 @@ def avoid_step(solver, arrays: CollisionArrays, q, targets=None, locked=None,
     out = np.zeros(kin.n)
     status = project_step(np.ascontiguousarray(rows.A), np.ascontiguousarray(rows.b), len(rows.b), dq,
                           Bn, len(Bn), free, kin.limits[:, 0] - q, kin.limits[:, 1] - q, out)
-    # second order: a row holds to first order only; halve while any pair ends up closer than
-    # both its margin and where it started (scaling keeps every row and limit satisfied)
-    floor = np.minimum(rows.dist, d_safety) - 1e-4
+    # second order: a row holds to first order only; halve while any pair ends up more than
+    # 0.1 mm inside its margin and closer than where it started (a pair already inside may not
+    # approach at all: no creep over many steps; scaling keeps every row and limit satisfied)
+    floor = np.minimum(rows.dist, d_safety - 1e-4)
     for _ in range(max_halvings):
         q_new = kin.clip(q + out)
         if np.all(evaluate(kin, arrays, q_new, d_influence, d_safety, xi).dist >= floor):
