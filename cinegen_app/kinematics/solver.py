@@ -308,9 +308,14 @@ class Solver:
     def compiled(self) -> bool:
         """Whether the steps run compiled here (False: as plain Python while the kernels compile
         in the background, `kernels.plain`; the same results, slower). The step kernel is taken
-        as soon as it is compiled, before the rest of its group."""
-        return kernels.plain.is_ready("solver") or (
-            kernels.plain.switches_early() and bool(getattr(kernels.step_kernel, "overloads", None)))
+        as soon as it is compiled, before the rest of its group; with a limit active by default
+        (collision avoidance) its group too ("collision")."""
+        plain = kernels.plain
+        solver = plain.is_ready("solver") or (
+            plain.switches_early() and bool(getattr(kernels.step_kernel, "overloads", None)))
+        if not solver or not self._applied(None):
+            return solver
+        return plain.is_ready("collision")
 
     def rehearse(self) -> bool:
         """Repeat the latest `step` and discard its result: keeps the step's code and data in the

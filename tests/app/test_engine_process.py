@@ -235,6 +235,16 @@ def test_options_obstacles_and_avoidance_reach_the_process():
         sensors = (Sensor(1), Sensor(1))
         for eng, s in zip((remote, local), sensors):
             eng.attach(9, s, 3, 0)
+        # the process compiles the collision kernels when first used (plain Python meanwhile, whose
+        # rounding may differ): one avoiding step starts that, then both start from the same q
+        hold = remote.poses()[9].copy()
+        for eng, s in zip((remote, local), sensors):
+            s.push(Reading(pose=hold))
+            eng.tick()
+        wait_until(lambda: remote.stats.compiled, timeout=900.0, what="the process's collision kernels")
+        q_start = kin.home()
+        for eng in (remote, local):
+            eng.set_q(q_start)
         start = remote.poses()[9][:3, 3].copy()
         down = np.array([0.45, 0.0, 0.15])  # inside the box
         for i in range(80):
