@@ -109,6 +109,11 @@ class Workspace(NamedTuple):
     lm0: np.ndarray  # (NL,) the same at the step's start (accept_step's reference)
 
 
+# ---- constant arguments of kernels called by kernels ------------------------------------------
+# numba types a constant argument (`True`, `1`, a module-level name) as a literal of its own and
+# compiles the callee once more for it. A kernel calling a kernel passes `bool(True)`, `int(1)`:
+# typed bool, int64, as the callee's other callers pass, so each callee compiles once.
+
 # ---- joint and loop codes -------------------------------------------------------------------
 JOINT_FIXED = 0
 JOINT_REVOLUTE = 1

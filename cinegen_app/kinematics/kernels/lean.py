@@ -63,7 +63,7 @@ def damped_normal_solve(A, v, freef, mu, G, y, dq):
                 acc += A[r, i] * v[r]
             y[i] = acc * freef[i]
         k = n
-    cholesky_solve(G, y, k)
+    cholesky_solve(G, y, int(k))
     if m <= n:
         for j in range(n):
             acc = 0.0
@@ -152,7 +152,7 @@ def lean_solve(rb, tg, ws, q0, free, opts):
     zero = np.zeros(n)
     qt = ws.vec[V_QT]
     dq = ws.vec[V_DQ]
-    tm, tr, merit = _rows_at(rb, tg, ws, q, opts, True)
+    tm, tr, merit = _rows_at(rb, tg, ws, q, opts, bool(True))
     status = S_MAX_ITER
     accepted = True
     frac = 0.0
@@ -183,7 +183,7 @@ def lean_solve(rb, tg, ws, q0, free, opts):
                 qt[j] = lo[j] if x < lo[j] else (hi[j] if x > hi[j] else x)
             sync_mimic(rb, qt)
             # rows with the Jacobian: an accepted trial is the next iteration's start
-            tm_t, tr_t, merit_t = _rows_at(rb, tg, ws, qt, opts, True)
+            tm_t, tr_t, merit_t = _rows_at(rb, tg, ws, qt, opts, bool(True))
             finite = True
             for j in range(n):
                 if not math.isfinite(qt[j]):
@@ -193,7 +193,7 @@ def lean_solve(rb, tg, ws, q0, free, opts):
                 break
             s *= 0.5
         if not accepted:
-            _rows_at(rb, tg, ws, q, opts, True)  # ws holds q's rows again (the result's)
+            _rows_at(rb, tg, ws, q, opts, bool(True))  # ws holds q's rows again (the result's)
             status = S_LIMITED if any_hit else S_STALLED
             break
         frac = 0.0

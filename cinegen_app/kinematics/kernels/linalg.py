@@ -278,7 +278,7 @@ def loop_block(A, v, rank_tol, eps, lam, dq, B):
         for i in range(r):
             G[i, i] += lam2
     y = rhs
-    cholesky_solve(G, y, r)
+    cholesky_solve(G, y, int(r))
     for i in range(r):
         for j in range(n):
             dq[j] += y[i] * B[i, j]
@@ -289,7 +289,7 @@ def loop_block(A, v, rank_tol, eps, lam, dq, B):
 def priority_solve(J1, v1, J2, v2, freef, z, rank_tol, eps, lam1, lam2, dq, dqn, sv_out, lam_err2=0.0):
     """Task-priority damped least squares with every target row on one level (see
     `priority_solve_levels`, which this is with one level)."""
-    return priority_solve_levels(J1, v1, J2, v2, np.zeros(J2.shape[0], dtype=np.int64), 1, freef, z,
+    return priority_solve_levels(J1, v1, J2, v2, np.zeros(J2.shape[0], dtype=np.int64), int(1), freef, z,
                                  rank_tol, eps, lam1, lam2, dq, dqn, sv_out, lam_err2)
 
 

@@ -149,14 +149,14 @@ def accept_step(rb, lp, tg, ws, q, free, opts, use_null):
         for j in range(n):
             qt[j] = q[j] + s * dq[j] + (s * dqn[j] if with_null else 0.0)
         clip(qt, lo, hi)
-        evaluate(rb, lp, tg, opts, qt, ws, m1 > 0, False, ev)
+        evaluate(rb, lp, tg, opts, qt, ws, m1 > 0, bool(False), ev)
         c = 0
         while m1 > 0 and ev[E_LOOP] > loop_allowed and ev[E_LOOP] > 1e-15 and c < max_corr:
-            priority_solve(ws.J1, ws.v1, J0, v0, freec, z0, rank_tol, eps, lam1, lam, dqc, dqcn, ws.svc)
+            priority_solve(ws.J1, ws.v1, J0, v0, freec, z0, rank_tol, eps, lam1, lam, dqc, dqcn, ws.svc, 0.0)
             for j in range(n):
                 qt[j] += dqc[j]
             clip(qt, lo, hi)
-            evaluate(rb, lp, tg, opts, qt, ws, True, False, ev)
+            evaluate(rb, lp, tg, opts, qt, ws, bool(True), bool(False), ev)
             c += 1
         bad = grown_level(ws.lm, ws.lm0, floor)
         nc = 0
@@ -166,13 +166,13 @@ def accept_step(rb, lp, tg, ws, q, free, opts, use_null):
             # target) drifted the targets (second order): a Newton correction of the levels
             # down to the one that grew (the levels below are left out of it); one level: one
             # correction, several: up to max_corrections
-            evaluate(rb, lp, tg, opts, qt, ws, True, True, ev)
+            evaluate(rb, lp, tg, opts, qt, ws, bool(True), bool(True), ev)
             priority_solve_levels(ws.J1, ws.v1, ws.J2, ws.v2, ws.rlev, bad + 1, freec, z0, rank_tol,
-                                  eps, lam1, lam, dqc, dqcn, ws.svc)
+                                  eps, lam1, lam, dqc, dqcn, ws.svc, 0.0)
             for j in range(n):
                 qt[j] += dqc[j]
             clip(qt, lo, hi)
-            evaluate(rb, lp, tg, opts, qt, ws, m1 > 0, False, ev)
+            evaluate(rb, lp, tg, opts, qt, ws, m1 > 0, bool(False), ev)
             bad = grown_level(ws.lm, ws.lm0, floor)
             nc += 1
         finite = True
@@ -236,7 +236,7 @@ def step_kernel(rb, lp, tg, ws, q_in, free, home, opts, use_null):
         q[j] = q_in[j]
     clip(q, rb.lo, rb.hi)
     sync_mimic(rb, q)
-    evaluate(rb, lp, tg, opts, q, ws, True, True, ws.ev0)
+    evaluate(rb, lp, tg, opts, q, ws, bool(True), bool(True), ws.ev0)
     for lv in range(ws.lm.shape[0]):
         ws.lm0[lv] = ws.lm[lv]
     if use_null:

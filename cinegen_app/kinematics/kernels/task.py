@@ -36,7 +36,7 @@ def _project_on_loops(rb, lp, T, rows, freef, rank_tol, J1, v1, lerr, Ja, Jb, ou
     """out[:rows] times the projector on the null space of the loop rows J1 D (see above)."""
     n = out.shape[1]
     m1 = J1.shape[0]
-    loop_rows(rb, T, lp, True, J1, v1, lerr, Ja, Jb)
+    loop_rows(rb, T, lp, bool(True), J1, v1, lerr, Ja, Jb)
     # An orthonormal basis of the row space of J1 D, built in J1's rows by Gram-Schmidt, each row
     # orthogonalised twice against the ones kept (twice is enough for orthogonality to rounding)
     # and kept when what remains exceeds rank_tol; then out -= (out v) v for each. Hand-written:
