@@ -111,7 +111,10 @@ def test_capsule_box_vs_brute_force(half, rpy, centre, p, q, r):
     t = np.linspace(0.0, 1.0, 1001)
     brute = float(np.min(_sd(mesh, p + t[:, None] * (q - p)))) - r
     L = np.linalg.norm(q - p)
-    assert brute - L / 2000.0 - 1e-6 <= d <= brute + 1e-7
+    # sampling misses up to L / 2000; trimesh's signed distance carries ~1e-7 m of round-off (a
+    # segment 18.75 mm deep in an axis-aligned box: trimesh -18.7502 mm); the exact reference
+    # below is held to 1e-9
+    assert brute - L / 2000.0 - 1e-6 <= d <= brute + 1e-6
     pa, pb, n = out[:3], out[3:6], out[6:]
     assert abs(float(_sd(mesh, pb)[0])) < 1e-6  # the box witness is on the box surface (trimesh round-off)
     assert np.allclose(pa - pb, d * n, atol=1e-7)
