@@ -107,7 +107,7 @@ def segment_segment_params(p1, q1, p2, q2):
     return s, t
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # compiled into its one caller
 def _any_normal(d1x, d1y, d1z, d2x, d2y, d2z, out):
     """A unit normal for touching centres: perpendicular to both directions when possible."""
     nx = d1y * d2z - d1z * d2y

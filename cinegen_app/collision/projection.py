@@ -51,7 +51,7 @@ def _null_project(v, Bn, nb, free, out):
         out[j] *= free[j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # compiled into its one caller
 def _solve_active(M, c, W, w, lam):
     """lam[:w] solving G lam = c[W], G = M[W] M[W]^T (Cholesky, tiny ridge for dependent rows)."""
     n = M.shape[1]

@@ -48,7 +48,7 @@ __all__ = ["DEFAULT_INFLUENCE", "DEFAULT_SAFETY", "DEFAULT_XI", "world_segments"
            "collision_rows_reference", "distances_reference", "evaluate", "RowsResult", "check_parameters"]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # compiled into its one caller
 def world_segments(T, snode, sp, W):
     """W[S,2,3]: every shape's segment ends in the base frame (T: node poses (N,3,4))."""
     for s in range(snode.shape[0]):
@@ -59,7 +59,7 @@ def world_segments(T, snode, sp, W):
                               + T[k, a, 2] * sp[s, e, 2] + T[k, a, 3])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # compiled into its one caller
 def pair_distance(W, srad, okind, opose, osize, pa, pb, ptype, k, out):
     """Signed surface distance of pair k; out[9] = witness a, witness b, normal b -> a."""
     i = pa[k]
@@ -81,7 +81,7 @@ def pair_distance(W, srad, okind, opose, osize, pa, pb, ptype, k, out):
     return segment_segment(W[i, 0], W[i, 1], srad[i], e[0:3], e[3:6], r, out)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # compiled into its one caller
 def _bound_gap(W, srad, opose, osize, okind, i, j, kind):
     """A lower bound of a pair's distance: the gap between bounding spheres (segment middle,
     half length + radius; a box's half diagonal)."""

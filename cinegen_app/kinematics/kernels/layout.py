@@ -27,6 +27,17 @@ def kernel(f):
     return _numba_njit(cache=CACHE_DIR is not None)(f)
 
 
+def inlined(f):
+    """`kernel`, compiled into each kernel that calls it (numba `inline="always"`, at numba's IR
+    level) rather than on its own: for a kernel with one call site. numba finalizes every kernel
+    it compiles (LLVM optimisation and machine code of it and of everything it calls), then does
+    that again in each caller: a kernel compiled into its caller skips its own round."""
+    if _numba_njit is None:  # pragma: no cover
+        f.py_func = f
+        return f
+    return _numba_njit(cache=CACHE_DIR is not None, inline="always")(f)
+
+
 class RobotArrays(NamedTuple):
     """A robot as flat arrays, N nodes in tree order (parent index < index), n joint columns.
 

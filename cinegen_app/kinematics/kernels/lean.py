@@ -13,12 +13,12 @@ from .layout import (I_ACCEPTED, I_ITER, I_LOOP_ERR, I_LOOP_ERR_M, I_LOOP_ERR_RA
                      O_DAMP_MAX, O_ERR_DAMP, O_MAX_HALVINGS, O_MAX_ITERATIONS, O_MAX_STEP_M,
                      O_MAX_STEP_RAD, O_STALL_RATIO, O_STALL_WINDOW, O_TOL_M, O_TOL_RAD,
                      S_CONVERGED, S_LIMITED, S_MAX_ITER, S_STALLED, V_DQ, V_FIXED_DQ, V_FREEF, V_QT,
-                     kernel)
+                     inlined, kernel)
 from .linalg import cholesky_solve, singular_values
 from .rows import target_rows
 
 
-@kernel
+@inlined
 def _merit(terr):
     """(worst position error m, worst rotation error rad, sum of squares) over the targets."""
     tm = 0.0
@@ -33,7 +33,7 @@ def _merit(terr):
     return tm, tr, merit
 
 
-@kernel
+@inlined
 def damped_normal_solve(A, v, freef, mu, G, y, dq):
     """dq = argmin |A_f dq - v|^2 + mu |dq|^2, A_f = A with the columns of non-free joints zeroed:
     Cholesky of the smaller Gram matrix, A_f A_f^T + mu I (rows <= columns, then dq = A_f^T y) or
@@ -75,7 +75,7 @@ def damped_normal_solve(A, v, freef, mu, G, y, dq):
             dq[j] = y[j] * freef[j]
 
 
-@kernel
+@inlined
 def _limited_direction(rb, ws, q, free, mu, G, y, max_step_rad, max_step_m, zero):
     """The damped step dq (ws.vec[V_DQ]) with hard limits: joints that would cross a limit are
     clamped onto it and the rest re-solved without them, then scaled uniformly to the per-joint

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .layout import kernel
+from .layout import inlined, kernel
 
 @kernel
 def _damped_inverse(s, rank_tol, eps, lam_max, lam_err2=0.0):
@@ -96,7 +96,15 @@ def small_svd(A):
         for r in range(p):
             acc += M[r, i] * M[r, i]
         s[i] = math.sqrt(acc)
-    order = np.argsort(-s)
+    # descending order by insertion sort, by hand: a handful of values, and np.argsort would
+    # compile numba's quicksort (about 1.5 s of a cold start) for them
+    order = np.empty(k, dtype=np.int64)
+    for i in range(k):
+        c = i - 1
+        while c >= 0 and s[order[c]] < s[i]:
+            order[c + 1] = order[c]
+            c -= 1
+        order[c + 1] = i
     U = np.zeros((m, k))
     Vt = np.zeros((k, n))
     s_sorted = np.empty(k)
@@ -285,7 +293,7 @@ def loop_block(A, v, rank_tol, eps, lam, dq, B):
     return r
 
 
-@kernel
+@inlined
 def priority_solve(J1, v1, J2, v2, freef, z, rank_tol, eps, lam1, lam2, dq, dqn, sv_out, lam_err2=0.0):
     """Task-priority damped least squares with every target row on one level (see
     `priority_solve_levels`, which this is with one level)."""

@@ -8,7 +8,9 @@ import numpy as np
 
 from .fk import fk, node_jacobian
 from .layout import (E_LOOP, E_LOOP_M, E_LOOP_RAD, E_MERIT, E_TERR_M, E_TERR_RAD, E_WORST_LOOP,
-                     LOOP_REVOLUTE, LOOP_RIGID, LOOP_ROWS, O_CLAMP_M, O_CLAMP_RAD, kernel)
+                     LOOP_REVOLUTE, LOOP_RIGID, LOOP_ROWS, O_CLAMP_M, O_CLAMP_RAD, inlined, kernel)
+from .linalg import small_svd
+
 
 @kernel
 def _log_rel_t(Ra, Rb):
@@ -97,6 +99,20 @@ def _axis_err(za, zb, w):
     w[0], w[1], w[2] = _axis_err_t(za, zb)
 
 
+@inlined
+def _product3(A, B, out):
+    """out = A B for 3 x 3 matrices; returns det(out)."""
+    for a in range(3):
+        for b in range(3):
+            acc = 0.0
+            for c in range(3):
+                acc += A[a, c] * B[c, b]
+            out[a, b] = acc
+    return (out[0, 0] * (out[1, 1] * out[2, 2] - out[1, 2] * out[2, 1])
+            - out[0, 1] * (out[1, 0] * out[2, 2] - out[1, 2] * out[2, 0])
+            + out[0, 2] * (out[1, 0] * out[2, 1] - out[1, 1] * out[2, 0]))
+
+
 @kernel
 def sanitize_targets(tp, clip_m):
     """Validate target poses in place: 0 if fine, t+1 if target t has NaN, -(t+1) if its rotation is
@@ -128,18 +144,22 @@ def sanitize_targets(tp, clip_m):
                - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
                + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0]))
         if dev > 1e-9 or det < 0:
-            M = np.ascontiguousarray(R)
-            if np.abs(M).max() == 0.0:
+            # the closest rotation (polar factor U V^T, det +1) by the small Jacobi SVD (LAPACK's
+            # would compile numba's svd and matrix product for a 3 x 3)
+            M = np.empty((3, 3))
+            big = 0.0
+            for a in range(3):
+                for b in range(3):
+                    M[a, b] = R[a, b]
+                    big = max(big, abs(R[a, b]))
+            if big == 0.0:
                 return -(t + 1)
-            U, s, Vt = np.linalg.svd(M)
-            Q = U @ Vt
-            d = (Q[0, 0] * (Q[1, 1] * Q[2, 2] - Q[1, 2] * Q[2, 1])
-                 - Q[0, 1] * (Q[1, 0] * Q[2, 2] - Q[1, 2] * Q[2, 0])
-                 + Q[0, 2] * (Q[1, 0] * Q[2, 1] - Q[1, 1] * Q[2, 0]))
-            if d < 0:
+            U, s, Vt = small_svd(M)
+            Q = np.empty((3, 3))
+            if _product3(U, Vt, Q) < 0:  # a reflection: flip the smallest singular direction
                 for r in range(3):
                     U[r, 2] = -U[r, 2]
-                Q = U @ Vt
+                _product3(U, Vt, Q)
             for a in range(3):
                 for b in range(3):
                     tp[t, a, b] = Q[a, b]

@@ -16,13 +16,13 @@ from .layout import (E_LOOP, E_LOOP_M, E_LOOP_RAD, E_MERIT, E_TERR_M, E_TERR_RAD
                      O_MAX_STEP_RAD, O_NULL_GAIN, O_RANK_TOL, O_STALL_RATIO, O_STALL_WINDOW,
                      O_LEAN_SOLVE, O_TARGET_CLIP_M, O_TOL_M, O_TOL_RAD, S_CONVERGED, S_DIVERGED, S_LIMITED,
                      S_MAX_ITER, S_STALLED, V_DQ, V_DQC, V_DQCN, V_DQN, V_FIXED_DQ, V_FREEC, V_FREEF,
-                     V_QT, V_Z, V_Z0, kernel)
+                     V_QT, V_Z, V_Z0, inlined, kernel)
 from .lean import lean_solve
 from .linalg import priority_solve, priority_solve_levels
 from .rows import evaluate, sanitize_targets
 
 
-@kernel
+@inlined
 def secondary_objective(rb, q, free, home, opts, z):
     """z: the null-space motion back toward home and out of the limit margins, bounded per joint."""
     gain = opts[O_NULL_GAIN]
@@ -47,7 +47,7 @@ def secondary_objective(rb, q, free, home, opts, z):
                 z[j] = -lim
 
 
-@kernel
+@inlined
 def clamp_limits(rb, ws, q, free, opts):
     """The step direction (dq, dqn in ws.vec) with hard limits: joints that would cross a limit
     are clamped onto it and the rest re-solved without them, then the per-joint step bound is
@@ -110,7 +110,7 @@ def grown_level(lm, lm0, floor):
     return -1
 
 
-@kernel
+@inlined
 def accept_step(rb, lp, tg, ws, q, free, opts, use_null):
     """Try q + s (dq + dqn), halving s, re-closing loops by Newton corrections, until the loop error
     (first) and the target merits (then, level by level: `grown_level`) do not grow; the trial ends
@@ -189,7 +189,7 @@ def accept_step(rb, lp, tg, ws, q, free, opts, use_null):
     return False
 
 
-@kernel
+@inlined
 def step_status(accepted, any_hit, frac, evv, opts):
     """The S_* status of a step from its outcome and its final evaluation summary."""
     loop_tol = opts[O_LOOP_TOL]
@@ -206,7 +206,7 @@ def step_status(accepted, any_hit, frac, evv, opts):
     return S_MAX_ITER
 
 
-@kernel
+@inlined
 def validate(tg, ws, q_in, opts):
     """Check q_in (info[I_BAD_Q] = 1 on NaN / inf) and sanitize the targets in place
     (info[I_BAD_TARGET] = the `sanitize_targets` code); True when both are fine."""

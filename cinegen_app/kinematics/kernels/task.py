@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from .fk import fk, node_jacobian
-from .layout import kernel
+from .layout import inlined, kernel
 from .linalg import singular_values
 from .rows import loop_rows
 
@@ -31,7 +31,7 @@ def projected_task_jacobian(rb, lp, q, k, rows, freef, rank_tol, T, J1, v1, lerr
     singular_values(out, freef, sv)
 
 
-@kernel
+@inlined
 def _project_on_loops(rb, lp, T, rows, freef, rank_tol, J1, v1, lerr, Ja, Jb, out):
     """out[:rows] times the projector on the null space of the loop rows J1 D (see above)."""
     n = out.shape[1]
