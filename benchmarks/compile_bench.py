@@ -9,9 +9,11 @@ temporary directory), as on a machine that never ran CINEGEN:
 - every phase in one process, with the ten kernels that took longest (numba's compile events:
   the time inside a kernel's own compilation, its callees' compilations left out) and their
   count;
-- the app and its engine process side by side, as `cinegen serve` prepares (the phase locks of
-  `engine.prepare`: the engine process takes the step first, the app the rest): when the
-  engine's step is compiled (a drag then runs compiled) and when both are done;
+- as `cinegen serve` prepares, for a robot without obstacles and one with collision shapes: the
+  app (forward kinematics, analysis, collision), a helper process (the one-level solve) and
+  the engine process (the step first, then what the others have not taken: the phase locks of
+  `engine.prepare`) side by side: when the engine's step is compiled (a drag then runs
+  compiled) and when everything is;
 - every phase again from the warm cache (loading, not compiling).
 
     .venv/bin/python benchmarks/compile_bench.py [--quick]   (--quick: leaves out the per-phase runs)
@@ -65,7 +67,7 @@ def _result(proc: subprocess.Popen) -> dict:
 
 
 def run(quick: bool = False) -> str:
-    from cinegen_app.engine.prepare import APP_ORDER, ENGINE_ORDER, PHASES
+    from cinegen_app.engine.prepare import APP_ORDER, ENGINE_PHASES, HELPER_PHASES, PHASES
     out = ["cold compilation of the kernels (a new interpreter and an empty kernel cache each), s"]
     if not quick:
         for name, (label, _) in PHASES.items():
@@ -83,15 +85,19 @@ def run(quick: bool = False) -> str:
     out.append(f"  the kernels that took longest (own compilation, callees left out; {len(kernels)} "
                f"compilations in all, numba's own helpers included):")
     out += [f"    {name:<36} {s:6.1f}" for name, s in kernels[:10]]
-    with tempfile.TemporaryDirectory(prefix="cinegen-cold-") as cache:
-        t0 = time.perf_counter()
-        app = _child(APP_ORDER, cache)
-        engine = _child(ENGINE_ORDER[:4], cache)
-        a, e = _result(app), _result(engine)
-        wall = time.perf_counter() - t0
-    out.append(f"  the app ({', '.join(APP_ORDER)}) and an engine process ({', '.join(ENGINE_ORDER[:4])}) side by "
-               f"side: the engine's step compiled at {e['ends'].get('step', float('nan')):.1f}, both done at {wall:.1f} "
-               f"wall (app {a['seconds']:.1f}, engine {e['seconds']:.1f})")
+    app_phases = tuple(p for p in APP_ORDER if PHASES[p][1] != "solver")  # `cinegen serve`, engine processes
+    for label, app in (("a robot without obstacles", tuple(p for p in app_phases if p != "collision")),
+                       ("a robot with collision shapes", app_phases)):
+        engine = ENGINE_PHASES + (("collision",) if "collision" in app else ())
+        with tempfile.TemporaryDirectory(prefix="cinegen-cold-") as cache:
+            t0 = time.perf_counter()
+            procs = [_child(app, cache), _child(HELPER_PHASES, cache), _child(engine, cache)]
+            a, h, e = (_result(proc) for proc in procs)
+            wall = time.perf_counter() - t0
+        out.append(f"  as served, {label}: the app ({', '.join(app)}), a helper ({', '.join(HELPER_PHASES)}) "
+                   f"and the engine process ({', '.join(engine)}) side by side: the engine's step compiled at "
+                   f"{e['ends'].get('step', float('nan')):.1f}, everything at {wall:.1f} wall (app {a['seconds']:.1f}, "
+                   f"helper {h['seconds']:.1f}, engine {e['seconds']:.1f})")
     return "\n".join(out)
 
 

@@ -23,14 +23,24 @@ PHASES = {
     "forward": ("forward kinematics", "core"),
     "analysis": ("Jacobians and task analysis", "core"),
     "step": ("solver step", "solver"),
+    "lean": ("one-level solve", "solver"),
     "solve": ("solver solve", "solver"),
     "collision": ("collision avoidance", "collision"),
 }
+#: a phase compiles after these (when they are among the phases prepared): the solve calls the
+#: step and the one-level solve, compiled into it, so it loads them rather than compiling them
+#: a second time beside the process that has them
+NEEDS = {"solve": ("step", "lean")}
 #: the app's order (it draws first, then analyses; in an engine process's app the step comes
 #: last, from that process's cache); an engine process starts with the step: a drag runs compiled
-#: once it is there, while the other side compiles the solve
-APP_ORDER = ("forward", "analysis", "collision", "solve", "step")
-ENGINE_ORDER = ("forward", "step", "analysis", "solve", "collision")
+#: once it is there, while the other side compiles the one-level solve
+APP_ORDER = ("forward", "analysis", "collision", "lean", "step", "solve")
+ENGINE_ORDER = ("forward", "step", "analysis", "lean", "solve", "collision")
+#: what an engine process prepares at its start (collision avoidance: when first needed)
+ENGINE_PHASES = ("forward", "step", "analysis", "lean", "solve")
+#: what `cinegen serve` has a short-lived helper process compile beside the app and its engine
+#: process (the app itself steps no solver; the helper's memory is returned when it exits)
+HELPER_PHASES = ("lean",)
 
 
 def _tiny_robot():
@@ -58,6 +68,8 @@ def _run_phase(name: str) -> None:
         pose = kin.forward(q)[4]
         solver.step(q, {4: pose[:3, 3].copy()})
         solver.step(q, {4: pose})
+    elif name == "lean":
+        Solver(kin).compile_lean(q, {4: kin.forward(q)[4][:3, 3] + 0.01})
     elif name == "solve":
         Solver(kin).solve(q, {4: kin.forward(q)[4][:3, 3] + 0.01}, max_iterations=2)
     elif name == "collision":
@@ -116,21 +128,34 @@ def prepare(progress: Progress | None = None, *, phases: Sequence[str] = APP_ORD
         if finished is not None:
             finished(name)
 
-    for blocking in (False, True):  # first what nobody else compiles, then wait for the rest
-        for name in list(pending):
-            if progress is not None:
-                progress(done, total, PHASES[name][0])
-            with _phase_lock(name, blocking) as got:
-                if got:
-                    with plain.compiling():
-                        _run_phase(name)
-                    finish(name)
+    shown = None
+    while pending:
+        # first what nobody else compiles, then wait for the rest (one at a time: a phase waited
+        # for may free the phases that need it); a phase waits for those it needs (NEEDS)
+        for blocking in (False, True):
+            ran = False
+            for name in list(pending):
+                if any(n in pending for n in NEEDS.get(name, ())):
+                    continue
+                if progress is not None and (done, name) != shown:
+                    shown = (done, name)  # (once while it waits)
+                    progress(done, total, PHASES[name][0])
+                with _phase_lock(name, blocking) as got:
+                    if got:
+                        with plain.compiling():
+                            _run_phase(name)
+                        finish(name)
+                        ran = True
+                if ran and blocking:
+                    break
+            if ran:
+                break
     if progress is not None:
         progress(total, total, "ready")
     return time.perf_counter() - t0
 
 
-def prepare_in_background(phases: Sequence[str] = ENGINE_ORDER[:4]) -> "threading.Thread":
+def prepare_in_background(phases: Sequence[str] = ENGINE_PHASES) -> "threading.Thread":
     """`defer` the kernel groups and `prepare(phases=phases)` in a daemon thread (an engine
     process); the collision group is prepared when first needed. A failure is logged and the
     kernels then compile on first use."""
@@ -155,8 +180,44 @@ def prepare_in_background(phases: Sequence[str] = ENGINE_ORDER[:4]) -> "threadin
     return start(phases)
 
 
-def main() -> int:
-    """`make kernels`: compile (or load) every kernel, with a progress line per phase."""
+def cached(phase: str) -> bool:
+    """Whether the kernel cache already holds what `phase` compiles (its last kernel's index
+    file: numba writes one per kernel, `<module>.<name>-<line>.py<version>.nbi`)."""
+    from ..kinematics.kernels import CACHE_DIR
+    last = {"lean": "lean.lean_solve", "solve": "step.solve_kernel", "step": "step.step_kernel"}.get(phase)
+    if CACHE_DIR is None or last is None:
+        return False
+    return any((CACHE_DIR / "kernels").glob(f"{last}-*.nbi"))
+
+
+def start_helper(phases: Sequence[str] = HELPER_PHASES) -> "subprocess.Popen | None":
+    """A process of its own compiling `phases` into the shared kernel cache, side by side with the
+    app and its engine process (which then load them), and exiting; None when every phase is
+    cached already or the process cannot start. The caller ends it if it is still running when
+    the app exits (`end_helper`)."""
+    import subprocess
+    import sys
+    todo = [p for p in phases if not cached(p)]
+    if not todo:
+        return None
+    code = "import sys; from cinegen_app.engine.prepare import main; sys.exit(main(sys.argv[1:], quiet=True))"
+    try:
+        return subprocess.Popen([sys.executable, "-c", code, *todo], stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    except OSError:
+        return None
+
+
+def end_helper(proc: "subprocess.Popen | None") -> None:
+    """Stop a helper process still compiling (its phase locks free with it)."""
+    if proc is not None and proc.poll() is None:
+        proc.kill()
+        proc.wait()
+
+
+def main(argv: Sequence[str] | None = None, quiet: bool = False) -> int:
+    """`make kernels`: compile (or load) every kernel (or the phases named), with a progress line
+    per phase (none when quiet)."""
     import sys
 
     from ..kinematics.kernels import CACHE_DIR
@@ -164,8 +225,10 @@ def main() -> int:
     def show(done: int, total: int, label: str) -> None:
         print(f"compiling the kernels… {done}/{total} {label}" if done < total else
               f"kernels ready in {CACHE_DIR}", file=sys.stderr, flush=True)
-    seconds = prepare(show, phases=tuple(PHASES))
-    print(f"({seconds:.1f} s)", file=sys.stderr)
+    phases = tuple(argv) if argv else tuple(PHASES)
+    seconds = prepare(None if quiet else show, phases=phases)
+    if not quiet:
+        print(f"({seconds:.1f} s)", file=sys.stderr)
     return 0
 
 

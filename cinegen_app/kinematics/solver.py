@@ -304,6 +304,14 @@ class Solver:
         finally:
             self._pack_lock.release()
 
+    def compile_lean(self, q, targets) -> None:
+        """Compile (or load) the one-level solve kernel (`kernels.lean_solve`) on its own, for the
+        argument types `solve` passes it, and run it once from q (the result is dropped): the
+        solve kernel then loads it instead of compiling it (`engine.prepare`'s "lean" phase)."""
+        q0, free = self._prepare_q(q, None)
+        tg, ws = self._pack_step(targets, reuse=False)
+        kernels.lean_solve(self.kin.arrays, tg, ws, self._clip(q0), free, self._options(True))
+
     @property
     def compiled(self) -> bool:
         """Whether the steps run compiled here (False: as plain Python while the kernels compile
