@@ -22,6 +22,8 @@ Progress = Callable[[int, int, str], None]
 PHASES = {
     "forward": ("forward kinematics", "core"),
     "analysis": ("Jacobians and task analysis", "core"),
+    "rows": ("constraint rows", "solver"),
+    "linalg": ("task-priority solve", "solver"),
     "step": ("solver step", "solver"),
     "lean": ("one-level solve", "solver"),
     "solve": ("solver solve", "solver"),
@@ -30,17 +32,17 @@ PHASES = {
 #: a phase compiles after these (when they are among the phases prepared): the solve calls the
 #: step and the one-level solve, compiled into it, so it loads them rather than compiling them
 #: a second time beside the process that has them
-NEEDS = {"solve": ("step", "lean")}
+NEEDS = {"step": ("rows", "linalg"), "solve": ("step", "lean")}
 #: the app's order (it draws first, then analyses; in an engine process's app the step comes
 #: last, from that process's cache); an engine process starts with the step: a drag runs compiled
 #: once it is there, while the other side compiles the one-level solve
-APP_ORDER = ("forward", "analysis", "collision", "lean", "step", "solve")
-ENGINE_ORDER = ("forward", "step", "analysis", "lean", "solve", "collision")
+APP_ORDER = ("forward", "analysis", "collision", "lean", "linalg", "rows", "step", "solve")
+ENGINE_ORDER = ("forward", "rows", "linalg", "step", "analysis", "lean", "solve", "collision")
 #: what an engine process prepares at its start (collision avoidance: when first needed)
-ENGINE_PHASES = ("forward", "step", "analysis", "lean", "solve")
+ENGINE_PHASES = ("forward", "rows", "linalg", "step", "analysis", "lean", "solve")
 #: what `cinegen serve` has a short-lived helper process compile beside the app and its engine
 #: process (the app itself steps no solver; the helper's memory is returned when it exits)
-HELPER_PHASES = ("lean",)
+HELPER_PHASES = ("linalg", "lean")
 
 
 def _tiny_robot():
@@ -69,7 +71,9 @@ def _run_phase(name: str) -> None:
         solver.step(q, {4: pose[:3, 3].copy()})
         solver.step(q, {4: pose})
     elif name == "lean":
-        Solver(kin).compile_lean(q, {4: kin.forward(q)[4][:3, 3] + 0.01})
+        Solver(kin).compile_part("lean", q, {4: kin.forward(q)[4][:3, 3] + 0.01})
+    elif name in ("rows", "linalg"):
+        Solver(kin).compile_part(name, q, {4: kin.forward(q)[4]})
     elif name == "solve":
         Solver(kin).solve(q, {4: kin.forward(q)[4][:3, 3] + 0.01}, max_iterations=2)
     elif name == "collision":
@@ -184,7 +188,8 @@ def cached(phase: str) -> bool:
     """Whether the kernel cache already holds what `phase` compiles (its last kernel's index
     file: numba writes one per kernel, `<module>.<name>-<line>.py<version>.nbi`)."""
     from ..kinematics.kernels import CACHE_DIR
-    last = {"lean": "lean.lean_solve", "solve": "step.solve_kernel", "step": "step.step_kernel"}.get(phase)
+    last = {"lean": "lean.lean_solve", "solve": "step.solve_kernel", "step": "step.step_kernel",
+            "rows": "rows.evaluate", "linalg": "linalg.priority_solve_levels"}.get(phase)
     if CACHE_DIR is None or last is None:
         return False
     return any((CACHE_DIR / "kernels").glob(f"{last}-*.nbi"))

@@ -304,13 +304,35 @@ class Solver:
         finally:
             self._pack_lock.release()
 
-    def compile_lean(self, q, targets) -> None:
-        """Compile (or load) the one-level solve kernel (`kernels.lean_solve`) on its own, for the
-        argument types `solve` passes it, and run it once from q (the result is dropped): the
-        solve kernel then loads it instead of compiling it (`engine.prepare`'s "lean" phase)."""
+    def compile_part(self, part: str, q, targets) -> None:
+        """Compile (or load) one part of the solver's kernels on its own, for the argument types the
+        step and the solve pass it, and run it once from q (the result is dropped): "lean" the
+        one-level solve (`kernels.lean_solve`), "rows" the constraint rows (`kernels.evaluate`, `kernels.sanitize_targets`),
+        "linalg" the task-priority solve (`kernels.priority_solve_levels`). The kernels calling
+        it then load it instead of compiling it (`engine.prepare`'s phases of those names)."""
         q0, free = self._prepare_q(q, None)
+        q0 = self._clip(q0)
         tg, ws = self._pack_step(targets, reuse=False)
-        kernels.lean_solve(self.kin.arrays, tg, ws, self._clip(q0), free, self._options(True))
+        rb, opts = self.kin.arrays, self._options(part == "lean")
+        if part == "lean":
+            kernels.lean_solve(rb, tg, ws, q0, free, opts)
+            return
+        ws.q[:] = q0
+        if part == "rows":
+            kernels.sanitize_targets(tg.pose, opts[layout.O_TARGET_CLIP_M])
+            kernels.evaluate(rb, self.loops, tg, opts, ws.q, ws, True, True, ws.ev0)
+            return
+        if part != "linalg":
+            raise ValueError(f"unknown kernel part {part!r}: lean, rows or linalg")
+        # the rows to solve, by the plain twin (the rows may not be compiled in this process)
+        kernels.plain.plain(kernels.evaluate)(rb, self.loops, tg, opts, ws.q, ws, True, True, ws.ev0)
+        vec = ws.vec
+        vec[layout.V_FREEF][:] = 1.0
+        vec[layout.V_Z][:] = 0.0
+        kernels.priority_solve_levels(ws.J1, ws.v1, ws.J2, ws.v2, ws.rlev, ws.lm.shape[0], vec[layout.V_FREEF],
+                                      vec[layout.V_Z], opts[layout.O_RANK_TOL], opts[layout.O_DAMP_EPS],
+                                      opts[layout.O_LOOP_DAMP_MAX], opts[layout.O_DAMP_MAX], vec[layout.V_DQ],
+                                      vec[layout.V_DQN], ws.sv, 0.0)
 
     @property
     def compiled(self) -> bool:

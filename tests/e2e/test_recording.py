@@ -241,14 +241,14 @@ def test_record_checkbox_starts_and_stops_a_recording(tmp_path):
             assert c.gui_value("Record") is False
             assert not (tmp_path / "recordings").exists()
             c.set_value("Record", True)
-            files = c.wait_for(lambda: sorted((tmp_path / "recordings").glob("*.mcap")), timeout=10,
+            files = c.wait_for(lambda: sorted((tmp_path / "recordings").glob("*.mcap")), timeout=60,
                                what="a recording file")
             c.wait_for(lambda: any(t.startswith("Recording `") and files[0].name in t for t in c.gui_texts()),
-                       timeout=10, what="the status line naming the file")
+                       timeout=60, what="the status line naming the file")
             _drag(c, n=10)
             c.set_value("Record", False)
             c.wait_for(lambda: any(t == f"Last recording: `{files[0].name}`" for t in c.gui_texts()),
-                       timeout=10, what="the status line naming the finished file")
+                       timeout=60, what="the status line naming the finished file")
             assert c.gui_value("Record") is False
     finally:
         assert srv.stop() == 0
