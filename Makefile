@@ -55,7 +55,7 @@ demo-task: $(STAMP)
 	$(VENV)/bin/cinegen task run robots/panda-table.raff robots/tasks/panda-pick.task.json \
 	  --driver zenoh --zenoh-connect tcp/127.0.0.1:7448
 
-# The compiled kernels (numba), once, before the tests: 1-2 minutes on a new machine, with a
+# The compiled kernels (numba), once, before the tests: about a minute on a new machine, with a
 # progress line; a second or two when ~/.cache/cinegen/numba (CINEGEN_CACHE_DIR) has them.
 kernels: $(STAMP)
 	$(PY) -c 'import sys; from cinegen_app.engine.prepare import main; sys.exit(main())'

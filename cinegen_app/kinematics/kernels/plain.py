@@ -1,6 +1,6 @@
 """Compiled or plain: every kernel runs as plain Python until its group is compiled in this process.
 
-A cold start compiles the kernels for one to two minutes on two cores. Meanwhile the app already
+A cold start compiles the kernels for about half a minute on two cores. Meanwhile the app already
 draws and drags the robot: a Python caller runs a kernel through `run` / `bind.call_bound`, which
 take the kernel's plain-Python twin (`plain`) until `mark_ready(group)` says the compiled code is
 loaded here (`engine.prepare` calls it), and the compiled entry point from then on. The two
