@@ -308,9 +308,11 @@ class RobotView:
         n = self.poses.publish(poses)
         if n:  # parallelogram bars follow their links (not counted: they move only when links do)
             for b, hs in self.bars:
+                # both bars are their link's frame shifted: its quaternion, from the batch above
+                q = tuple(self.poses.quat(poses, b.node).tolist())
                 for h, T in zip(hs, b.poses(poses)):
-                    fastpose.set_position(h, tuple(float(x) for x in T[:3, 3]))
-                    fastpose.set_wxyz(h, tuple(float(x) for x in matrix_to_quat_wxyz(T[:3, :3])))
+                    fastpose.set_position(h, tuple(T[:3, 3].tolist()))
+                    fastpose.set_wxyz(h, q)
         return n
 
     def remove(self) -> None:
