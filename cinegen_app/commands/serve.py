@@ -199,8 +199,9 @@ def main(args) -> int:
         # the first robot's engine process imports and prepares meanwhile; a spare for the next
         # robot is kept only where the Robot dropdown offers several (else 120 MB idle)
         prestart(keep=not args.files or len(args.files) > 1)
-        # and a helper compiles the one-level solve meanwhile, which the engine process then
-        # loads (engine.prepare.HELPER_PHASES; nothing to do with a warm cache)
+        # and a helper process compiles parts of the solver meanwhile (the task-priority solve,
+        # the one-level solve), which the engine process then loads (engine.prepare.HELPER_PHASES;
+        # not started with a warm cache)
         import atexit
 
         from ..engine.prepare import end_helper, start_helper

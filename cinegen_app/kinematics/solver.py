@@ -307,9 +307,10 @@ class Solver:
     def compile_part(self, part: str, q, targets) -> None:
         """Compile (or load) one part of the solver's kernels on its own, for the argument types the
         step and the solve pass it, and run it once from q (the result is dropped): "lean" the
-        one-level solve (`kernels.lean_solve`), "rows" the constraint rows (`kernels.evaluate`, `kernels.sanitize_targets`),
-        "linalg" the task-priority solve (`kernels.priority_solve_levels`). The kernels calling
-        it then load it instead of compiling it (`engine.prepare`'s phases of those names)."""
+        one-level solve (`kernels.lean_solve`), "rows" the constraint rows (`kernels.evaluate`,
+        `kernels.sanitize_targets`), "linalg" the task-priority solve
+        (`kernels.priority_solve_levels`). The kernels calling it then load it instead of
+        compiling it (`engine.prepare`'s phases of those names)."""
         q0, free = self._prepare_q(q, None)
         q0 = self._clip(q0)
         tg, ws = self._pack_step(targets, reuse=False)
