@@ -131,3 +131,33 @@ def test_singular_values_match_numpy(seed, m, n):
     k = K.singular_values(A, freef, out)
     assert k == min(m, n)
     assert np.allclose(out, np.linalg.svd(A * freef, compute_uv=False), atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from([1e-6, 1e-3, 0.2]), st.booleans())
+def test_sanitize_targets_takes_the_closest_rotation(seed, noise, reflect):
+    """Truth: numpy's SVD polar factor U V^T (det +1: the smallest singular direction flipped for
+    a reflection) of a target rotation that is off by `noise` (or mirrored): the same rotation, or
+    for a reflection one as close to it; compiled and plain Python alike, the position and the
+    last row kept."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(3, 3))
+    Q0, _ = np.linalg.qr(A)
+    M = Q0 @ np.diag([1.0, 1.0, -1.0 if reflect else 1.0]) + rng.normal(0.0, noise, (3, 3))
+    U, _, Vt = np.linalg.svd(M)
+    if np.linalg.det(U @ Vt) < 0:
+        U[:, 2] = -U[:, 2]
+    want = U @ Vt
+    for run in (K.sanitize_targets, K.sanitize_targets.py_func):
+        tp = np.zeros((1, 4, 4))
+        tp[0, :3, :3] = M
+        tp[0, :3, 3] = [0.1, -0.2, 0.3]
+        tp[0, 3, 3] = 1.0
+        assert run(tp, 10.0) == 0
+        R = tp[0, :3, :3]
+        assert np.abs(R @ R.T - np.eye(3)).max() < 1e-12 and abs(np.linalg.det(R) - 1.0) < 1e-12
+        if reflect:  # which direction flips is ill-conditioned (near-equal singular values): as close
+            assert np.linalg.norm(R - M) < np.linalg.norm(want - M) + 1e-12
+        else:  # the polar factor of a non-singular matrix is unique
+            assert np.abs(R - want).max() < 1e-9
+        assert np.allclose(tp[0, :3, 3], [0.1, -0.2, 0.3]) and np.array_equal(tp[0, 3], [0.0, 0.0, 0.0, 1.0])
