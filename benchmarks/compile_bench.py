@@ -10,10 +10,10 @@ temporary directory), as on a machine that never ran CINEGEN:
   the time inside a kernel's own compilation, its callees' compilations left out) and their
   count;
 - as `cinegen serve` prepares, for a robot without obstacles and one with collision shapes: the
-  app (forward kinematics, analysis, collision), a helper process (the one-level solve) and
-  the engine process (the step first, then what the others have not taken: the phase locks of
-  `engine.prepare`) side by side: when the engine's step is compiled (a drag then runs
-  compiled) and when everything is;
+  app (forward kinematics, analysis, collision), a helper process (the task-priority solve, the
+  one-level solve) and the engine process (the rows and the step first, then what the others
+  have not taken: the phase locks of `engine.prepare`) side by side: when the engine's step is
+  compiled (a drag then runs compiled) and when everything is;
 - every phase again from the warm cache (loading, not compiling).
 
     .venv/bin/python benchmarks/compile_bench.py [--quick]   (--quick: leaves out the per-phase runs)

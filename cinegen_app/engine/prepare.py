@@ -29,13 +29,14 @@ PHASES = {
     "solve": ("solver solve", "solver"),
     "collision": ("collision avoidance", "collision"),
 }
-#: a phase compiles after these (when they are among the phases prepared): the solve calls the
-#: step and the one-level solve, compiled into it, so it loads them rather than compiling them
-#: a second time beside the process that has them
+#: a phase compiles after these (when they are among the phases prepared): the step calls the
+#: rows and the task-priority solve, the solve the step and the one-level solve, each compiled
+#: into its caller, so it loads them rather than compiling them a second time beside the process
+#: that has them
 NEEDS = {"step": ("rows", "linalg"), "solve": ("step", "lean")}
 #: the app's order (it draws first, then analyses; in an engine process's app the step comes
-#: last, from that process's cache); an engine process starts with the step: a drag runs compiled
-#: once it is there, while the other side compiles the one-level solve
+#: last, from that process's cache); an engine process starts with the rows and the step: a drag
+#: runs compiled once the step is there, while the others compile the rest
 APP_ORDER = ("forward", "analysis", "collision", "lean", "linalg", "rows", "step", "solve")
 ENGINE_ORDER = ("forward", "rows", "linalg", "step", "analysis", "lean", "solve", "collision")
 #: what an engine process prepares at its start (collision avoidance: when first needed)
