@@ -28,6 +28,7 @@ def _converged(v):
 def _client(app):
     cl = Client.connect(f"http://127.0.0.1:{app.server.get_port()}")
     cl.wait_for(lambda: {"+Z", "Jog step", "Undo", "Snap (mm)"} <= set(cl.gui_labels()), what="Drive controls")
+    cl.wait_for_scene()  # the controls may come before the scene's nodes
     return cl
 
 
@@ -78,6 +79,7 @@ def test_snap_puts_a_dragged_target_on_the_world_grid(delta):
         opts = app.panels.drive.options
         wait_until(lambda: abs(opts.snap_m - 0.005) < 1e-12 and opts.frame == "world", what="snap set")
         name = "/robots/minidelta/gizmos/30"
+        cl.wait_for(lambda: cl.has_node(name), what=f"the gizmo {name}")
         start = cl.pose(name)
         path = [start.copy() for _ in range(3)]
         for k, T in enumerate(path):
