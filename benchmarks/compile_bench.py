@@ -3,17 +3,18 @@
 Every figure is a new interpreter with a fresh, empty kernel cache (CINEGEN_CACHE_DIR in a new
 temporary directory), as on a machine that never ran CINEGEN:
 
-- each phase of `engine.prepare` alone (forward kinematics, task analysis, solver step,
-  solver solve, collision): what a process compiles for it (a phase compiles the kernels it calls, the forward
+- each phase of `engine.prepare` alone (forward kinematics, task analysis, constraint rows,
+  task-priority solve, solver step and solve, one-level solve, collision): what a process compiles for it (a phase compiles the kernels it calls, the forward
   kinematics included);
 - every phase in one process, with the ten kernels that took longest (numba's compile events:
   the time inside a kernel's own compilation, its callees' compilations left out) and their
   count;
 - as `cinegen serve` prepares, for a robot without obstacles and one with collision shapes: the
-  app (forward kinematics, analysis, collision), a helper process (the task-priority solve, the
-  one-level solve) and the engine process (the rows and the step first, then what the others
-  have not taken: the phase locks of `engine.prepare`) side by side: when the engine's step is
-  compiled (a drag then runs compiled) and when everything is;
+  app (forward kinematics, collision; the analysis it loads), a helper process (the
+  task-priority solve, the analysis, the one-level solve: it takes their locks first) and the
+  engine process (the rows and the step first, then what the others have not taken: the phase
+  locks of `engine.prepare`) side by side: when the engine's step is compiled (a drag then runs
+  compiled) and when everything is;
 - every phase again from the warm cache (loading, not compiling).
 
     .venv/bin/python benchmarks/compile_bench.py [--quick]   (--quick: leaves out the per-phase runs)
@@ -46,17 +47,20 @@ class Listener(ev.Listener):
             stack[-1][2] += d
 ev.register("numba:compile", Listener())
 t0 = time.perf_counter()
-from cinegen_app.engine.prepare import prepare
+from cinegen_app.engine.prepare import hold, prepare
 ends = {}
+if sys.argv[2:] == ["held"]:  # a helper process: its phases' locks first, then a line saying so
+    hold(tuple(sys.argv[1].split(",")))
+    print("held", flush=True)
 prepare(phases=tuple(sys.argv[1].split(",")), finished=lambda name: ends.setdefault(name, time.perf_counter() - t0))
 print(json.dumps({"seconds": time.perf_counter() - t0, "kernels": excl, "ends": ends}))
 """
 
 
-def _child(phases, cache: str) -> subprocess.Popen:
+def _child(phases, cache: str, held: bool = False) -> subprocess.Popen:
     env = dict(os.environ, CINEGEN_CACHE_DIR=cache, PYTHONPATH=str(REPO))
-    return subprocess.Popen([sys.executable, "-c", _CHILD, ",".join(phases)], cwd=str(REPO), env=env,
-                            stdout=subprocess.PIPE, text=True)
+    return subprocess.Popen([sys.executable, "-c", _CHILD, ",".join(phases), *(["held"] if held else [])],
+                            cwd=str(REPO), env=env, stdout=subprocess.PIPE, text=True)
 
 
 def _result(proc: subprocess.Popen) -> dict:
@@ -90,9 +94,12 @@ def run(quick: bool = False) -> str:
                        ("a robot with collision shapes", app_phases)):
         engine = ENGINE_PHASES + (("collision",) if "collision" in app else ())
         with tempfile.TemporaryDirectory(prefix="cinegen-cold-") as cache:
+            # as `cinegen serve`: the engine process and the helper start together; the app
+            # prepares once the helper holds its phases (it then loads those, compiling none)
             t0 = time.perf_counter()
-            procs = [_child(app, cache), _child(HELPER_PHASES, cache), _child(engine, cache)]
-            a, h, e = (_result(proc) for proc in procs)
+            helper, eng = _child(HELPER_PHASES, cache, held=True), _child(engine, cache)
+            helper.stdout.readline()
+            a, h, e = (_result(proc) for proc in (_child(app, cache), helper, eng))
             wall = time.perf_counter() - t0
         out.append(f"  as served, {label}: the app ({', '.join(app)}), a helper ({', '.join(HELPER_PHASES)}) "
                    f"and the engine process ({', '.join(engine)}) side by side: the engine's step compiled at "

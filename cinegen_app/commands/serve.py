@@ -192,20 +192,22 @@ def main(args) -> int:
     # solver kernels only when it first solves (a task, a loop to close), ~25 MB less meanwhile
     on_demand = {"collision": lambda: preparation.add("collision")}
     if engine_kind == "process":
-        on_demand["solver"] = lambda: (preparation.add("solve"), preparation.add("step"))
+        on_demand["solver"] = lambda: (preparation.add("step"), preparation.add("lean"))
     plain.defer(on_demand=on_demand)
+    helper = None
     if engine_kind == "process":
         from ..engine.remote import prestart
         # the first robot's engine process imports and prepares meanwhile; a spare for the next
         # robot is kept only where the Robot dropdown offers several (else 120 MB idle)
         prestart(keep=not args.files or len(args.files) > 1)
-        # and a helper process compiles parts of the solver meanwhile (the task-priority solve,
-        # the one-level solve), which the engine process then loads (engine.prepare.HELPER_PHASES;
-        # not started with a warm cache)
+        # and a helper process compiles the task-priority solve, the analysis and the one-level
+        # solve meanwhile, which the app and the engine process then load
+        # (engine.prepare.HELPER_PHASES; not started with a warm cache)
         import atexit
 
         from ..engine.prepare import end_helper, start_helper
-        atexit.register(end_helper, start_helper())
+        helper = start_helper()
+        atexit.register(end_helper, helper)
 
     # 1. robots: explicit files must all load; the library skips bad files with a warning
     sources: list[Source] = []
@@ -236,9 +238,12 @@ def main(args) -> int:
     from ..engine.prepare import APP_ORDER, PHASES
     first = sources[0].doc  # None for a library URDF robot listed without loading
     wanted = first is not None and _wants_collision(first)
-    solver_phases = () if engine_kind == "process" else ("solve", "step")
+    solver_phases = () if engine_kind == "process" else ("step", "lean")
+    # the app waits for the helper to take its phases (it compiles none of them itself then)
+    from ..engine.prepare import HELPER_PHASES, wait_held
+    gates = {} if helper is None else {p: (lambda: wait_held(helper)) for p in HELPER_PHASES}
     preparation.start([p for p in APP_ORDER if (p != "collision" or wanted)
-                       and (PHASES[p][1] != "solver" or p in solver_phases)])
+                       and (PHASES[p][1] != "solver" or p in solver_phases)], before=gates)
 
     # roles (docs/sharing.md): a token makes every client without it a viewer
     from ..scene.access.roles import print_urls, resolve_token

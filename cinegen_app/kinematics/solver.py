@@ -245,10 +245,18 @@ class Solver:
             {**self._no_reports} if self._no_reports else {},
         )
 
-    def _run(self, kernel, q, free, tg, ws, opts, use_null, targets, rb=None):
-        """Run a step or solve kernel; returns copies of (q_out, info, sv, hit)."""
-        kernels.call_bound(kernel, self.kin.arrays if rb is None else rb, self.loops, tg, ws, q, free,
-                     self._home_q(), opts, use_null)
+    def _run(self, iterate, q, free, tg, ws, opts, use_null, targets, rb=None):
+        """One step (iterate False) or a solve; returns copies of (q_out, info, sv, hit). A solve on
+        one priority level without loops or null-space objective takes the normal equations
+        (`kernels.lean_solve`) when the options ask for them (`O_LEAN_SOLVE`). rb: the robot's
+        arrays (None: `kin.arrays`)."""
+        rb = self.kin.arrays if rb is None else rb
+        if (iterate and opts[layout.O_LEAN_SOLVE] > 0.0 and self.loops.a.shape[0] == 0
+                and ws.lm.shape[0] == 1 and not use_null):
+            kernels.call_bound(kernels.lean_solve, rb, tg, ws, q, free, opts)
+        else:
+            kernels.call_bound(kernels.step_kernel, rb, self.loops, tg, ws, q, free, self._home_q(), opts,
+                               use_null, iterate)
         info = ws.info
         if info[layout.I_BAD_Q] != 0.0 or info[layout.I_BAD_TARGET] != 0.0:
             _raise_bad_input(info, targets)
@@ -290,12 +298,12 @@ class Solver:
         if not self._pack_lock.acquire(blocking=False):  # another thread is stepping
             q, free = self._prepare_q(q, locked)
             tg, ws = self._pack_step(targets, reuse=False)
-            return self._result(*self._run(kernels.step_kernel, q, free, tg, ws, opts, use_null, targets))
+            return self._result(*self._run(False, q, free, tg, ws, opts, use_null, targets))
         try:
             q, free = self._prepare_q(q, locked)
             tg, ws = self._pack_step(targets, reuse=True)
             kernels.call_bound(kernels.step_kernel, self.kin.arrays, self.loops, tg, ws, q, free, self._home_q(),
-                         opts, use_null)
+                               opts, use_null, False)
             info = ws.info
             if info[layout.I_BAD_TARGET] != 0.0 or info[layout.I_BAD_Q] != 0.0:
                 self._pack_key = None  # the arrays are rebuilt from scratch next time
@@ -411,8 +419,8 @@ class Solver:
                     opts[index] = value
         use_null = bool(self.options.solve_secondary if secondary is None else secondary)
         if not restarts:  # the common case, without the bookkeeping of restarts
-            return self._result(*self._run(kernels.solve_kernel, q, free, tg, ws, opts, use_null, targets))
-        run = functools.partial(self._run, kernels.solve_kernel, free=free, tg=tg, ws=ws, opts=opts,
+            return self._result(*self._run(True, q, free, tg, ws, opts, use_null, targets))
+        run = functools.partial(self._run, True, free=free, tg=tg, ws=ws, opts=opts,
                                 use_null=use_null, targets=targets)
         best = _copy_sv(run(q))
         tries = 0

@@ -35,12 +35,17 @@ class Preparation:
         self._handles: tuple | None = None
         self._lock = threading.Lock()
         self._phases: list[str] = []
+        self._before: dict[str, Callable[[], None]] = {}
         self._done = threading.Event()
         self._thread: threading.Thread | None = None
         self._t0 = time.perf_counter()
 
-    def start(self, phases: Sequence[str] | None = None) -> "Preparation":
+    def start(self, phases: Sequence[str] | None = None,
+              before: dict[str, Callable[[], None]] | None = None) -> "Preparation":
+        """Prepare `phases` (default `APP_ORDER`) in the background; `before[phase]()` is called
+        once before that phase (`engine.prepare.prepare`)."""
         from ..engine.prepare import APP_ORDER
+        self._before = dict(before or {})
         self._phases = [p for p in (APP_ORDER if phases is None else phases)]
         self._t0 = time.perf_counter()
         self._thread = threading.Thread(target=self._run, name="cinegen-prepare", daemon=True)
@@ -77,7 +82,7 @@ class Preparation:
                     self._done.set()
                     break
             try:
-                prepare(self._progress, phases=todo)
+                prepare(self._progress, phases=todo, before=self._before)
             except Exception as exc:  # the kernels compile on first use instead
                 self.error = exc
                 log.warning("preparing the solver failed: %s: %s", type(exc).__name__, exc)

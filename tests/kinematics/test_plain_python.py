@@ -21,13 +21,16 @@ def plain_python(monkeypatch):
                 monkeypatch.setattr(module, name, obj.py_func)
 
 
-def run(kernel, solver, q, targets, locked=None, opts=None, use_null=True):
+def run(kernel, solver, q, targets, locked=None, opts=None, use_null=True, iterate=False):
     q, free = solver._prepare_q(q, locked)
     tg, ws = solver._pack_step(targets, reuse=False)
-    o = solver._options(kernel is step.solve_kernel).copy()
+    o = solver._options(iterate).copy()
     for key, value in (opts or {}).items():
         o[key] = value
-    kernel(solver.kin.arrays, solver.loops, tg, ws, q, free, solver._home_q(), o, use_null)
+    if kernel in (lean.lean_solve, kernels.lean_solve):
+        kernel(solver.kin.arrays, tg, ws, q, free, o)
+    else:
+        kernel(solver.kin.arrays, solver.loops, tg, ws, q, free, solver._home_q(), o, use_null, iterate)
     return ws.q_out.copy(), ws.info.copy()
 
 
@@ -46,16 +49,19 @@ def cases(panda_kin, delta_setup):
 
 def test_step_and_solve_as_plain_python(panda_kin, delta_setup, plain_python):
     """Truth: the compiled kernels (numba) on the same inputs: a serial arm with a lock, a closed
-    loop mechanism, a mimic gripper; one step and a 4-iteration solve."""
+    loop mechanism, a mimic gripper; one step, a 4-iteration solve with and without the
+    null-space objective, and the one-level solve (normal equations) where there are no loops."""
     for kin, q, targets, locked in cases(panda_kin, delta_setup):
         solver = Solver(kin)
-        # the solve without the secondary objective: the normal-equation solve where there are no loops
-        for plain, compiled, use_null in ((step.step_kernel, kernels.step_kernel, True),
-                                          (step.solve_kernel, kernels.solve_kernel, True),
-                                          (step.solve_kernel, kernels.solve_kernel, False)):
-            extra = {} if plain is step.step_kernel else {O_MAX_ITERATIONS: 4}
-            qp, ip = run(plain, solver, q, targets, locked, extra, use_null)
-            qc, ic = run(compiled, solver, q, targets, locked, extra, use_null)
+        runs = [(step.step_kernel, kernels.step_kernel, True, False),
+                (step.step_kernel, kernels.step_kernel, True, True),
+                (step.step_kernel, kernels.step_kernel, False, True)]
+        if not kin.loops:
+            runs.append((lean.lean_solve, kernels.lean_solve, False, True))
+        for plain, compiled, use_null, iterate in runs:
+            extra = {O_MAX_ITERATIONS: 4} if iterate else {}
+            qp, ip = run(plain, solver, q, targets, locked, extra, use_null, iterate)
+            qc, ic = run(compiled, solver, q, targets, locked, extra, use_null, iterate)
             assert np.allclose(qp, qc, atol=1e-10)
             assert ip[I_STATUS] == ic[I_STATUS]
             # round-off may tip the convergence test one iteration earlier or later

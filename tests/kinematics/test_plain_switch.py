@@ -123,26 +123,27 @@ def test_a_taken_phase_is_prepared_after_the_others():
     assert labels == ["forward kinematics", "Jacobians and task analysis", "forward kinematics"]
 
 
-def test_the_solve_waits_for_the_step_it_calls():
-    """The solve compiles the step and the one-level solve into it (NEEDS): with the step taken
-    by another process (its lock held here) the free one-level solve runs, the solve waits for
-    the step instead of compiling the step's kernels a second time."""
+def test_the_step_waits_for_the_rows_and_solve_it_calls():
+    """The step compiles the constraint rows and the task-priority solve into it (NEEDS): with the
+    task-priority solve taken by another process (its lock held here) the free rows run, the
+    step waits for the solve instead of compiling its kernels a second time."""
     from cinegen_app.kinematics.kernels import CACHE_DIR
     if CACHE_DIR is None:
         pytest.fail("the kernels have no cache directory here: the phase locks are not used")
     order: list[str] = []
     shown: list[str] = []
-    with prepare_module._phase_lock("step", blocking=True):
+    with prepare_module._phase_lock("linalg", blocking=True):
         thread = threading.Thread(target=lambda: prepare_module.prepare(
-            lambda done, total, label: shown.append(label), phases=("step", "solve", "lean"), finished=order.append))
+            lambda done, total, label: shown.append(label), phases=("step", "linalg", "rows"), finished=order.append))
         thread.start()
-        while order != ["lean"] or shown[-1] != "solver step":  # the lean solve done, waiting for the step
-            assert thread.is_alive() and "solve" not in order
+        # the rows done, waiting for the task-priority solve
+        while order != ["rows"] or shown[-1] != "task-priority solve":
+            assert thread.is_alive() and "step" not in order
             threading.Event().wait(0.01)
-        assert "solve" not in order
+        assert "step" not in order
     thread.join(120)
-    assert order == ["lean", "step", "solve"]
-    assert prepare_module.start_helper(("lean",)) is None  # cached now: no helper process
+    assert order == ["rows", "linalg", "step"]
+    assert prepare_module.start_helper(("linalg",)) is None  # cached now: no helper process
 
 
 def test_a_compiled_step_is_taken_before_its_group_is_ready(monkeypatch):

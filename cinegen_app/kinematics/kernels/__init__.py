@@ -12,10 +12,10 @@ from .layout import (CACHE_DIR, HAVE_NUMBA, LoopArrays, RobotArrays, TargetArray
 from .lean import damped_normal_solve, lean_solve
 from .linalg import loop_block, priority_solve, priority_solve_levels, singular_values, small_svd
 from .rows import evaluate, loop_rows, sanitize_targets, target_rows
-from .step import solve_kernel, step_kernel
+from .step import step_kernel
 from .task import projected_task_jacobian
 
 __all__ = ["bind", "call_bound", "run", "RobotArrays", "LoopArrays", "TargetArrays", "Workspace", "make_workspace", "fk",
            "node_jacobian", "sync_mimic", "loop_rows", "target_rows", "evaluate", "sanitize_targets",
            "small_svd", "singular_values", "damped_normal_solve", "lean_solve", "loop_block", "priority_solve",
-           "priority_solve_levels", "step_kernel", "solve_kernel", "projected_task_jacobian", "CACHE_DIR", "HAVE_NUMBA"]
+           "priority_solve_levels", "step_kernel", "projected_task_jacobian", "CACHE_DIR", "HAVE_NUMBA"]

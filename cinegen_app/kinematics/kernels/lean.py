@@ -15,7 +15,7 @@ from .layout import (I_ACCEPTED, I_ITER, I_LOOP_ERR, I_LOOP_ERR_M, I_LOOP_ERR_RA
                      S_CONVERGED, S_LIMITED, S_MAX_ITER, S_STALLED, V_DQ, V_FIXED_DQ, V_FREEF, V_QT,
                      inlined, kernel)
 from .linalg import cholesky_solve, singular_values
-from .rows import target_rows
+from .rows import target_rows, validate
 
 
 @inlined
@@ -120,7 +120,10 @@ def lean_solve(rb, tg, ws, q0, free, opts):
     objective: the same iteration (bounded steps, hard limits, never-worse acceptance with step
     halving, the stall test) with the damped least squares taken on the normal equations
     (`damped_normal_solve`, mu = solve_max_damping^2 + solve_error_damping |e|^2). The singular
-    values reported are the final configuration's (one SVD). q0 and the targets are validated."""
+    values reported are the final configuration's (one SVD). q0 and the targets are validated first
+    (as by `step_kernel`)."""
+    if not validate(tg, ws, q0, opts):
+        return
     n = q0.shape[0]
     m = ws.J2.shape[0]
     info = ws.info

@@ -8,7 +8,8 @@ import numpy as np
 
 from .fk import fk, node_jacobian
 from .layout import (E_LOOP, E_LOOP_M, E_LOOP_RAD, E_MERIT, E_TERR_M, E_TERR_RAD, E_WORST_LOOP,
-                     LOOP_REVOLUTE, LOOP_RIGID, LOOP_ROWS, O_CLAMP_M, O_CLAMP_RAD, inlined, kernel)
+                     I_BAD_Q, I_BAD_TARGET, LOOP_REVOLUTE, LOOP_RIGID, LOOP_ROWS, O_CLAMP_M, O_CLAMP_RAD,
+                     O_TARGET_CLIP_M, inlined, kernel)
 from .linalg import small_svd
 
 
@@ -353,3 +354,18 @@ def evaluate(rb, lp, tg, opts, q, ws, want_loop_jac, want_target_jac, out):
     out[E_LOOP_M] = lwm
     out[E_LOOP_RAD] = lwr
     out[E_WORST_LOOP] = worst
+
+
+@inlined
+def validate(tg, ws, q_in, opts):
+    """Check q_in (info[I_BAD_Q] = 1 on NaN / inf) and sanitize the targets in place
+    (info[I_BAD_TARGET] = the `sanitize_targets` code); True when both are fine."""
+    info = ws.info
+    info[I_BAD_Q] = 0.0
+    for j in range(q_in.shape[0]):
+        if not math.isfinite(q_in[j]):
+            info[I_BAD_Q] = 1.0
+            return False
+    bad = sanitize_targets(tg.pose, opts[O_TARGET_CLIP_M])
+    info[I_BAD_TARGET] = bad
+    return bad == 0

@@ -17,9 +17,8 @@ from .layout import (E_LOOP, E_LOOP_M, E_LOOP_RAD, E_MERIT, E_TERR_M, E_TERR_RAD
                      O_LEAN_SOLVE, O_TARGET_CLIP_M, O_TOL_M, O_TOL_RAD, S_CONVERGED, S_DIVERGED, S_LIMITED,
                      S_MAX_ITER, S_STALLED, V_DQ, V_DQC, V_DQCN, V_DQN, V_FIXED_DQ, V_FREEC, V_FREEF,
                      V_QT, V_Z, V_Z0, inlined, kernel)
-from .lean import lean_solve
 from .linalg import priority_solve, priority_solve_levels
-from .rows import evaluate, sanitize_targets
+from .rows import evaluate, validate
 
 
 @inlined
@@ -207,28 +206,8 @@ def step_status(accepted, any_hit, frac, evv, opts):
 
 
 @inlined
-def validate(tg, ws, q_in, opts):
-    """Check q_in (info[I_BAD_Q] = 1 on NaN / inf) and sanitize the targets in place
-    (info[I_BAD_TARGET] = the `sanitize_targets` code); True when both are fine."""
-    info = ws.info
-    info[I_BAD_Q] = 0.0
-    for j in range(q_in.shape[0]):
-        if not math.isfinite(q_in[j]):
-            info[I_BAD_Q] = 1.0
-            return False
-    bad = sanitize_targets(tg.pose, opts[O_TARGET_CLIP_M])
-    info[I_BAD_TARGET] = bad
-    return bad == 0
-
-
-@kernel
-def step_kernel(rb, lp, tg, ws, q_in, free, home, opts, use_null):
-    """One bounded, never-worse step from q_in (see `Solver.step`) into ws.q_out, ws.info, ws.sv,
-    ws.hit. q_in and the targets are validated first (info[I_BAD_Q] / info[I_BAD_TARGET] != 0:
-    nothing else is done). One compiled function, not a check around a second one: numba
-    compiles every kernel's callees into it again, so each level of calls costs compilation time."""
-    if not validate(tg, ws, q_in, opts):
-        return
+def one_step(rb, lp, tg, ws, q_in, free, home, opts, use_null):
+    """One bounded, never-worse step from q_in (validated) into ws.q_out, ws.info, ws.sv, ws.hit."""
     info = ws.info
     n = q_in.shape[0]
     q = ws.q
@@ -276,32 +255,43 @@ def step_kernel(rb, lp, tg, ws, q_in, free, home, opts, use_null):
 
 
 @kernel
-def solve_kernel(rb, lp, tg, ws, q0, free, home, opts, use_null):
-    """Iterate `step_kernel` from q0 until converged, stuck (stalled / limited / diverged) or out of
-    iterations; results in ws like a step (hit: any joint clamped in any step). The stall test:
-    merit (loop error, then target error norm) improved by less than the stall ratio over the
-    stall window, while not moving at (near) full speed."""
-    n = q0.shape[0]
+def step_kernel(rb, lp, tg, ws, q_in, free, home, opts, use_null, iterate):
+    """iterate False: one bounded, never-worse step from q_in (see `Solver.step`) into ws.q_out,
+    ws.info, ws.sv, ws.hit. iterate True: the solve, steps from q_in until converged, stuck
+    (stalled / limited / diverged) or out of iterations; results in ws like a step (hit: any
+    joint clamped in any step). The stall test: merit (loop error, then target error norm)
+    improved by less than the stall ratio over the stall window, while not moving at (near) full
+    speed. q_in and the targets are validated first (info[I_BAD_Q] / info[I_BAD_TARGET] != 0:
+    nothing else is done).
+
+    One compiled function for the step and the solve, the step compiled into it once: numba
+    finalises every kernel with all it calls linked in (LLVM optimisation and machine code), so
+    a solve kernel calling a step kernel would cost the step's whole call tree twice. The
+    one-level solve is a kernel of its own (`lean_solve`), which `Solver.solve` calls instead
+    where it applies."""
+    if not validate(tg, ws, q_in, opts):
+        return
+    n = q_in.shape[0]
     info = ws.info
-    if not validate(tg, ws, q0, opts):
-        return
-    if opts[O_LEAN_SOLVE] > 0.0 and lp.a.shape[0] == 0 and ws.lm.shape[0] == 1 and not use_null:
-        lean_solve(rb, tg, ws, q0, free, opts)
-        return
-    q = q0.copy()
-    clip(q, rb.lo, rb.hi)
-    max_it = int(opts[O_MAX_ITERATIONS])
-    window = max(int(opts[O_STALL_WINDOW]), 1)
-    ratio = opts[O_STALL_RATIO]
-    loop_tol = opts[O_LOOP_TOL]
-    hist_l = np.zeros(max_it + 1)
-    hist_t = np.zeros(max_it + 1)
-    hist_s = np.zeros(max_it + 1)
-    hit_any = np.zeros(n, dtype=np.bool_)
+    q = q_in
+    max_it = 1
+    if iterate:  # the solve's own state (none for a step: a step allocates nothing)
+        q = q_in.copy()
+        clip(q, rb.lo, rb.hi)
+        max_it = int(opts[O_MAX_ITERATIONS])
+        window = max(int(opts[O_STALL_WINDOW]), 1)
+        ratio = opts[O_STALL_RATIO]
+        loop_tol = opts[O_LOOP_TOL]
+        hist_l = np.zeros(max_it + 1)
+        hist_t = np.zeros(max_it + 1)
+        hist_s = np.zeros(max_it + 1)
+        hit_any = np.zeros(n, dtype=np.bool_)
     status = S_MAX_ITER
     it = 0
     while it < max_it:
-        step_kernel(rb, lp, tg, ws, q, free, home, opts, use_null)  # validates again: a no-op here
+        one_step(rb, lp, tg, ws, q, free, home, opts, use_null)
+        if not iterate:
+            return
         it += 1
         for j in range(n):
             q[j] = ws.q_out[j]
