@@ -10,8 +10,9 @@ temporary directory), as on a machine that never ran CINEGEN:
   the time inside a kernel's own compilation, its callees' compilations left out) and their
   count;
 - as `cinegen serve` prepares, for a robot without obstacles and one with collision shapes: the
-  app (forward kinematics, collision; the analysis it loads), a helper process (the
-  task-priority solve, the analysis, the one-level solve: it takes their locks first) and the
+  app (forward kinematics; the analysis and the collision kernels it loads), a helper process
+  (the task-priority solve, the analysis, and the one-level solve or the collision kernels
+  when wanted: it takes their locks first) and the
   engine process (the rows and the step first, then what the others have not taken: the phase
   locks of `engine.prepare`) side by side: when the engine's step is compiled (a drag then runs
   compiled) and when everything is;
@@ -71,7 +72,7 @@ def _result(proc: subprocess.Popen) -> dict:
 
 
 def run(quick: bool = False) -> str:
-    from cinegen_app.engine.prepare import APP_ORDER, ENGINE_PHASES, HELPER_PHASES, PHASES
+    from cinegen_app.engine.prepare import APP_ORDER, ENGINE_PHASES, PHASES, helper_phases
     out = ["cold compilation of the kernels (a new interpreter and an empty kernel cache each), s"]
     if not quick:
         for name, (label, _) in PHASES.items():
@@ -93,15 +94,16 @@ def run(quick: bool = False) -> str:
     for label, app in (("a robot without obstacles", tuple(p for p in app_phases if p != "collision")),
                        ("a robot with collision shapes", app_phases)):
         engine = ENGINE_PHASES + (("collision",) if "collision" in app else ())
+        helped = helper_phases("collision" in app)
         with tempfile.TemporaryDirectory(prefix="cinegen-cold-") as cache:
             # as `cinegen serve`: the engine process and the helper start together; the app
             # prepares once the helper holds its phases (it then loads those, compiling none)
             t0 = time.perf_counter()
-            helper, eng = _child(HELPER_PHASES, cache, held=True), _child(engine, cache)
+            helper, eng = _child(helped, cache, held=True), _child(engine, cache)
             helper.stdout.readline()
             a, h, e = (_result(proc) for proc in (_child(app, cache), helper, eng))
             wall = time.perf_counter() - t0
-        out.append(f"  as served, {label}: the app ({', '.join(app)}), a helper ({', '.join(HELPER_PHASES)}) "
+        out.append(f"  as served, {label}: the app ({', '.join(app)}), a helper ({', '.join(helped)}) "
                    f"and the engine process ({', '.join(engine)}) side by side: the engine's step compiled at "
                    f"{e['ends'].get('step', float('nan')):.1f}, everything at {wall:.1f} wall (app {a['seconds']:.1f}, "
                    f"helper {h['seconds']:.1f}, engine {e['seconds']:.1f})")

@@ -28,7 +28,7 @@ def __getattr__(name: str):
 
 
 def warmup() -> None:
-    """Compile (or load from cache) the collision kernels once, on a two-link arm and a box."""
+    """Compile (or load from cache) the collision kernels once, on a two-link arm and obstacles."""
     import numpy as np
 
     from ..kinematics import Kinematics
@@ -45,3 +45,9 @@ def warmup() -> None:
     out = np.zeros(kin.n)
     project_step(np.ascontiguousarray(res.A), np.ascontiguousarray(res.b), len(res.b), np.zeros(kin.n),
                  np.zeros((0, kin.n)), 0, np.ones(kin.n), np.full(kin.n, -1.0), np.full(kin.n, 1.0), out)
+    # and the avoiding step of a robot without loops or mimic joints, one compiled call
+    # (`CollisionModel.avoid`, `kernel.avoid_kernel`): else its first step with avoidance on
+    # would compile it, the engine's tick waiting meanwhile
+    from .avoid import CollisionModel
+    model = CollisionModel(kin, obstacles)
+    model.avoid(None, q, np.ones(kin.n), None, q + 0.01, (0.05, 0.01, 0.02, 0.05), 2)

@@ -200,14 +200,6 @@ def main(args) -> int:
         # the first robot's engine process imports and prepares meanwhile; a spare for the next
         # robot is kept only where the Robot dropdown offers several (else 120 MB idle)
         prestart(keep=not args.files or len(args.files) > 1)
-        # and a helper process compiles the task-priority solve, the analysis and the one-level
-        # solve meanwhile, which the app and the engine process then load
-        # (engine.prepare.HELPER_PHASES; not started with a warm cache)
-        import atexit
-
-        from ..engine.prepare import end_helper, start_helper
-        helper = start_helper()
-        atexit.register(end_helper, helper)
 
     # 1. robots: explicit files must all load; the library skips bad files with a warning
     sources: list[Source] = []
@@ -239,9 +231,20 @@ def main(args) -> int:
     first = sources[0].doc  # None for a library URDF robot listed without loading
     wanted = first is not None and _wants_collision(first)
     solver_phases = () if engine_kind == "process" else ("step", "lean")
-    # the app waits for the helper to take its phases (it compiles none of them itself then)
-    from ..engine.prepare import HELPER_PHASES, wait_held
-    gates = {} if helper is None else {p: (lambda: wait_held(helper)) for p in HELPER_PHASES}
+    gates = {}
+    if engine_kind == "process":
+        # a helper process compiles the task-priority solve, the analysis, and the one-level
+        # solve or the collision kernels when wanted, which the app and the engine process then
+        # load (engine.prepare.helper_phases; not started with a warm cache); the app waits for
+        # it to take its phases, and compiles none of them itself
+        import atexit
+
+        from ..engine.prepare import end_helper, helper_phases, start_helper, wait_held
+        helped = helper_phases(wanted)
+        helper = start_helper(helped)
+        atexit.register(end_helper, helper)
+        if helper is not None:
+            gates = {p: (lambda: wait_held(helper)) for p in helped}
     preparation.start([p for p in APP_ORDER if (p != "collision" or wanted)
                        and (PHASES[p][1] != "solver" or p in solver_phases)], before=gates)
 

@@ -48,6 +48,14 @@ ENGINE_PHASES = ("forward", "rows", "linalg", "step", "analysis", "lean")
 HELPER_PHASES = ("linalg", "analysis", "lean")
 
 
+def helper_phases(collision: bool = False) -> tuple[str, ...]:
+    """What the helper compiles: `HELPER_PHASES`, or for a robot with collision shapes the
+    collision kernels in place of the one-level solve, which the engine process then compiles
+    after its step (so both processes have about as much to compile: the engine's step with
+    avoidance on waits for the collision kernels, nothing waits for the one-level solve)."""
+    return tuple(p if p != "lean" else "collision" for p in HELPER_PHASES) if collision else HELPER_PHASES
+
+
 def _tiny_robot():
     from ..model import Link, LoopConstraint, Mimic, Robot
     links = {1: Link(id=1, pred=0, d=0.1), 2: Link(id=2, pred=1, d=0.1),
@@ -233,14 +241,15 @@ def prepare_in_background(phases: Sequence[str] = ENGINE_PHASES) -> "threading.T
 
 def cached(phase: str) -> bool:
     """Whether the kernel cache already holds what `phase` compiles (its last kernel's index
-    file: numba writes one per kernel, `<module>.<name>-<line>.py<version>.nbi`)."""
+    file: numba writes one per kernel, `<folder>/<module>.<name>-<line>.py<version>.nbi`)."""
     from ..kinematics.kernels import CACHE_DIR
-    last = {"lean": "lean.lean_solve", "step": "step.step_kernel",
-            "rows": "rows.evaluate", "linalg": "linalg.priority_solve_levels",
-            "analysis": "task.projected_task_jacobian"}.get(phase)
+    last = {"lean": "kernels/lean.lean_solve", "step": "kernels/step.step_kernel",
+            "rows": "kernels/rows.evaluate", "linalg": "kernels/linalg.priority_solve_levels",
+            "analysis": "kernels/task.projected_task_jacobian",
+            "collision": "collision/kernel.avoid_kernel"}.get(phase)
     if CACHE_DIR is None or last is None:
         return False
-    return any((CACHE_DIR / "kernels").glob(f"{last}-*.nbi"))
+    return any(CACHE_DIR.glob(f"{last}-*.nbi"))
 
 
 def start_helper(phases: Sequence[str] = HELPER_PHASES) -> "subprocess.Popen | None":

@@ -9,11 +9,13 @@ from cinegen_app.kinematics.kernels import _cache
 
 
 def test_prepare_reports_progress_in_order():
-    """Truth: the progress contract: (done, total, label) from 0 to total, the last one "ready"."""
+    """Truth: the progress contract: (done, total, label) from 0 to total, the last one "ready"
+    (a phase another process holds shows, and the next one is tried, at the same count)."""
     calls = []
     seconds = prepare(lambda done, total, label: calls.append((done, total, label)))
     total = calls[0][1]
-    assert [c[0] for c in calls] == list(range(total + 1))
+    done = [c[0] for c in calls]
+    assert done == sorted(done) and set(done) == set(range(total + 1)) and done.count(total) == 1
     assert all(c[1] == total for c in calls) and calls[-1][2] == "ready"
     assert all(isinstance(c[2], str) and c[2] for c in calls)
     assert seconds >= 0.0
