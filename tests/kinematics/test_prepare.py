@@ -121,3 +121,61 @@ def test_unwritable_cache_dirs_fall_back_without_raising(clean_env, tmp_path):
     assert chosen.name == _cache.sources_hash()
     clean_env.setattr(_cache, "_writable", lambda p: False)
     assert _cache.choose_cache_dir() is None
+
+
+def _taken_elsewhere(name: str) -> bool:
+    """Whether the phase's lock is held, as another process sees it (a lock file of its own)."""
+    import fcntl
+    import os
+
+    from cinegen_app.kinematics.kernels import CACHE_DIR
+    fd = os.open(os.path.join(str(CACHE_DIR), f".prepare-{name}.lock"), os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
+
+
+def test_held_phases_are_taken_until_prepared():
+    """`hold` takes a phase's lock at once (another process finds it taken: it waits and loads),
+    and `prepare` frees it when the phase is done, not before."""
+    from cinegen_app.engine import prepare as P
+    from cinegen_app.kinematics.kernels import CACHE_DIR
+    if CACHE_DIR is None:
+        pytest.fail("the kernels have no cache directory here: the phase locks are not used")
+    assert not _taken_elsewhere("forward")
+    assert P.hold(("forward",)) == ["forward"]
+    try:
+        assert _taken_elsewhere("forward")
+        seen = []
+        P.prepare(lambda done, total, label: seen.append((done, _taken_elsewhere("forward"))), phases=("forward",))
+        assert seen[0] == (0, True) and seen[-1] == (1, False)  # held while it ran, free after
+    finally:
+        P._held.pop("forward", None)
+    assert not _taken_elsewhere("forward")
+
+
+def test_wait_held_reads_the_helpers_line_once():
+    """`wait_held`: True once the helper printed its line (asked again: the same answer, the line
+    is read once), False for a helper that exited without it (no wait for the timeout), False
+    without a helper."""
+    import subprocess
+    import sys
+
+    from cinegen_app.engine.prepare import end_helper, wait_held
+    says = subprocess.Popen([sys.executable, "-c", "import sys, time; print('held', flush=True); time.sleep(30)"],
+                            stdout=subprocess.PIPE)
+    silent = subprocess.Popen([sys.executable, "-c", "pass"], stdout=subprocess.PIPE)
+    try:
+        assert wait_held(says, timeout=60.0)
+        says.stdout.close()  # a second read would fail now (and otherwise wait for a line that never comes)
+        assert wait_held(says, timeout=60.0)
+        assert not wait_held(silent, timeout=60.0)
+        assert not wait_held(None)
+    finally:
+        end_helper(says)
+        end_helper(silent)
+    assert says.poll() is not None
