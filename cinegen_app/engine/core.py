@@ -119,7 +119,9 @@ class Engine:
 
     def set_step_guard(self, guard: Any) -> None:
         """A guard around each step (None: none): `guard.filter(q, targets) -> targets` before
-        it, `guard.accept(q_before, q_after) -> bool` after it (False: keep q_before)."""
+        it (another dict when it holds a target back for this tick: a step converged on that
+        does not make the engine idle), `guard.accept(q_before, q_after) -> bool` after it
+        (False: keep q_before)."""
         with self._lock:
             self._guard = guard
             self._dirty = True
@@ -537,8 +539,9 @@ class Engine:
 
         # 3. one bounded solver step (outside the lock)
         guard, kwargs = self._guard, self._step_kwargs
+        wanted = targets
         if guard is not None and targets:
-            targets = guard.filter(q0, targets)
+            targets = guard.filter(q0, targets)  # a new dict: a target held back for this tick
         perf = self._perf
         t_solve = perf()
         result = self.solver.step(q0, targets, locked, **kwargs) if kwargs else self.solver.step(q0, targets, locked)
@@ -560,8 +563,10 @@ class Engine:
             if moved:
                 self._q_serial += 1
                 self._notify(fresh)
-            if getattr(result, "status", None) != "converged":
-                self._dirty = True  # keep stepping until converged
+            if getattr(result, "status", None) != "converged" or targets is not wanted:
+                # keep stepping until converged on the targets wanted, not on the part of the
+                # way the guard let through this tick (else the robot stops short of them)
+                self._dirty = True
             passive = [a for a in self._attachments.values() if a.passive]
             if passive:
                 poses = self._poses_locked()

@@ -31,6 +31,10 @@ __all__ = ["SingularityGuard", "DragVelocity", "task_jacobian_base", "V_MAX", "L
 
 #: Approach speed at factor 1 (m/s or rad/s along the approach direction).
 V_MAX = 0.5
+#: A filtered target within this of the wanted one (m, and rotation matrix entries) is the wanted
+#: one: `filter` then returns the targets it was given, so that the engine can tell a target held
+#: back (it keeps stepping toward the wanted one, tick by tick) from one let through.
+SAME_TARGET = 1e-9
 #: Default thresholds on sigma_min of the dragged task (m or rad per rad).
 LOWER = 0.1
 HARD = 0.02
@@ -102,7 +106,8 @@ class SingularityGuard:
 
     # -- engine thread ------------------------------------------------------------------------
     def filter(self, q, targets):
-        """The targets with the dragged node's increment scaled (a new dict when changed)."""
+        """The targets with the dragged node's increment scaled: a new dict when a target is held
+        back, else the very `targets` given."""
         if self.mode not in MODES:
             raise ValueError(f"singularity mode must be one of {MODES}, not {self.mode!r}")
         with self._lock:
@@ -141,6 +146,8 @@ class SingularityGuard:
         F = cur.copy()
         F[:3, 3] += d[:3]
         F[:3, :3] = (rotvec_to_matrix(d[3:]) @ cur[:3, :3]) if rows == 6 else T[:3, :3]
+        if np.abs(F - T).max() <= SAME_TARGET:
+            return targets  # nothing held back: the caller sees the very targets it gave
         out = dict(targets)
         out[node] = F[:3, 3].copy() if _is_position(raw) else _replace_pose(raw, F)
         return out

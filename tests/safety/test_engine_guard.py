@@ -86,11 +86,12 @@ def test_without_the_guard_the_drag_crosses_the_threshold_after_the_warning():
 def test_the_guard_of_an_engine_process_gives_the_same_drag():
     """Truth: the same drag with the engine in this process (the guard is rebuilt in the engine
     process from its settings, and every `update` made here is copied there before the tick)."""
-    here = _drag("stop at the threshold", ticks=400)
-    there = _drag("stop at the threshold", ticks=400, process=True)
+    here = _drag("stop at the threshold", ticks=750)
+    there = _drag("stop at the threshold", ticks=750, process=True)
     assert np.array_equal(here[3], there[3])
     assert here[:3] == there[:3]
-    assert not np.array_equal(here[3], _drag(None, ticks=400)[3])  # the guard did act in these ticks
+    # the guard did act in these ticks (it holds back from about tick 680 on)
+    assert np.abs(here[3] - _drag(None, ticks=750)[3]).max() > 1e-3
 
 
 def test_stop_at_the_threshold_never_crosses_and_joints_stay_bounded():
@@ -106,3 +107,48 @@ def test_slow_down_approaches_slower_than_the_plain_drag(mode):
     _, crossed, top, sig = _drag(mode)  # (it creeps on through the singularity: no speed bound there)
     k = int(crossed_free / PERIOD)  # when the plain drag crosses, the slowed one is still above
     assert sig[k] > sig_free[k] and sig[k] > HARD
+
+
+def test_a_target_held_back_is_followed_tick_by_tick_not_left_part_way():
+    """A target jump near the singularity ("slow down"): the guard lets a part of the way through
+    each tick, and the engine keeps stepping toward the rest. Truth: whenever the engine goes
+    idle (a tick that does not step), one more guarded step of the solver from its q would not
+    move the robot; before, a step converged on the part let through made the engine idle there
+    (a dragged Delta stopped 0.48 mm short of its target until the next input)."""
+    robot = load_raff(ROBOTS / "puma560.raff").robots["puma560"]
+    kin = Kinematics(robot)
+    solver = Solver(kin)
+    engine = Engine(kin, solver, rate=1 / PERIOD)
+    engine.attach(6, _Still())
+    guard = SingularityGuard(kin, solver, mode="slow down", period=PERIOD)
+    engine.set_step_guard(guard)
+    q = kin.home()
+    xdot = task_jacobian_base(kin, q, 6, 6) @ np.eye(kin.n)[kin.joint_index[5]] * -0.5  # q5 -> 0 at 0.5 rad/s
+    T = kin.forward(q)[6].copy()
+    history = DragVelocity()
+    jac = lambda x: task_jacobian_base(kin, x, 6, 6)  # noqa: E731
+    k = 0
+    while guard.factor >= 1.0:  # drag on until the guard slows the approach
+        assert k < 2000, "the guard never slowed the drag"
+        T[:3, 3] += xdot[:3] * PERIOD
+        T[:3, :3] = rotvec_to_matrix(xdot[3:] * PERIOD) @ T[:3, :3]
+        engine.set_target(6, T)
+        history.add(k * PERIOD, T)
+        if k % 25 == 0:
+            guard.update(6, predict_singularity(jac, engine.q, history.velocity(6), HARD, horizon=1.0, steps=20,
+                                                damping=0.05), 6)
+        engine.tick()
+        k += 1
+    # (the wrist's approach is a turn of the hand about its centre) 0.1 rad on at once, toward it
+    T[:3, :3] = rotvec_to_matrix(0.1 * xdot[3:] / np.linalg.norm(xdot[3:])) @ T[:3, :3]
+    engine.set_target(6, T)
+    stepped = idle = 0
+    for _ in range(300):
+        if engine.tick() is not None:
+            stepped += 1
+            continue
+        idle += 1
+        q = engine.q
+        ahead = solver.step(q, guard.filter(q, {6: T.copy()})).q
+        assert np.abs(ahead - q).max() < 1e-9, "idle while the guarded solver would still move it"
+    assert stepped > 1  # followed over several ticks (the guard lets a tick's share through)
