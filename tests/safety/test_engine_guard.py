@@ -42,35 +42,52 @@ def _drag(mode: str | None, ticks: int = 900, process: bool = False):
     return _drag_with(kin, Engine(kin, solver, rate=1 / PERIOD), solver, mode, ticks)
 
 
+class _WristDrag:
+    """The scripted drag: the Puma's hand turned so that q5 -> 0 at 0.5 rad/s from home, the
+    guard given a prediction 20 times a second (as the GUI thread does)."""
+
+    def __init__(self, kin, engine, guard):
+        self.kin, self.engine, self.guard = kin, engine, guard
+        q = kin.home()
+        self.xdot = task_jacobian_base(kin, q, 6, 6) @ np.eye(kin.n)[kin.joint_index[5]] * -0.5
+        self.T = kin.forward(q)[6].copy()
+        self.history = DragVelocity()
+        self.jac = lambda x: task_jacobian_base(kin, x, 6, 6)  # noqa: E731
+
+    def advance(self, k: int):
+        """The target one tick on; the prediction handed to the guard on every 25th tick (else None)."""
+        T, xdot = self.T, self.xdot
+        T[:3, 3] += xdot[:3] * PERIOD
+        T[:3, :3] = rotvec_to_matrix(xdot[3:] * PERIOD) @ T[:3, :3]
+        self.engine.set_target(6, T)
+        self.history.add(k * PERIOD, T)
+        if k % 25:
+            return None
+        pred = predict_singularity(self.jac, self.engine.q, self.history.velocity(6), HARD, horizon=1.0, steps=20,
+                                   damping=0.05)
+        self.guard.update(6, pred, 6)
+        return pred
+
+
 def _drag_with(kin, engine, solver, mode, ticks):
     engine.attach(6, _Still())
     guard = SingularityGuard(kin, solver, mode=mode or MODES[0], period=PERIOD)
     if mode is not None:
         engine.set_step_guard(guard)
-    q = kin.home()
-    xdot = task_jacobian_base(kin, q, 6, 6) @ np.eye(kin.n)[kin.joint_index[5]] * -0.5  # q5 -> 0 at 0.5 rad/s
-    T = kin.forward(q)[6].copy()
-    history = DragVelocity()
-    jac = lambda x: task_jacobian_base(kin, x, 6, 6)  # noqa: E731
+    drag = _WristDrag(kin, engine, guard)
     warned = crossed = None
     top = 0.0
     sig = []
     for k in range(ticks):
         t = k * PERIOD
-        T[:3, 3] += xdot[:3] * PERIOD
-        T[:3, :3] = rotvec_to_matrix(xdot[3:] * PERIOD) @ T[:3, :3]
-        engine.set_target(6, T)
-        history.add(t, T)
         q0 = engine.q
-        if k % 25 == 0:  # the GUI thread, 20 times a second
-            pred = predict_singularity(jac, q0, history.velocity(6), HARD, horizon=1.0, steps=20, damping=0.05)
-            guard.update(6, pred, 6)
-            if warned is None and pred.time < 0.5:
-                warned = t
+        pred = drag.advance(k)
+        if warned is None and pred is not None and pred.time < 0.5:
+            warned = t
         engine.tick()
         q1 = engine.q
         top = max(top, float(np.max(np.abs(q1 - q0))) / PERIOD)
-        s = sigma_min(jac(q1))
+        s = sigma_min(drag.jac(q1))
         sig.append(s)
         if crossed is None and s < HARD:
             crossed = t
@@ -122,23 +139,14 @@ def test_a_target_held_back_is_followed_tick_by_tick_not_left_part_way():
     engine.attach(6, _Still())
     guard = SingularityGuard(kin, solver, mode="slow down", period=PERIOD)
     engine.set_step_guard(guard)
-    q = kin.home()
-    xdot = task_jacobian_base(kin, q, 6, 6) @ np.eye(kin.n)[kin.joint_index[5]] * -0.5  # q5 -> 0 at 0.5 rad/s
-    T = kin.forward(q)[6].copy()
-    history = DragVelocity()
-    jac = lambda x: task_jacobian_base(kin, x, 6, 6)  # noqa: E731
+    drag = _WristDrag(kin, engine, guard)
     k = 0
     while guard.factor >= 1.0:  # drag on until the guard slows the approach
         assert k < 2000, "the guard never slowed the drag"
-        T[:3, 3] += xdot[:3] * PERIOD
-        T[:3, :3] = rotvec_to_matrix(xdot[3:] * PERIOD) @ T[:3, :3]
-        engine.set_target(6, T)
-        history.add(k * PERIOD, T)
-        if k % 25 == 0:
-            guard.update(6, predict_singularity(jac, engine.q, history.velocity(6), HARD, horizon=1.0, steps=20,
-                                                damping=0.05), 6)
+        drag.advance(k)
         engine.tick()
         k += 1
+    T, xdot = drag.T, drag.xdot
     # (the wrist's approach is a turn of the hand about its centre) 0.1 rad on at once, toward it
     T[:3, :3] = rotvec_to_matrix(0.1 * xdot[3:] / np.linalg.norm(xdot[3:])) @ T[:3, :3]
     engine.set_target(6, T)
