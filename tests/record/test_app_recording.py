@@ -246,3 +246,17 @@ def test_reload_while_recording(tmp_path):
     assert (s.t > t_reload).sum() > 0
     np.testing.assert_array_equal(s.position[-1], q_final)
     assert rec.robots["minidelta"].text == original
+
+
+def test_an_untick_waiting_for_its_callback_survives_a_refresh(app):
+    """viser sets the checkbox to the client's value, then runs the callback in its thread pool;
+    the panel's periodic refresh in between must not put the box back (the callback would then
+    read it ticked and the recording would go on). Truth: the recorder's state."""
+    panel = app.recording_panel
+    panel.toggle(True)
+    assert app.recording.recording and panel.box.value is True
+    panel.box.value = False  # the client's untick, as viser applies it
+    app.update_gui()  # a refresh before the callback runs
+    panel.toggle(bool(panel.box.value))  # the callback, reading the box
+    assert not app.recording.recording and panel.box.value is False
+    assert panel.md.content.startswith("Last recording: ")

@@ -85,6 +85,10 @@ class RecordingPanel(Panel):
         self._lock = threading.Lock()  # one start / stop at a time
         self._shown = ""
         self._errors: dict[str, int] = {}  # engine error counts seen, by robot
+        # the recorder's state the checkbox last followed: a refresh moves the box only when the
+        # recorder changed by itself (an error, a start or stop elsewhere), never over a click
+        # whose callback has not run yet (viser sets the box first, runs the callback later)
+        self._seen = rec.recording
 
     def build(self) -> None:
         g = self.gui
@@ -117,6 +121,7 @@ class RecordingPanel(Panel):
             for r in list(self.app.robots):
                 register_robot(self.rec, r)
             path = self.rec.start()
+            self._seen = True
             self._errors = {r.robot.name: r.engine.stats.errors for r in list(self.app.robots)}
             self._engine_stats()
             log.info("recording to %s", path)
@@ -130,6 +135,7 @@ class RecordingPanel(Panel):
             was = self.rec.recording
             self._engine_stats()
             path = self.rec.stop()
+            self._seen = False
             if was:
                 log.info("recorded %s", path)
             self.set_box(False)
@@ -169,7 +175,10 @@ class RecordingPanel(Panel):
             self._engine_errors()
         if self._lock.acquire(blocking=False):  # not in the middle of a start / stop
             try:
-                self.set_box(self.rec.recording)
+                on = self.rec.recording
+                if on != self._seen:  # the recorder changed by itself: the box follows
+                    self._seen = on
+                    self.set_box(on)
                 if not self._shown.startswith("**Cannot record**") or self.rec.recording:
                     self.show(self.rec.status_text())
             finally:
