@@ -116,8 +116,8 @@ def _rows_at(rb, tg, ws, q, opts, want_jac):
 
 @kernel
 def lean_solve(rb, tg, ws, q0, free, opts):
-    """`solve_kernel` for targets on one priority level, no loop closures and no null-space
-    objective: the same iteration (bounded steps, hard limits, never-worse acceptance with step
+    """The solve of `step_kernel` (iterate True) for targets on one priority level, no loop
+    closures and no null-space objective: the same iteration (bounded steps, hard limits, never-worse acceptance with step
     halving, the stall test) with the damped least squares taken on the normal equations
     (`damped_normal_solve`, mu = solve_max_damping^2 + solve_error_damping |e|^2). The singular
     values reported are the final configuration's (one SVD). q0 and the targets are validated first
