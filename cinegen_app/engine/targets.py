@@ -47,7 +47,8 @@ def apply_reading(att: Attachment, rd: Reading, pose_of: Callable[[int], np.ndar
     increment moves it (`apply_delta`), the event "rezero" snaps it to the node's pose
     (`pose_of(node)`, base_T_node, asked only when needed). A reading that moves the target
     stamps `moved_at` with `now` (the engine's clock; None: time.monotonic()): a drag, a rezero is
-    not one. Returns whether the target was set (the attachment is then active again)."""
+    not one. Returns whether the target was set; a pose or an increment makes the attachment
+    active again, a rezero leaves it as it is."""
     changed = False
     before = att.target
     if rd.pose is not None:
@@ -74,10 +75,13 @@ def apply_reading(att: Attachment, rd: Reading, pose_of: Callable[[int], np.ndar
             changed = True
     if changed and not np.array_equal(att.target, before):  # moved: a drag (a rezero is not)
         att.moved_at = time.monotonic() if now is None else now
+    moved = changed
     if "rezero" in rd.events:
         att.target = np.array(pose_of(att.node), dtype=float)
         changed = True
-    if changed:
+    if moved:
+        # a pose or an increment drives the target again; a rezero only puts it on the node
+        # (like Engine.rezero): a target made passive since it was queued stays passive
         att.passive = False
     return changed
 

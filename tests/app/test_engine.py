@@ -193,6 +193,28 @@ def test_deltas_accumulate_and_rezero_and_reset_events():
     np.testing.assert_allclose(eng.target(3), planar_pose(kin.home(), 3), atol=1e-12)
 
 
+def test_a_rezero_still_queued_leaves_a_passive_target_passive():
+    """A jog burst ends with a "rezero" in the gizmo's mailbox; a motor lock then makes the
+    targets passive before the engine read it. The rezero snaps the target onto the node (as
+    `rezero()` does) and leaves it passive: the mechanism follows the lock alone (closed-form
+    planar FK), rather than the target pinning the node where it was and fighting the lock."""
+    kin = PlanarKin()
+    eng = Engine(kin, GNSolver(kin), rate=100)
+    s = Sensor(1)
+    eng.attach(3, s, translation=3, rotation=0)
+    q0 = eng.q
+    s.push(Reading(events=("rezero",)))  # queued, not read yet
+    eng.set_passive(None, True)
+    eng.set_lock(1, 0.25)
+    for _ in range(60):
+        eng.tick()
+    assert eng.is_passive(3)
+    q = eng.q
+    assert q[0] == 0.25
+    np.testing.assert_allclose(q[1:], q0[1:], atol=1e-12)  # nothing pulled the other joints
+    np.testing.assert_allclose(eng.target(3), planar_pose(q, 3), atol=1e-12)  # it follows the node
+
+
 def test_absolute_pose_target_is_followed_and_locks_held():
     """Truth: closed-form planar FK reaches a reachable target; the locked joint keeps its
     value exactly while the others move."""
