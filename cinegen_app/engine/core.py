@@ -407,10 +407,18 @@ class Engine:
                 att.passive = False
 
     def _write_q(self, q: np.ndarray) -> None:  # caller holds self._lock
+        """q written from outside a step (set_joint, set_q, reset): it supersedes what the
+        sensors queued before it, which is dropped (an Undo or a Reset right after a release
+        would else be undone by the drag's last reading, read at the next tick)."""
         self._q = q
         self._version += 1
         self._q_serial += 1
         self._dirty = True
+        for att in self._attachments.values():
+            try:
+                att.sensor.read()
+            except Exception as exc:
+                self._record_error(exc, f"sensor {getattr(att.sensor, 'name', '?')}")
         self._notify()
 
     def _limits(self) -> np.ndarray:
@@ -502,6 +510,7 @@ class Engine:
         # 1. sensors: read each distinct sensor once, outside the state lock
         with self._lock:
             atts = list(self._attachments.values())
+            version = self._version
         readings: dict[int, Reading | None] = {}
         for att in atts:
             sid = id(att.sensor)
@@ -514,6 +523,8 @@ class Engine:
 
         # 2. readings -> targets
         with self._lock:
+            if self._version != version:
+                readings = {}  # read before q was written from outside: superseded (_write_q)
             do_reset = False
             fresh = False  # a reading changed a target in this tick
             for att in atts:

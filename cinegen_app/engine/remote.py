@@ -375,6 +375,7 @@ class ProcessEngine(Engine):
         with self._fwd_lock:
             with self._lock:
                 sensors = list({id(a.sensor): a.sensor for a in self._attachments.values()}.items())
+                version = self._version
             items = {}
             for key, sensor in sensors:
                 try:
@@ -386,7 +387,11 @@ class ProcessEngine(Engine):
                 if rd is not None or dragging != self._sensors_dragging.get(key, False):
                     items[key] = (rd, dragging)
                     self._sensors_dragging[key] = dragging
-            if items:
+            if not items:
+                return
+            with self._send_lock:  # checked and sent before a command writing q goes out
+                if self._version != version:  # read before q was written here: superseded
+                    items = {key: (None, dragging) for key, (_, dragging) in items.items()}
                 if any(rd is not None for rd, _ in items.values()):
                     self._fresh = True
                 self._send(Command.READINGS, items)

@@ -75,14 +75,12 @@ def apply_reading(att: Attachment, rd: Reading, pose_of: Callable[[int], np.ndar
             changed = True
     if changed and not np.array_equal(att.target, before):  # moved: a drag (a rezero is not)
         att.moved_at = time.monotonic() if now is None else now
-    moved = changed
+    driven = changed  # by a pose or an increment: the sensor drives the target again
     if "rezero" in rd.events:
         att.target = np.array(pose_of(att.node), dtype=float)
         changed = True
-    if moved:
-        # a pose or an increment drives the target again; a rezero only puts it on the node
-        # (like Engine.rezero): a target made passive since it was queued stays passive
-        att.passive = False
+    if driven:  # a rezero only puts the target on the node (as Engine.rezero does): a target
+        att.passive = False  # made passive since the rezero was queued stays passive
     return changed
 
 

@@ -215,6 +215,57 @@ def test_a_rezero_still_queued_leaves_a_passive_target_passive():
     np.testing.assert_allclose(eng.target(3), planar_pose(q, 3), atol=1e-12)  # it follows the node
 
 
+def _reachable_goal(node=3):
+    goal = np.eye(4)
+    goal[:3, 3] = planar_pose([0.3, 0.5, -0.2], node)[:3, 3]
+    return goal
+
+
+def test_a_reading_queued_before_set_q_or_reset_is_dropped():
+    """Undo right after a release: the drag's last reading, still in the sensor's mailbox, must
+    not pull the robot back once q was set (or reset) from outside. Truth: closed-form planar FK
+    (the target stays on the node at the q that was set, and q stays there)."""
+    kin = PlanarKin()
+    for write in ("set_q", "reset"):
+        eng = Engine(kin, GNSolver(kin), rate=100)
+        s = Sensor(1)
+        eng.attach(3, s, translation=3, rotation=0)
+        q = np.array([-0.4, 0.2, 0.1]) if write == "set_q" else kin.home()
+        s.push(Reading(pose=_reachable_goal()))  # queued, not read yet
+        eng.set_q(q) if write == "set_q" else eng.reset()
+        for _ in range(20):
+            eng.tick()
+        np.testing.assert_array_equal(eng.q, q)
+        np.testing.assert_allclose(eng.target(3), planar_pose(q, 3), atol=1e-12)
+        s.push(Reading(pose=_reachable_goal()))  # a reading after the write is followed
+        for _ in range(60):
+            eng.tick()
+        np.testing.assert_allclose(planar_pose(eng.q, 3)[:3, 3], _reachable_goal()[:3, 3], atol=1e-6)
+
+
+def test_a_reading_taken_by_the_tick_before_set_q_is_dropped():
+    """The tick reads its sensors outside the state lock: q set from outside between that read
+    and the reading's use wins too (the sensor below sets q as it is read)."""
+    kin = PlanarKin()
+    eng = Engine(kin, GNSolver(kin), rate=100)
+    q = np.array([-0.4, 0.2, 0.1])
+
+    class WriteOnRead(Sensor):
+        def read(self):
+            rd = super().read()
+            if rd is not None:
+                eng.set_q(q)  # another thread's Undo, between the tick's read and its use
+            return rd
+
+    s = WriteOnRead(1)
+    eng.attach(3, s, translation=3, rotation=0)
+    s.push(Reading(pose=_reachable_goal()))
+    for _ in range(20):
+        eng.tick()
+    np.testing.assert_array_equal(eng.q, q)
+    np.testing.assert_allclose(eng.target(3), planar_pose(q, 3), atol=1e-12)
+
+
 def test_absolute_pose_target_is_followed_and_locks_held():
     """Truth: closed-form planar FK reaches a reachable target; the locked joint keeps its
     value exactly while the others move."""

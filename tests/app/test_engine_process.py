@@ -116,6 +116,25 @@ def test_commands_read_back_at_once_and_reach_the_process(pair, delta):
     assert remote.stats.errors == 0
 
 
+def test_a_reading_queued_before_set_q_reaches_neither_engine(pair):
+    """A drag's last reading still in the app's sensor when an Undo sets q: the process drops it
+    as the local engine does (it would else pull the platform back where the drag left it)."""
+    remote, local, (s_remote, s_local), node = pair
+    T = remote.poses()[node].copy()
+    T[:3, 3] += [0.01, 0.0, 0.0]
+    q = remote.q.copy()
+    for s in (s_remote, s_local):
+        s.push(Reading(pose=T))  # queued: no wake, not forwarded yet
+    for eng in (remote, local):
+        eng.set_q(q)
+    for _ in range(5):
+        _both(pair)
+    assert np.array_equal(remote.q, local.q) and np.array_equal(remote.target(node), local.target(node))
+    np.testing.assert_allclose(remote.q, q, atol=1e-12)  # the loops polished to round-off, no drag
+    np.testing.assert_allclose(remote.target(node)[:3, 3], Kinematics.forward(remote.kin, q)[node][:3, 3],
+                               atol=1e-12)
+
+
 def test_listeners_sinks_and_the_step_listener_see_the_process_steps(pair):
     remote, _, (sensor, _), node = pair
     steps, sunk = [], []

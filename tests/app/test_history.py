@@ -38,7 +38,11 @@ def test_undo_after_a_drag_restores_the_pose_and_redo_repeats_it(delta):
             T[:3, 3] = start[:3, 3] + (k + 1) / 4 * np.array([0.012, -0.008, 0.01])
         cl.drag(name, path)
         wait_until(lambda: len(app.history.undo_stack) == 1, what="the drag is one step")
-        wait_until(lambda: np.linalg.norm(_platform(v)[:3, 3] - before[:3, 3]) > 0.01, what="platform moved")
+        moved = path[-1][:3, 3] - start[:3, 3]
+        # the whole drag taken (its last update and its end), then undone
+        wait_until(lambda: np.linalg.norm(_platform(v)[:3, 3] - before[:3, 3] - moved) < 1e-4,
+                   what="platform at the drag's end")
+        wait_until(lambda: not v.constraints.by_node[30].gizmo_sensor.dragging, what="the drag's end")
         after = _converged(v)
         assert app.history.undo()
         wait_until(lambda: np.linalg.norm(_platform(v)[:3, 3] - before[:3, 3]) < 1e-4, what="undone")
