@@ -198,6 +198,12 @@ def test_world_frame_gizmo_is_drawn_unrotated_and_turns_the_link_about_world_z(r
         T0 = _settled(r, node)
         assert np.linalg.norm(T0[:3, :3] - np.eye(3)) > 0.1  # the hand is not aligned with the world
         cl.set_value("Gizmo frame", "world")
+        # the server's gizmo first: a drag's start orientation is the server's (the client's copy
+        # may already read unrotated before the frame changed, and the drag then starts from it)
+        wait_until(lambda: app.panels.drive.options.frame == "world", what="world frame")
+        handle = r.constraints.by_node[node].handle
+        wait_until(lambda: np.allclose(np.abs(np.asarray(handle.wxyz)), [1.0, 0.0, 0.0, 0.0], atol=1e-9),
+                   what="the server's gizmo unrotated")
         cl.wait_for(lambda: np.allclose(cl.local_pose(gizmo)[:3, :3], np.eye(3), atol=1e-9), what="unrotated gizmo")
         start = cl.pose(gizmo)
         path = []
