@@ -10,8 +10,11 @@ Every problem is a `TaskError` naming the file, the waypoint (its number from 1 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -286,4 +289,17 @@ def dump_task(task: Task) -> str:
 
 
 def save_task(task: Task, path) -> None:
-    Path(path).write_text(dump_task(task), encoding="utf-8")
+    """Write the task to `path` at once: into a new file beside it, then put in its place, so
+    that a reader (or a crash) never meets half a file and a failed write keeps the old one."""
+    path = Path(path)
+    text = dump_task(task)
+    # open(..., "x") rather than tempfile.mkstemp: the file gets the usual permissions (umask)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+    try:
+        with open(tmp, "x", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from cinegen_app.tasks import TaskError, dump_task, load_task, parse_task
+from cinegen_app.tasks import TaskError, dump_task, load_task, parse_task, save_task
 
 EXAMPLE = {"format": "cinegen-task/1", "robot": "panda", "speed": 0.5,
            "waypoints": [
@@ -31,6 +31,36 @@ def test_the_documented_example_reads_and_round_trips(tmp_path):
     again = load_task(path)
     assert json.loads(path.read_text()) == json.loads(dump_task(again))
     assert again.waypoints == task.waypoints and again.speed == task.speed and again.robot == "panda"
+
+
+def test_save_puts_a_whole_new_file_in_place(tmp_path, monkeypatch):
+    """Saving over a task writes a new file and puts it in place (its inode changes: the old one
+    was never written in place, so a reader never meets half a file); nothing is left beside it;
+    a save that fails keeps the old file whole and leaves nothing beside it."""
+    task = parse_task(EXAMPLE, "ex.task.json")
+    path = tmp_path / "t.task.json"
+    save_task(task, path)
+    first = path.stat().st_ino
+    save_task(task, path)
+    assert path.stat().st_ino != first
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.task.json"]
+    assert load_task(path).waypoints == task.waypoints
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")  # the permissions any new file gets here (umask)
+    assert path.stat().st_mode == plain.stat().st_mode
+    plain.unlink()
+    before = path.read_bytes()
+
+    def broken(src, dst):
+        raise OSError(28, "No space left on device")
+
+    import os
+    monkeypatch.setattr(os, "replace", broken)
+    with pytest.raises(OSError, match="No space left"):
+        save_task(task, path)
+    monkeypatch.undo()
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.task.json"]
 
 
 def test_objects_are_read_in_si_and_written_back_in_mm(tmp_path):
