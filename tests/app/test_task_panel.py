@@ -52,6 +52,10 @@ def load(client, app, tmp_path, data, name="t.task.json"):
     client.press("Load task")
     polling.wait_until(lambda: len(app.panels.task.task.waypoints) == len(data["waypoints"])
                        and app.panels.task.task.source == str(f), 5, "task loaded")
+    # and listed: the panel then sets the Waypoint dropdown, which would undo a selection sent earlier
+    names = [w["name"] for w in data["waypoints"]]
+    select = app.panels.task.select
+    polling.wait_until(lambda: list(select.options) == names and select.value in names, 5, "waypoints listed")
 
 
 def test_check_shows_an_infeasible_waypoint_red_with_its_reason(session, tmp_path):
